@@ -1,0 +1,72 @@
+//! The `scores` command line: a thin layer of argument parsing over library calls.
+
+mod export;
+mod import;
+mod info;
+mod render;
+mod train;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "scores",
+    version,
+    about = "Shape composition with recursive substructure priors"
+)]
+struct Cli {
+    /// Log more (repeat for more detail).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Import a dataset into shape JSON files plus an index.
+    Import(import::Args),
+    /// Summarise a shape file: parts, hierarchy depth, symmetry groups, size.
+    Info(info::Args),
+    /// Draw a shape's boxes (and part meshes) to a PNG picture.
+    Render(render::Args),
+    /// Export a shape's geometry to OBJ, PLY or binary glTF (.glb).
+    Export(export::Args),
+    /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
+    Train(train::Args),
+}
+
+/// Runs the CLI and returns the process exit code.
+pub fn run() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    let level = match cli.verbose {
+        0 => "warn,scores=info",
+        1 => "info,scores=debug",
+        _ => "debug,scores=trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| level.into());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+    let result = match cli.command {
+        Command::Import(a) => import::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Export(a) => export::run(a),
+        Command::Train(a) => train::run(a),
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            1
+        }
+    }
+}

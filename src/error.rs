@@ -1,0 +1,92 @@
+//! Errors for every bad input: each names the file (when there is one), the place and the problem.
+
+use std::path::{Path, PathBuf};
+
+/// Result alias used across the library.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// An error with enough context for a user to find and fix the input.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file could be read but its content is malformed.
+    /// `place` says where (a line, a byte offset, a JSON path, a shape index...).
+    #[error("{path}: {place}: {message}")]
+    Parse {
+        path: PathBuf,
+        place: String,
+        message: String,
+    },
+    /// A value is well-formed but geometrically or structurally invalid
+    /// (NaN, degenerate box, hierarchy that does not cover its parts...).
+    #[error("{context}: {message}")]
+    Invalid { context: String, message: String },
+}
+
+impl Error {
+    pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.as_ref().to_path_buf(),
+            source,
+        }
+    }
+
+    pub fn parse(path: impl AsRef<Path>, place: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Parse {
+            path: path.as_ref().to_path_buf(),
+            place: place.into(),
+            message: message.into(),
+        }
+    }
+
+    pub fn invalid(context: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Invalid {
+            context: context.into(),
+            message: message.into(),
+        }
+    }
+
+    /// Re-attributes an `Invalid` error to a place in a file, keeping other errors as they are.
+    pub fn in_file(self, path: impl AsRef<Path>) -> Self {
+        match self {
+            Error::Invalid { context, message } => Error::parse(path, context, message),
+            other => other,
+        }
+    }
+}
+
+/// Reads a whole file, naming it in the error.
+pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<u8>> {
+    let path = path.as_ref();
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+/// Reads a whole text file, naming it in the error.
+pub fn read_text(path: impl AsRef<Path>) -> Result<String> {
+    let path = path.as_ref();
+    let bytes = read_file(path)?;
+    String::from_utf8(bytes).map_err(|e| {
+        Error::parse(
+            path,
+            format!("byte {}", e.utf8_error().valid_up_to()),
+            "not valid UTF-8",
+        )
+    })
+}
+
+/// Writes a file, creating its parent folder, naming it in the error.
+pub fn write_file(path: impl AsRef<Path>, bytes: &[u8]) -> Result<()> {
+    let path = path.as_ref();
+    if let Some(parent) = path.parent() {
+        if !parent.as_os_str().is_empty() {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        }
+    }
+    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+}

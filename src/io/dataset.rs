@@ -1,0 +1,271 @@
+//! A dataset folder: `index.json` listing shape files (under `shapes/`) with their split.
+//! Every importer writes one through [`DatasetWriter`].
+
+use crate::error::{read_text, write_file, Error, Result};
+use crate::io::json::save_shape;
+use crate::structure::Shape;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub const INDEX_FILE: &str = "index.json";
+pub const INDEX_FORMAT: &str = "scores-dataset";
+pub const INDEX_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Train,
+    Test,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IndexEntry {
+    pub id: String,
+    /// Path of the shape file relative to the dataset folder.
+    pub file: String,
+    pub split: Split,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub category: Option<String>,
+    pub parts: usize,
+}
+
+/// A source item that was not imported, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Skipped {
+    /// The source item (file name, shape index...).
+    pub source: String,
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetIndex {
+    pub format: String,
+    pub version: u32,
+    /// Importer that made it (`grass`, `psb`, `obj`, `shapeassembly`).
+    pub kind: String,
+    /// The input it was made from, as given.
+    pub source: String,
+    /// How the split was made.
+    pub split_rule: String,
+    pub shapes: Vec<IndexEntry>,
+    #[serde(default)]
+    pub skipped: Vec<Skipped>,
+}
+
+impl DatasetIndex {
+    pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
+        let path = dir.as_ref().join(INDEX_FILE);
+        let text = read_text(&path)?;
+        let idx: DatasetIndex =
+            serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
+                .map_err(|e| Error::parse(&path, e.path().to_string(), e.into_inner().to_string()))?;
+        if idx.format != INDEX_FORMAT || idx.version != INDEX_VERSION {
+            return Err(Error::parse(
+                &path,
+                "format",
+                format!(
+                    "{} v{} is not a {INDEX_FORMAT} v{INDEX_VERSION} index",
+                    idx.format, idx.version
+                ),
+            ));
+        }
+        Ok(idx)
+    }
+
+    pub fn entries(&self, split: Option<Split>) -> impl Iterator<Item = &IndexEntry> {
+        self.shapes
+            .iter()
+            .filter(move |e| split.is_none_or(|s| e.split == s))
+    }
+
+    /// Loads the shapes of a split (all when `None`), in index order.
+    pub fn load_shapes(&self, dir: impl AsRef<Path>, split: Option<Split>) -> Result<Vec<Shape>> {
+        let dir = dir.as_ref();
+        self.entries(split)
+            .map(|e| crate::io::load_shape(dir.join(&e.file)))
+            .collect()
+    }
+
+    /// Counts per split and category.
+    pub fn counts(&self) -> BTreeMap<(Option<String>, Split), usize> {
+        let mut m = BTreeMap::new();
+        for e in &self.shapes {
+            *m.entry((e.category.clone(), e.split)).or_insert(0) += 1;
+        }
+        m
+    }
+}
+
+/// Stable 64-bit FNV-1a hash: the same on every machine and release, unlike `DefaultHasher`.
+pub fn stable_hash(bytes: &[u8], seed: u64) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    // Final avalanche so nearby keys spread over [0, 1).
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^= h >> 33;
+    h
+}
+
+/// Deterministic split from a key that identifies the shape's content (not its file position):
+/// `Test` for a `test_fraction` share of keys.
+pub fn split_for(key: &[u8], seed: u64, test_fraction: f64) -> Split {
+    let u = (stable_hash(key, seed) >> 11) as f64 / (1u64 << 53) as f64;
+    if u < test_fraction {
+        Split::Test
+    } else {
+        Split::Train
+    }
+}
+
+/// Writes shapes into a dataset folder and the index at the end. Refuses to write into a
+/// folder that already has content unless `overwrite` is set, so nothing is lost by accident.
+pub struct DatasetWriter {
+    dir: PathBuf,
+    index: DatasetIndex,
+}
+
+impl DatasetWriter {
+    pub fn create(
+        dir: impl AsRef<Path>,
+        kind: &str,
+        source: &str,
+        split_rule: &str,
+        overwrite: bool,
+    ) -> Result<Self> {
+        let dir = dir.as_ref().to_path_buf();
+        if dir.exists() {
+            let non_empty = std::fs::read_dir(&dir)
+                .map_err(|e| Error::io(&dir, e))?
+                .next()
+                .is_some();
+            if non_empty && !overwrite {
+                return Err(Error::invalid(
+                    dir.display().to_string(),
+                    "output folder is not empty; choose another or pass --force to replace its dataset",
+                ));
+            }
+            if non_empty && !dir.join(INDEX_FILE).exists() {
+                return Err(Error::invalid(
+                    dir.display().to_string(),
+                    "output folder is not empty and holds no scores dataset; refusing to write into it",
+                ));
+            }
+        }
+        std::fs::create_dir_all(dir.join("shapes")).map_err(|e| Error::io(&dir, e))?;
+        Ok(DatasetWriter {
+            dir,
+            index: DatasetIndex {
+                format: INDEX_FORMAT.into(),
+                version: INDEX_VERSION,
+                kind: kind.into(),
+                source: source.into(),
+                split_rule: split_rule.into(),
+                shapes: vec![],
+                skipped: vec![],
+            },
+        })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Folder where a shape's side files (part meshes) go: `shapes/<id>/`.
+    pub fn side_dir(&self, id: &str) -> PathBuf {
+        self.dir.join("shapes").join(id)
+    }
+
+    /// Writes one shape as `shapes/<id>.json` and records it.
+    pub fn add(&mut self, shape: &Shape, split: Split) -> Result<()> {
+        let file = format!("shapes/{}.json", shape.id);
+        if self.index.shapes.iter().any(|e| e.id == shape.id) {
+            return Err(Error::invalid(
+                format!("shape {}", shape.id),
+                "id is used twice in one dataset",
+            ));
+        }
+        save_shape(shape, self.dir.join(&file))?;
+        self.index.shapes.push(IndexEntry {
+            id: shape.id.clone(),
+            file,
+            split,
+            category: shape.category.clone(),
+            parts: shape.parts.len(),
+        });
+        Ok(())
+    }
+
+    pub fn skip(&mut self, source: impl Into<String>, reason: impl Into<String>) {
+        self.index.skipped.push(Skipped {
+            source: source.into(),
+            reason: reason.into(),
+        });
+    }
+
+    /// Writes `index.json` (shapes sorted by id, so the index does not depend on input order).
+    pub fn finish(mut self) -> Result<DatasetIndex> {
+        self.index.shapes.sort_by(|a, b| a.id.cmp(&b.id));
+        let text = serde_json::to_string_pretty(&self.index).expect("index serialises");
+        write_file(self.dir.join(INDEX_FILE), text.as_bytes())?;
+        Ok(self.index)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Obb, Vec3};
+    use crate::structure::Part;
+
+    #[test]
+    fn split_is_deterministic_and_near_fraction() {
+        let n = 5000;
+        let test = (0..n)
+            .filter(|i| split_for(format!("k{i}").as_bytes(), 7, 0.2) == Split::Test)
+            .count();
+        assert!((test as f64 / n as f64 - 0.2).abs() < 0.02, "{test}");
+        assert_eq!(split_for(b"abc", 1, 0.2), split_for(b"abc", 1, 0.2));
+        assert_eq!(stable_hash(b"", 0), stable_hash(b"", 0));
+        assert_ne!(stable_hash(b"a", 0), stable_hash(b"b", 0));
+    }
+
+    #[test]
+    fn writer_round_trip_and_refuses_foreign_folders() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("ds");
+        let mut w = DatasetWriter::create(&out, "test", "memory", "all train", false).unwrap();
+        let s = Shape::new(
+            "b",
+            vec![Part::from_obb(Obb::axis_aligned(
+                Vec3::zeros(),
+                Vec3::new(1.0, 1.0, 1.0),
+            ))],
+            None,
+        );
+        w.add(&s, Split::Train).unwrap();
+        assert!(w.add(&s, Split::Train).is_err());
+        w.skip("x", "broken");
+        let idx = w.finish().unwrap();
+        let back = DatasetIndex::load(&out).unwrap();
+        assert_eq!(back, idx);
+        assert_eq!(back.load_shapes(&out, Some(Split::Train)).unwrap(), vec![s]);
+        assert!(DatasetWriter::create(&out, "test", "memory", "", false).is_err());
+        assert!(DatasetWriter::create(&out, "test", "memory", "", true).is_ok());
+        let foreign = tmp.path().join("mine");
+        std::fs::create_dir_all(&foreign).unwrap();
+        std::fs::write(foreign.join("notes.txt"), "keep me").unwrap();
+        assert!(DatasetWriter::create(&foreign, "test", "memory", "", true).is_err());
+        assert_eq!(
+            std::fs::read_to_string(foreign.join("notes.txt")).unwrap(),
+            "keep me"
+        );
+    }
+}

@@ -1,0 +1,195 @@
+//! The versioned JSON shape format (see `docs/format.md`).
+
+use crate::error::{read_text, write_file, Error, Result};
+use crate::structure::Shape;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Value of the `format` field of every shape file.
+pub const FORMAT_NAME: &str = "scores-shape";
+/// The version this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Serialize)]
+struct ShapeFileOut<'a> {
+    format: &'static str,
+    version: u32,
+    #[serde(flatten)]
+    shape: &'a Shape,
+}
+
+#[derive(Deserialize)]
+struct Header {
+    format: Option<String>,
+    version: Option<u32>,
+}
+
+/// Serialises a shape to the JSON text of a shape file.
+pub fn shape_to_string(shape: &Shape) -> String {
+    serde_json::to_string_pretty(&ShapeFileOut {
+        format: FORMAT_NAME,
+        version: FORMAT_VERSION,
+        shape,
+    })
+    .expect("shapes always serialise")
+}
+
+/// Parses shape-file text; `path` names the source in errors. The shape is validated.
+pub fn shape_from_str(text: &str, path: &Path) -> Result<Shape> {
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+        Error::parse(
+            path,
+            format!("line {} column {}", e.line(), e.column()),
+            e.to_string(),
+        )
+    })?;
+    let header: Header =
+        serde_json::from_value(value.clone()).map_err(|e| Error::parse(path, "header", e.to_string()))?;
+    match header.format.as_deref() {
+        Some(FORMAT_NAME) => {}
+        Some(other) => {
+            return Err(Error::parse(
+                path,
+                "format",
+                format!("is {other:?}, expected {FORMAT_NAME:?}"),
+            ))
+        }
+        None => {
+            return Err(Error::parse(
+                path,
+                "format",
+                "missing field (not a scores shape file?)",
+            ))
+        }
+    }
+    match header.version {
+        Some(FORMAT_VERSION) => {}
+        Some(v) => {
+            return Err(Error::parse(
+                path,
+                "version",
+                format!("version {v} is not supported (this build reads version {FORMAT_VERSION})"),
+            ))
+        }
+        None => return Err(Error::parse(path, "version", "missing field")),
+    }
+    let mut obj = value;
+    if let Some(map) = obj.as_object_mut() {
+        map.remove("format");
+        map.remove("version");
+    }
+    let shape: Shape = serde_path_to_error::deserialize(obj).map_err(|e| {
+        let place = e.path().to_string();
+        Error::parse(
+            path,
+            if place == "." { "shape".to_string() } else { place },
+            e.into_inner().to_string(),
+        )
+    })?;
+    shape.validate().map_err(|e| e.in_file(path))?;
+    Ok(shape)
+}
+
+/// Reads and validates a shape file.
+pub fn load_shape(path: impl AsRef<Path>) -> Result<Shape> {
+    let path = path.as_ref();
+    shape_from_str(&read_text(path)?, path)
+}
+
+/// Writes a shape file (validating first, so no invalid file is ever written).
+pub fn save_shape(shape: &Shape, path: impl AsRef<Path>) -> Result<()> {
+    let path = path.as_ref();
+    shape.validate().map_err(|e| e.in_file(path))?;
+    write_file(path, shape_to_string(shape).as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Obb, Symmetry, Vec3};
+    use crate::structure::{Hierarchy, Node, Part, Provenance};
+
+    fn sample() -> Shape {
+        let leg = Obb::from_frame(
+            Vec3::new(0.1234567890123, -0.3, 1.0 / 3.0),
+            Vec3::new(0.05, 0.4, 0.05),
+            Vec3::new(0.6, 0.8, 0.0),
+            Vec3::new(-0.8, 0.6, 0.0),
+        );
+        let seat = Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.1, 1.0));
+        let mut parts = vec![Part::from_obb(leg), Part::from_obb(seat)];
+        parts[0].label = Some("leg".into());
+        parts[1].provenance = Some(Provenance {
+            shape: "chair-7".into(),
+            part: 3,
+        });
+        parts[1].mesh = Some("meshes/1.obj".into());
+        let h = Hierarchy {
+            root: 3,
+            nodes: vec![
+                Node::Leaf { part: 0 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: Symmetry::Rotate {
+                        axis: Vec3::y(),
+                        point: Vec3::new(0.0, 0.0, 0.1),
+                        count: 4,
+                    },
+                    copies: vec![],
+                },
+                Node::Leaf { part: 1 },
+                Node::Adj { left: 1, right: 2 },
+            ],
+        };
+        let mut s = Shape::new("demo", parts, Some(h));
+        s.category = Some("chair".into());
+        s
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let s = sample();
+        let text = shape_to_string(&s);
+        let back = shape_from_str(&text, Path::new("x.json")).unwrap();
+        assert_eq!(back, s);
+        assert_eq!(shape_to_string(&back), text);
+    }
+
+    fn err(text: &str) -> String {
+        shape_from_str(text, Path::new("bad.json"))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn bad_files_name_the_problem() {
+        let good = shape_to_string(&sample());
+        assert!(err(&good[..good.len() / 2]).starts_with("bad.json: line"));
+        assert!(err(&good.replace("scores-shape", "other")).contains("expected \"scores-shape\""));
+        assert!(err(&good.replace("\"version\": 1", "\"version\": 7")).contains("version 7 is not supported"));
+        let v: serde_json::Value = serde_json::from_str(&good).unwrap();
+        let mut no_parts = v.clone();
+        no_parts.as_object_mut().unwrap().remove("parts");
+        assert!(err(&no_parts.to_string()).contains("missing field `parts`"));
+        let mut nan = v.clone();
+        nan["parts"][1]["obb"]["lengths"][0] = serde_json::json!(0.0);
+        let e = err(&nan.to_string());
+        assert!(e.contains("parts[1].obb") && e.contains("degenerate"), "{e}");
+        let mut skew = v.clone();
+        skew["parts"][0]["obb"]["axis2"] = serde_json::json!([0.6, 0.8, 0.0]);
+        assert!(err(&skew.to_string()).contains("not orthogonal"));
+        let mut uncovered = v.clone();
+        uncovered["hierarchy"]["nodes"][2]["part"] = serde_json::json!(0);
+        let e = err(&uncovered.to_string());
+        assert!(
+            e.starts_with("bad.json: hierarchy node") && e.contains("already covered"),
+            "{e}"
+        );
+        let mut bad_index = v.clone();
+        bad_index["hierarchy"]["root"] = serde_json::json!(17);
+        assert!(err(&bad_index.to_string()).contains("root 17"));
+        let mut unknown = v;
+        unknown["parts"][0]["colour"] = serde_json::json!("red");
+        assert!(err(&unknown.to_string()).contains("unknown field `colour`"));
+    }
+}

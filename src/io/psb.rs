@@ -1,0 +1,13 @@
+//! Importer stub (to be written).
+
+use super::{ImportOptions, ImportReport};
+use crate::error::{Error, Result};
+use std::path::Path;
+
+/// Imports `input` into a dataset folder `out`.
+pub fn import(input: &Path, _out: &Path, _opts: &ImportOptions) -> Result<ImportReport> {
+    Err(Error::invalid(
+        input.display().to_string(),
+        "the psb importer is not built yet",
+    ))
+}

@@ -1,0 +1,1 @@
+//! The SCORES networks (to be written).

@@ -1,0 +1,466 @@
+//! Binary part hierarchies: leaves (one part each), adjacency nodes (two children) and
+//! symmetry nodes (one generator child plus a symmetry group).
+
+use crate::error::{Error, Result};
+use crate::geom::Symmetry;
+use serde::{Deserialize, Serialize};
+
+/// Index of a node in [`Hierarchy::nodes`].
+pub type NodeId = usize;
+
+/// The node types of GRASS/SCORES. Numbering matches the GRASS op codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeType {
+    Leaf = 0,
+    Adj = 1,
+    Sym = 2,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Node {
+    /// One part.
+    Leaf { part: usize },
+    /// Two adjacent substructures.
+    Adj { left: NodeId, right: NodeId },
+    /// A generator substructure repeated by a symmetry group. When the generator is a single
+    /// leaf, `copies` may list the parts that realise instances 1..count (each has its own box
+    /// and mesh); otherwise the instances are implied, as in GRASS.
+    Sym {
+        child: NodeId,
+        symmetry: Symmetry,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        copies: Vec<usize>,
+    },
+}
+
+impl Node {
+    pub fn node_type(&self) -> NodeType {
+        match self {
+            Node::Leaf { .. } => NodeType::Leaf,
+            Node::Adj { .. } => NodeType::Adj,
+            Node::Sym { .. } => NodeType::Sym,
+        }
+    }
+
+    /// Child ids, left first.
+    pub fn children(&self) -> impl Iterator<Item = NodeId> {
+        let (a, b) = match *self {
+            Node::Leaf { .. } => (None, None),
+            Node::Adj { left, right } => (Some(left), Some(right)),
+            Node::Sym { child, .. } => (Some(child), None),
+        };
+        a.into_iter().chain(b)
+    }
+}
+
+/// A tree stored as an arena; `root` is the top node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hierarchy {
+    pub root: NodeId,
+    pub nodes: Vec<Node>,
+}
+
+impl Hierarchy {
+    /// A hierarchy of a single leaf.
+    pub fn leaf(part: usize) -> Self {
+        Hierarchy {
+            root: 0,
+            nodes: vec![Node::Leaf { part }],
+        }
+    }
+
+    /// Appends a node and returns its id.
+    pub fn push(&mut self, node: Node) -> NodeId {
+        self.nodes.push(node);
+        self.nodes.len() - 1
+    }
+
+    pub fn node(&self, id: NodeId) -> &Node {
+        &self.nodes[id]
+    }
+
+    /// Checks the tree invariants against a shape with `num_parts` parts: ids in range, every node
+    /// reachable from the root exactly once, and every part covered exactly once (as a leaf or a
+    /// symmetry copy). `copies` must match the group's instance count and sit over a leaf.
+    pub fn validate(&self, num_parts: usize) -> Result<()> {
+        let n = self.nodes.len();
+        let ctx = |id: NodeId| format!("hierarchy node {id}");
+        if n == 0 {
+            return Err(Error::invalid("hierarchy", "has no nodes"));
+        }
+        if self.root >= n {
+            return Err(Error::invalid(
+                "hierarchy",
+                format!("root {} is not a node (there are {n})", self.root),
+            ));
+        }
+        let mut seen = vec![false; n];
+        let mut covered: Vec<Option<NodeId>> = vec![None; num_parts];
+        let mut cover = |part: usize, by: NodeId| -> Result<()> {
+            match covered.get_mut(part) {
+                None => Err(Error::invalid(
+                    ctx(by),
+                    format!("part {part} does not exist (shape has {num_parts} parts)"),
+                )),
+                Some(Some(prev)) => Err(Error::invalid(
+                    ctx(by),
+                    format!("part {part} is already covered by node {prev}"),
+                )),
+                Some(slot) => {
+                    *slot = Some(by);
+                    Ok(())
+                }
+            }
+        };
+        let mut stack = vec![self.root];
+        while let Some(id) = stack.pop() {
+            if seen[id] {
+                return Err(Error::invalid(
+                    ctx(id),
+                    "is reached twice (the hierarchy is not a tree)",
+                ));
+            }
+            seen[id] = true;
+            let node = &self.nodes[id];
+            for c in node.children() {
+                if c >= n {
+                    return Err(Error::invalid(
+                        ctx(id),
+                        format!("child {c} is not a node (there are {n})"),
+                    ));
+                }
+                stack.push(c);
+            }
+            match node {
+                Node::Leaf { part } => cover(*part, id)?,
+                Node::Adj { left, right } if left == right => {
+                    return Err(Error::invalid(ctx(id), "both children are the same node"));
+                }
+                Node::Adj { .. } => {}
+                Node::Sym {
+                    child,
+                    symmetry,
+                    copies,
+                } => {
+                    symmetry
+                        .validated()
+                        .map_err(|e| Error::invalid(ctx(id), e.to_string()))?;
+                    if !copies.is_empty() {
+                        if !matches!(self.nodes[*child], Node::Leaf { .. }) {
+                            return Err(Error::invalid(
+                                ctx(id),
+                                "symmetry copies are only allowed over a leaf",
+                            ));
+                        }
+                        if copies.len() + 1 != symmetry.count() as usize {
+                            return Err(Error::invalid(
+                                ctx(id),
+                                format!(
+                                    "{} copies for a group of {} instances",
+                                    copies.len(),
+                                    symmetry.count()
+                                ),
+                            ));
+                        }
+                        for &p in copies {
+                            cover(p, id)?;
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(id) = seen.iter().position(|s| !s) {
+            return Err(Error::invalid(ctx(id), "is not reachable from the root"));
+        }
+        if let Some(p) = covered.iter().position(|c| c.is_none()) {
+            return Err(Error::invalid(
+                "hierarchy",
+                format!("part {p} is not covered by any node"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Node ids children-before-parents (left subtree, right subtree, node).
+    pub fn post_order(&self) -> Vec<NodeId> {
+        let mut out = Vec::with_capacity(self.nodes.len());
+        let mut stack = vec![(self.root, false)];
+        while let Some((id, expanded)) = stack.pop() {
+            if expanded {
+                out.push(id);
+                continue;
+            }
+            stack.push((id, true));
+            let kids: Vec<_> = self.nodes[id].children().collect();
+            for c in kids.into_iter().rev() {
+                stack.push((c, false));
+            }
+        }
+        out
+    }
+
+    /// Parent of every node (`None` for the root and for unreachable nodes).
+    pub fn parents(&self) -> Vec<Option<NodeId>> {
+        let mut p = vec![None; self.nodes.len()];
+        for (id, node) in self.nodes.iter().enumerate() {
+            for c in node.children() {
+                p[c] = Some(id);
+            }
+        }
+        p
+    }
+
+    /// Depth of every reachable node (root = 0).
+    pub fn depths(&self) -> Vec<usize> {
+        let mut d = vec![0; self.nodes.len()];
+        let mut stack = vec![self.root];
+        while let Some(id) = stack.pop() {
+            for c in self.nodes[id].children() {
+                d[c] = d[id] + 1;
+                stack.push(c);
+            }
+        }
+        d
+    }
+
+    /// Number of levels (a single leaf has depth 1).
+    pub fn depth(&self) -> usize {
+        self.depths().into_iter().max().unwrap_or(0) + 1
+    }
+
+    /// Parts of the leaves under `id`, left to right (symmetry copies not included).
+    pub fn leaf_parts(&self, id: NodeId) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut stack = vec![id];
+        while let Some(n) = stack.pop() {
+            match &self.nodes[n] {
+                Node::Leaf { part } => out.push(*part),
+                Node::Adj { left, right } => {
+                    stack.push(*right);
+                    stack.push(*left);
+                }
+                Node::Sym { child, .. } => stack.push(*child),
+            }
+        }
+        out
+    }
+
+    /// Every part under `id`: leaves and symmetry copies.
+    pub fn all_parts(&self, id: NodeId) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut stack = vec![id];
+        while let Some(n) = stack.pop() {
+            match &self.nodes[n] {
+                Node::Leaf { part } => out.push(*part),
+                Node::Adj { left, right } => {
+                    stack.push(*right);
+                    stack.push(*left);
+                }
+                Node::Sym { child, copies, .. } => {
+                    out.extend_from_slice(copies);
+                    stack.push(*child);
+                }
+            }
+        }
+        out
+    }
+
+    /// Reachable node count by type: (leaves, adjacency, symmetry).
+    pub fn type_counts(&self) -> (usize, usize, usize) {
+        let mut c = (0, 0, 0);
+        for id in self.post_order() {
+            match self.nodes[id] {
+                Node::Leaf { .. } => c.0 += 1,
+                Node::Adj { .. } => c.1 += 1,
+                Node::Sym { .. } => c.2 += 1,
+            }
+        }
+        c
+    }
+
+    /// The same tree with unreachable nodes dropped and ids renumbered in post-order
+    /// (so children always come before parents and the root is last).
+    pub fn compacted(&self) -> Hierarchy {
+        let order = self.post_order();
+        let mut map = vec![usize::MAX; self.nodes.len()];
+        for (new, &old) in order.iter().enumerate() {
+            map[old] = new;
+        }
+        let nodes = order
+            .iter()
+            .map(|&old| match &self.nodes[old] {
+                Node::Leaf { part } => Node::Leaf { part: *part },
+                Node::Adj { left, right } => Node::Adj {
+                    left: map[*left],
+                    right: map[*right],
+                },
+                Node::Sym {
+                    child,
+                    symmetry,
+                    copies,
+                } => Node::Sym {
+                    child: map[*child],
+                    symmetry: *symmetry,
+                    copies: copies.clone(),
+                },
+            })
+            .collect::<Vec<_>>();
+        Hierarchy {
+            root: nodes.len() - 1,
+            nodes,
+        }
+    }
+
+    /// Renames parts through `map` (old part index -> new index).
+    pub fn remap_parts(&mut self, map: impl Fn(usize) -> usize) {
+        for node in &mut self.nodes {
+            match node {
+                Node::Leaf { part } => *part = map(*part),
+                Node::Sym { copies, .. } => copies.iter_mut().for_each(|p| *p = map(*p)),
+                Node::Adj { .. } => {}
+            }
+        }
+    }
+
+    /// Joins two hierarchies under a new adjacency root; parts of `right` are offset by
+    /// `right_part_offset`.
+    pub fn join(left: &Hierarchy, right: &Hierarchy, right_part_offset: usize) -> Hierarchy {
+        let mut nodes = left.nodes.clone();
+        let base = nodes.len();
+        let mut r = right.clone();
+        r.remap_parts(|p| p + right_part_offset);
+        for node in r.nodes {
+            nodes.push(match node {
+                Node::Adj { left, right } => Node::Adj {
+                    left: left + base,
+                    right: right + base,
+                },
+                Node::Sym {
+                    child,
+                    symmetry,
+                    copies,
+                } => Node::Sym {
+                    child: child + base,
+                    symmetry,
+                    copies,
+                },
+                leaf => leaf,
+            });
+        }
+        let root = nodes.len();
+        nodes.push(Node::Adj {
+            left: left.root,
+            right: right.root + base,
+        });
+        Hierarchy { root, nodes }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Vec3;
+
+    fn reflect() -> Symmetry {
+        Symmetry::Reflect {
+            normal: Vec3::x(),
+            point: Vec3::zeros(),
+        }
+    }
+
+    /// adj(adj(leaf0, leaf1), sym(leaf2, copies [3]))
+    fn sample() -> Hierarchy {
+        Hierarchy {
+            root: 5,
+            nodes: vec![
+                Node::Leaf { part: 0 },
+                Node::Leaf { part: 1 },
+                Node::Adj { left: 0, right: 1 },
+                Node::Leaf { part: 2 },
+                Node::Sym {
+                    child: 3,
+                    symmetry: reflect(),
+                    copies: vec![3],
+                },
+                Node::Adj { left: 2, right: 4 },
+            ],
+        }
+    }
+
+    #[test]
+    fn valid_tree_passes_and_reports_shape() {
+        let h = sample();
+        h.validate(4).unwrap();
+        assert_eq!(h.depth(), 3);
+        assert_eq!(h.type_counts(), (3, 2, 1));
+        assert_eq!(h.leaf_parts(h.root), vec![0, 1, 2]);
+        let mut all = h.all_parts(h.root);
+        all.sort();
+        assert_eq!(all, vec![0, 1, 2, 3]);
+        assert_eq!(h.post_order(), vec![0, 1, 2, 3, 4, 5]);
+    }
+
+    #[test]
+    fn invariant_violations_are_named() {
+        let h = sample();
+        assert!(h
+            .validate(5)
+            .unwrap_err()
+            .to_string()
+            .contains("part 4 is not covered"));
+        assert!(h.validate(3).unwrap_err().to_string().contains("does not exist"));
+        let mut twice = sample();
+        twice.nodes[1] = Node::Leaf { part: 0 };
+        assert!(twice
+            .validate(4)
+            .unwrap_err()
+            .to_string()
+            .contains("already covered"));
+        let mut dag = sample();
+        dag.nodes[5] = Node::Adj { left: 2, right: 2 };
+        assert!(dag.validate(4).is_err());
+        let mut cyc = sample();
+        cyc.nodes[2] = Node::Adj { left: 0, right: 5 };
+        assert!(cyc.validate(4).unwrap_err().to_string().contains("twice"));
+        let mut dangling = sample();
+        dangling.nodes[5] = Node::Adj { left: 2, right: 9 };
+        assert!(dangling.validate(4).unwrap_err().to_string().contains("child 9"));
+        let mut orphan = sample();
+        orphan.nodes.push(Node::Leaf { part: 0 });
+        assert!(orphan
+            .validate(4)
+            .unwrap_err()
+            .to_string()
+            .contains("not reachable"));
+        let mut copies = sample();
+        copies.nodes[4] = Node::Sym {
+            child: 3,
+            symmetry: reflect(),
+            copies: vec![3, 1],
+        };
+        assert!(copies.validate(4).unwrap_err().to_string().contains("copies"));
+    }
+
+    #[test]
+    fn compaction_and_join_keep_structure() {
+        let mut h = sample();
+        h.nodes.swap(0, 5);
+        h.root = 0;
+        h.nodes[0] = Node::Adj { left: 2, right: 4 };
+        h.nodes[2] = Node::Adj { left: 5, right: 1 };
+        h.nodes[5] = Node::Leaf { part: 0 };
+        h.validate(4).unwrap();
+        let c = h.compacted();
+        c.validate(4).unwrap();
+        assert_eq!(c.root, c.nodes.len() - 1);
+        assert_eq!(c.leaf_parts(c.root), h.leaf_parts(h.root));
+
+        let j = Hierarchy::join(&sample(), &Hierarchy::leaf(0), 4);
+        j.validate(5).unwrap();
+        assert_eq!(j.leaf_parts(j.root), vec![0, 1, 2, 4]);
+        assert_eq!(j.depth(), 4);
+    }
+}

@@ -1,0 +1,10 @@
+//! Part structures: shapes, parts and their binary hierarchies (plain Rust, no tensors).
+
+pub mod builder;
+pub mod hierarchy;
+pub mod shape;
+pub mod summary;
+
+pub use hierarchy::{Hierarchy, Node, NodeId, NodeType};
+pub use shape::{Part, PlacedBox, Provenance, Shape};
+pub use summary::Summary;

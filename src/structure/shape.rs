@@ -1,0 +1,215 @@
+//! A shape: parts (boxes with optional mesh, label and provenance) and their hierarchy.
+
+use super::hierarchy::{Hierarchy, Node, NodeId};
+use crate::error::{Error, Result};
+use crate::geom::obb::bounds_of;
+use crate::geom::{Obb, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Where a part came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// Id of the source shape.
+    pub shape: String,
+    /// Index of the part in the source shape.
+    pub part: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Part {
+    pub obb: Obb,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    /// Path of the part's mesh file (OBJ), relative to the shape file's folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
+}
+
+impl Part {
+    pub fn from_obb(obb: Obb) -> Self {
+        Part {
+            obb,
+            label: None,
+            mesh: None,
+            provenance: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shape {
+    pub id: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub category: Option<String>,
+    pub parts: Vec<Part>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hierarchy: Option<Hierarchy>,
+}
+
+/// One box of the shape with symmetries applied: `part` is the part it comes from and
+/// `instance` which copy of it (0 = the part's own box).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedBox {
+    pub obb: Obb,
+    pub part: usize,
+    pub instance: u32,
+}
+
+impl Shape {
+    pub fn new(id: impl Into<String>, parts: Vec<Part>, hierarchy: Option<Hierarchy>) -> Self {
+        Shape {
+            id: id.into(),
+            category: None,
+            parts,
+            hierarchy,
+        }
+    }
+
+    /// Checks the shape's invariants: at least one part and a hierarchy (when present) that
+    /// covers every part exactly once.
+    pub fn validate(&self) -> Result<()> {
+        if self.parts.is_empty() {
+            return Err(Error::invalid(format!("shape {}", self.id), "has no parts"));
+        }
+        if let Some(h) = &self.hierarchy {
+            h.validate(self.parts.len())?;
+        }
+        Ok(())
+    }
+
+    pub fn boxes(&self) -> Vec<Obb> {
+        self.parts.iter().map(|p| p.obb).collect()
+    }
+
+    /// Every box of the shape with implied symmetry instances generated. Parts realised as
+    /// symmetry copies appear once, as themselves. Nested groups compose.
+    pub fn placed_boxes(&self) -> Vec<PlacedBox> {
+        let Some(h) = &self.hierarchy else {
+            return self
+                .parts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| PlacedBox {
+                    obb: p.obb,
+                    part: i,
+                    instance: 0,
+                })
+                .collect();
+        };
+        self.placed_under(h, h.root)
+    }
+
+    fn placed_under(&self, h: &Hierarchy, id: NodeId) -> Vec<PlacedBox> {
+        match &h.nodes[id] {
+            Node::Leaf { part } => vec![PlacedBox {
+                obb: self.parts[*part].obb,
+                part: *part,
+                instance: 0,
+            }],
+            Node::Adj { left, right } => {
+                let mut v = self.placed_under(h, *left);
+                v.extend(self.placed_under(h, *right));
+                v
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let gen = self.placed_under(h, *child);
+                if !copies.is_empty() {
+                    let mut v = gen;
+                    v.extend(copies.iter().map(|&p| PlacedBox {
+                        obb: self.parts[p].obb,
+                        part: p,
+                        instance: 0,
+                    }));
+                    return v;
+                }
+                let mut v = Vec::with_capacity(gen.len() * symmetry.count() as usize);
+                for k in 0..symmetry.count() {
+                    v.extend(gen.iter().map(|b| PlacedBox {
+                        obb: symmetry.apply(&b.obb, k),
+                        part: b.part,
+                        // Nested groups multiply instance numbers.
+                        instance: b.instance * symmetry.count() + k,
+                    }));
+                }
+                v
+            }
+        }
+    }
+
+    /// Axis-aligned bounds of all placed boxes.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let placed: Vec<Obb> = self.placed_boxes().iter().map(|b| b.obb).collect();
+        bounds_of(&placed).unwrap_or((Vec3::zeros(), Vec3::zeros()))
+    }
+
+    /// Diagonal of the axis-aligned bounds of all placed boxes: the shape's scale.
+    pub fn diagonal(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        (hi - lo).norm()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Symmetry;
+
+    #[test]
+    fn placed_boxes_expand_nested_symmetry() {
+        // Four legs: a leg reflected in x, then the pair reflected in z.
+        let leg = Obb::axis_aligned(Vec3::new(0.4, -0.3, 0.3), Vec3::new(0.05, 0.4, 0.05));
+        let seat = Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.1, 1.0));
+        let rx = Symmetry::Reflect {
+            normal: Vec3::x(),
+            point: Vec3::zeros(),
+        };
+        let rz = Symmetry::Reflect {
+            normal: Vec3::z(),
+            point: Vec3::zeros(),
+        };
+        let h = Hierarchy {
+            root: 4,
+            nodes: vec![
+                Node::Leaf { part: 0 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: rx,
+                    copies: vec![],
+                },
+                Node::Sym {
+                    child: 1,
+                    symmetry: rz,
+                    copies: vec![],
+                },
+                Node::Leaf { part: 1 },
+                Node::Adj { left: 2, right: 3 },
+            ],
+        };
+        let s = Shape::new("t", vec![Part::from_obb(leg), Part::from_obb(seat)], Some(h));
+        s.validate().unwrap();
+        let placed = s.placed_boxes();
+        assert_eq!(placed.len(), 5);
+        let mut corners: Vec<(i32, i32)> = placed
+            .iter()
+            .filter(|b| b.part == 0)
+            .map(|b| {
+                (
+                    (b.obb.center.x * 10.0).round() as i32,
+                    (b.obb.center.z * 10.0).round() as i32,
+                )
+            })
+            .collect();
+        corners.sort();
+        assert_eq!(corners, vec![(-4, -3), (-4, 3), (4, -3), (4, 3)]);
+        assert!((s.diagonal() - (2.0f64 + 0.55 * 0.55).sqrt()).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,1 @@
+//! Training stages (to be written).
