@@ -241,6 +241,19 @@ impl Obb {
             .fold(0.0, f64::max)
     }
 
+    /// How far apart two boxes are as point sets: the largest distance from a corner of one to
+    /// the nearest corner of the other (symmetric). Zero for the same box written with flipped or
+    /// permuted axes, unlike [`Obb::max_param_diff`].
+    pub fn corner_distance(&self, other: &Obb) -> f64 {
+        let (a, b) = (self.corners(), other.corners());
+        let one_way = |x: &[Vec3; 8], y: &[Vec3; 8]| {
+            x.iter()
+                .map(|p| y.iter().map(|q| (p - q).norm()).fold(f64::INFINITY, f64::min))
+                .fold(0.0, f64::max)
+        };
+        one_way(&a, &b).max(one_way(&b, &a))
+    }
+
     /// Point in `nalgebra::Point3` form, for APIs that want points.
     pub fn center_point(&self) -> Point3<f64> {
         Point3::from(self.center)
@@ -336,6 +349,9 @@ mod tests {
         let m = o.transformed(&mirror, &Vec3::zeros());
         assert!((m.axes[0].cross(&m.axes[1]) - m.axes[2]).norm() < 1e-12);
         assert!((m.center.x + o.center.x).abs() < 1e-12);
+        let mirrored_back = m.transformed(&mirror, &Vec3::zeros());
+        assert!(mirrored_back.corner_distance(&o) < 1e-12);
+        assert!(m.corner_distance(&o) > 0.1);
         // Same set of corners, mirrored.
         for p in o.corners() {
             let q = mirror * p;

@@ -1,0 +1,276 @@
+//! The starting point of a composition: parts chosen from several sources, placed by centroid,
+//! and an initial hierarchy made of each source's induced subtree joined under a common parent.
+
+use crate::error::{Error, Result};
+use crate::geom::Vec3;
+use crate::structure::builder::{build_hierarchy, BuildOptions};
+use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
+
+/// One source of a composition: a shape, the parts taken from it (all when `None`) and an
+/// extra offset applied after centroid alignment.
+#[derive(Debug, Clone)]
+pub struct Source<'a> {
+    pub shape: &'a Shape,
+    pub parts: Option<Vec<usize>>,
+    pub offset: Vec3,
+}
+
+/// The assembled input: parts of all sources (in source order, then selection order), which
+/// source each came from, and the initial hierarchy.
+#[derive(Debug, Clone)]
+pub struct Assembly {
+    pub shape: Shape,
+    /// Index of the source of every part.
+    pub source_of: Vec<usize>,
+}
+
+/// The subtree of `h` induced by the parts `keep` (renumbered `0..keep.len()` in the order of
+/// `keep`). Nodes left with one child collapse into it. A symmetry group with implied instances
+/// is kept when any generator leaf is kept; a group with explicit copies is kept whole only when
+/// all of its parts are kept, otherwise its kept parts become plain leaves.
+pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
+    let max = keep.iter().copied().max()?;
+    let mut new_index = vec![usize::MAX; max + 1];
+    for (i, &p) in keep.iter().enumerate() {
+        new_index[p] = i;
+    }
+    let kept = |p: usize| p <= max && new_index[p] != usize::MAX;
+    let mut out = Hierarchy { root: 0, nodes: vec![] };
+
+    fn chain(out: &mut Hierarchy, ids: Vec<NodeId>) -> Option<NodeId> {
+        ids.into_iter()
+            .reduce(|acc, id| out.push(Node::Adj { left: acc, right: id }))
+    }
+
+    fn go(
+        h: &Hierarchy,
+        id: NodeId,
+        out: &mut Hierarchy,
+        kept: &dyn Fn(usize) -> bool,
+        idx: &[usize],
+    ) -> Option<NodeId> {
+        match &h.nodes[id] {
+            Node::Leaf { part } => kept(*part).then(|| out.push(Node::Leaf { part: idx[*part] })),
+            Node::Adj { left, right } => {
+                let l = go(h, *left, out, kept, idx);
+                let r = go(h, *right, out, kept, idx);
+                match (l, r) {
+                    (Some(l), Some(r)) => Some(out.push(Node::Adj { left: l, right: r })),
+                    (one, None) | (None, one) => one,
+                }
+            }
+            Node::Sym { child, symmetry, copies } if copies.is_empty() => {
+                let c = go(h, *child, out, kept, idx)?;
+                Some(out.push(Node::Sym {
+                    child: c,
+                    symmetry: *symmetry,
+                    copies: vec![],
+                }))
+            }
+            Node::Sym { child, symmetry, copies } => {
+                let gen = h.leaf_parts(*child)[0];
+                if kept(gen) && copies.iter().all(|&c| kept(c)) {
+                    let c = out.push(Node::Leaf { part: idx[gen] });
+                    return Some(out.push(Node::Sym {
+                        child: c,
+                        symmetry: *symmetry,
+                        copies: copies.iter().map(|&p| idx[p]).collect(),
+                    }));
+                }
+                let leaves: Vec<NodeId> = std::iter::once(gen)
+                    .chain(copies.iter().copied())
+                    .filter(|&p| kept(p))
+                    .map(|p| out.push(Node::Leaf { part: idx[p] }))
+                    .collect();
+                chain(out, leaves)
+            }
+        }
+    }
+
+    let root = go(h, h.root, &mut out, &kept, &new_index)?;
+    out.root = root;
+    Some(out.compacted())
+}
+
+/// Centre of the axis-aligned bounds of a shape's placed boxes.
+fn centroid(shape: &Shape) -> Vec3 {
+    let (lo, hi) = shape.bounds();
+    (lo + hi) * 0.5
+}
+
+/// Puts the chosen parts of every source together: each source's centroid moves to the origin
+/// plus its offset; the initial hierarchy joins the sources' induced subtrees (or a hierarchy
+/// built from the boxes, for a source without one) under a common parent.
+pub fn assemble(sources: &[Source]) -> Result<Assembly> {
+    if sources.is_empty() {
+        return Err(Error::invalid("composition", "needs at least one source"));
+    }
+    let mut parts = Vec::new();
+    let mut source_of = Vec::new();
+    let mut hierarchy: Option<Hierarchy> = None;
+    for (si, src) in sources.iter().enumerate() {
+        let shape = src.shape;
+        let chosen: Vec<usize> = match &src.parts {
+            Some(list) => list.clone(),
+            None => (0..shape.parts.len()).collect(),
+        };
+        if chosen.is_empty() {
+            return Err(Error::invalid(format!("source {} ({})", si + 1, shape.id), "no parts chosen"));
+        }
+        for (k, &p) in chosen.iter().enumerate() {
+            if p >= shape.parts.len() {
+                return Err(Error::invalid(
+                    format!("source {} ({})", si + 1, shape.id),
+                    format!("part {p} does not exist (the shape has {} parts)", shape.parts.len()),
+                ));
+            }
+            if chosen[..k].contains(&p) {
+                return Err(Error::invalid(
+                    format!("source {} ({})", si + 1, shape.id),
+                    format!("part {p} is chosen twice"),
+                ));
+            }
+        }
+        let shift = src.offset - centroid(shape);
+        let base = parts.len();
+        for &p in &chosen {
+            let mut part: Part = shape.parts[p].clone();
+            part.obb = part.obb.translated(&shift);
+            part.provenance = Some(Provenance {
+                shape: shape.id.clone(),
+                part: p,
+            });
+            parts.push(part);
+            source_of.push(si);
+        }
+        let mut sub = match &shape.hierarchy {
+            Some(h) => induced_hierarchy(h, &chosen).expect("non-empty selection"),
+            None => {
+                let boxes: Vec<_> = parts[base..].iter().map(|p| p.obb).collect();
+                build_hierarchy(&boxes, &BuildOptions::default())
+            }
+        };
+        // Symmetry groups move with their source.
+        for node in &mut sub.nodes {
+            if let Node::Sym { symmetry, .. } = node {
+                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
+            }
+        }
+        hierarchy = Some(match hierarchy {
+            None => {
+                let mut s = sub;
+                s.remap_parts(|p| p + base);
+                s
+            }
+            Some(h) => Hierarchy::join(&h, &sub, base).compacted(),
+        });
+    }
+    let mut shape = Shape::new(
+        sources.iter().map(|s| s.shape.id.as_str()).collect::<Vec<_>>().join("+"),
+        parts,
+        hierarchy,
+    );
+    shape.category = sources[0].shape.category.clone();
+    shape.validate()?;
+    Ok(Assembly { shape, source_of })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Obb, Symmetry};
+
+    fn boxed(x: f64) -> Part {
+        Part::from_obb(Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::new(0.1, 0.1, 0.1)))
+    }
+
+    /// adj(adj(0, 1), sym(2 copies [3]))
+    fn source() -> Shape {
+        let h = Hierarchy {
+            root: 5,
+            nodes: vec![
+                Node::Leaf { part: 0 },
+                Node::Leaf { part: 1 },
+                Node::Adj { left: 0, right: 1 },
+                Node::Leaf { part: 2 },
+                Node::Sym {
+                    child: 3,
+                    symmetry: Symmetry::Reflect {
+                        normal: Vec3::x(),
+                        point: Vec3::new(2.5, 0.0, 0.0),
+                    },
+                    copies: vec![3],
+                },
+                Node::Adj { left: 2, right: 4 },
+            ],
+        };
+        Shape::new("s", (0..4).map(|i| boxed(i as f64)).collect(), Some(h))
+    }
+
+    #[test]
+    fn induced_subtree_collapses_and_renumbers() {
+        let s = source();
+        let h = s.hierarchy.as_ref().unwrap();
+        let i = induced_hierarchy(h, &[1, 2, 3]).unwrap();
+        i.validate(3).unwrap();
+        // Part 1 alone stays a leaf; the symmetry group is whole.
+        assert_eq!(i.type_counts(), (2, 1, 1));
+        let i = induced_hierarchy(h, &[3, 0]).unwrap();
+        i.validate(2).unwrap();
+        // The group is broken: its kept copy is a plain leaf.
+        assert_eq!(i.type_counts(), (2, 1, 0));
+        assert_eq!(i.leaf_parts(i.root), vec![1, 0]);
+        assert!(induced_hierarchy(h, &[]).is_none());
+    }
+
+    #[test]
+    fn assembly_aligns_centroids_and_joins_hierarchies() {
+        let a = source();
+        let b = source();
+        let asm = assemble(&[
+            Source {
+                shape: &a,
+                parts: Some(vec![0, 1]),
+                offset: Vec3::zeros(),
+            },
+            Source {
+                shape: &b,
+                parts: Some(vec![2, 3]),
+                offset: Vec3::new(0.0, 1.0, 0.0),
+            },
+        ])
+        .unwrap();
+        assert_eq!(asm.shape.parts.len(), 4);
+        assert_eq!(asm.source_of, vec![0, 0, 1, 1]);
+        // Source centroid is x = 1.5 (boxes 0..3): parts shift by -1.5, then the offset.
+        assert!((asm.shape.parts[0].obb.center.x + 1.5).abs() < 1e-12);
+        assert!((asm.shape.parts[2].obb.center - Vec3::new(0.5, 1.0, 0.0)).norm() < 1e-12);
+        let h = asm.shape.hierarchy.as_ref().unwrap();
+        assert_eq!(h.type_counts(), (3, 2, 1));
+        // The moved symmetry still maps the generator onto its copy.
+        let placed = asm.shape.placed_boxes();
+        assert_eq!(placed.len(), 4);
+        if let Node::Sym { symmetry, .. } = h.nodes.iter().find(|n| matches!(n, Node::Sym { .. })).unwrap() {
+            let moved = symmetry.apply(&asm.shape.parts[2].obb, 1);
+            assert!(moved.corner_distance(&asm.shape.parts[3].obb) < 1e-9);
+        }
+        assert_eq!(asm.shape.parts[3].provenance.as_ref().unwrap().part, 3);
+    }
+
+    #[test]
+    fn bad_selections_are_refused() {
+        let a = source();
+        let err = |parts: Vec<usize>| {
+            assemble(&[Source {
+                shape: &a,
+                parts: Some(parts),
+                offset: Vec3::zeros(),
+            }])
+            .unwrap_err()
+            .to_string()
+        };
+        assert!(err(vec![7]).contains("part 7 does not exist"));
+        assert!(err(vec![1, 1]).contains("chosen twice"));
+        assert!(err(vec![]).contains("no parts"));
+    }
+}

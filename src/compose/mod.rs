@@ -1,0 +1,6 @@
+//! Composition: parts of several shapes -> a plausible shape, by alternating hierarchy
+//! inference and substructure adjustment under the learned substructure prior.
+
+pub mod init;
+
+pub use init::{assemble, induced_hierarchy, Assembly, Source};
