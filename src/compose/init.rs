@@ -35,7 +35,10 @@ pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
         new_index[p] = i;
     }
     let kept = |p: usize| p <= max && new_index[p] != usize::MAX;
-    let mut out = Hierarchy { root: 0, nodes: vec![] };
+    let mut out = Hierarchy {
+        root: 0,
+        nodes: vec![],
+    };
 
     fn chain(out: &mut Hierarchy, ids: Vec<NodeId>) -> Option<NodeId> {
         ids.into_iter()
@@ -59,7 +62,11 @@ pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
                     (one, None) | (None, one) => one,
                 }
             }
-            Node::Sym { child, symmetry, copies } if copies.is_empty() => {
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } if copies.is_empty() => {
                 let c = go(h, *child, out, kept, idx)?;
                 Some(out.push(Node::Sym {
                     child: c,
@@ -67,7 +74,11 @@ pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
                     copies: vec![],
                 }))
             }
-            Node::Sym { child, symmetry, copies } => {
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
                 let gen = h.leaf_parts(*child)[0];
                 if kept(gen) && copies.iter().all(|&c| kept(c)) {
                     let c = out.push(Node::Leaf { part: idx[gen] });
@@ -115,13 +126,19 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
             None => (0..shape.parts.len()).collect(),
         };
         if chosen.is_empty() {
-            return Err(Error::invalid(format!("source {} ({})", si + 1, shape.id), "no parts chosen"));
+            return Err(Error::invalid(
+                format!("source {} ({})", si + 1, shape.id),
+                "no parts chosen",
+            ));
         }
         for (k, &p) in chosen.iter().enumerate() {
             if p >= shape.parts.len() {
                 return Err(Error::invalid(
                     format!("source {} ({})", si + 1, shape.id),
-                    format!("part {p} does not exist (the shape has {} parts)", shape.parts.len()),
+                    format!(
+                        "part {p} does not exist (the shape has {} parts)",
+                        shape.parts.len()
+                    ),
                 ));
             }
             if chosen[..k].contains(&p) {
@@ -166,7 +183,11 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
         });
     }
     let mut shape = Shape::new(
-        sources.iter().map(|s| s.shape.id.as_str()).collect::<Vec<_>>().join("+"),
+        sources
+            .iter()
+            .map(|s| s.shape.id.as_str())
+            .collect::<Vec<_>>()
+            .join("+"),
         parts,
         hierarchy,
     );
@@ -181,7 +202,10 @@ mod tests {
     use crate::geom::{Obb, Symmetry};
 
     fn boxed(x: f64) -> Part {
-        Part::from_obb(Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::new(0.1, 0.1, 0.1)))
+        Part::from_obb(Obb::axis_aligned(
+            Vec3::new(x, 0.0, 0.0),
+            Vec3::new(0.1, 0.1, 0.1),
+        ))
     }
 
     /// adj(adj(0, 1), sym(2 copies [3]))

@@ -2,5 +2,6 @@
 //! inference and substructure adjustment under the learned substructure prior.
 
 pub mod init;
+pub mod resample;
 
 pub use init::{assemble, induced_hierarchy, Assembly, Source};
