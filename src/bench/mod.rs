@@ -1,0 +1,3 @@
+//! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
+
+pub mod structmerge;
