@@ -1,0 +1,617 @@
+//! The iterative optimisation: hierarchy inference, then local adjustment (with re-synthesis of
+//! substructures whose error is too large), until the energy stops falling.
+
+use super::resample::{energy, infer_hierarchy, NodeScorer, ResampleOptions};
+use crate::bench::structmerge::box_error;
+use crate::error::{Error, Result};
+use crate::geom::{Obb, Symmetry};
+use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+/// Output of one local adjustment pass of the denoising network.
+#[derive(Debug, Clone)]
+pub struct Adjustment {
+    /// New box of every part reached by a leaf (`None` for parts that are symmetry copies:
+    /// they follow their generator).
+    pub boxes: Vec<Option<Obb>>,
+    /// New symmetry group of every symmetry node (indexed by node id; `None` elsewhere).
+    pub symmetries: Vec<Option<Symmetry>>,
+}
+
+/// A substructure decoded from scratch: boxes and a hierarchy over them.
+#[derive(Debug, Clone)]
+pub struct Substructure {
+    pub boxes: Vec<Obb>,
+    pub hierarchy: Hierarchy,
+}
+
+/// What composition needs from the trained model.
+pub trait CompositionModel: NodeScorer {
+    /// Encode, decode top-down snapping internal outer codes to the codebook, decode boxes.
+    fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment>;
+    /// Re-synthesise the substructure rooted at `node` from its inner and outer codes.
+    fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure>;
+}
+
+#[derive(Debug, Clone)]
+pub struct ComposeOptions {
+    pub iterations: usize,
+    /// Re-synthesis threshold on eta (1 = exact composition: never re-synthesise).
+    pub eta_threshold: f64,
+    /// Weight of the error against depth in eta (paper: 0.3).
+    pub alpha: f64,
+    /// Run hierarchy inference each iteration (off: "No Hierarchy Resampling" ablation).
+    pub resample: bool,
+    pub resample_options: ResampleOptions,
+    /// Stop when an iteration lowers the energy by less than this fraction.
+    pub tolerance: f64,
+    /// How close (relative to the shape diagonal) a synthesised box must be to an input part to
+    /// be taken as that part rather than a new one.
+    pub match_distance: f64,
+    /// Most substructures re-synthesised in one composition.
+    pub max_resyntheses: usize,
+    pub seed: u64,
+}
+
+impl Default for ComposeOptions {
+    fn default() -> Self {
+        ComposeOptions {
+            iterations: 20,
+            eta_threshold: 0.7,
+            alpha: 0.3,
+            resample: true,
+            resample_options: ResampleOptions::default(),
+            tolerance: 1e-4,
+            match_distance: 0.15,
+            max_resyntheses: 2,
+            seed: 0,
+        }
+    }
+}
+
+/// One iteration's record.
+#[derive(Debug, Clone, Serialize)]
+pub struct IterationLog {
+    pub iteration: usize,
+    /// Energy after hierarchy inference.
+    pub energy_hierarchy: f64,
+    /// Energy after adjustment (the iteration's result).
+    pub energy: f64,
+    pub candidates_scored: usize,
+    pub resynthesized_nodes: usize,
+    pub seconds_inference: f64,
+    pub seconds_adjustment: f64,
+}
+
+/// The result of a composition.
+#[derive(Debug, Clone)]
+pub struct Composition {
+    pub shape: Shape,
+    /// Parts of the input that synthesis removed.
+    pub removed: Vec<Part>,
+    /// Indices (in `shape.parts`) of parts that synthesis added.
+    pub added: Vec<usize>,
+    pub log: Vec<IterationLog>,
+    pub initial_energy: f64,
+}
+
+/// eta(S_n) = (E_n / E_max)^alpha * (d_n / d_max)^(1 - alpha) for every internal node (0 at
+/// leaves and the root): large for bad, small substructures.
+pub fn eta(h: &Hierarchy, errors: &[f64], alpha: f64) -> Vec<f64> {
+    let depths = h.depths();
+    let order = h.post_order();
+    let internal = |id: &NodeId| !matches!(h.nodes[*id], Node::Leaf { .. });
+    let e_max = order
+        .iter()
+        .filter(|id| internal(id))
+        .map(|&id| errors[id])
+        .fold(0.0f64, f64::max);
+    let d_max = order.iter().map(|&id| depths[id]).max().unwrap_or(0);
+    let mut out = vec![0.0; h.nodes.len()];
+    if e_max <= 0.0 || d_max == 0 {
+        return out;
+    }
+    for id in order.into_iter().filter(internal) {
+        out[id] = (errors[id] / e_max).powf(alpha) * (depths[id] as f64 / d_max as f64).powf(1.0 - alpha);
+    }
+    out
+}
+
+/// The top-most internal nodes whose eta exceeds the threshold (nested picks are dropped).
+pub fn nodes_to_resynthesize(h: &Hierarchy, etas: &[f64], threshold: f64) -> Vec<NodeId> {
+    if threshold >= 1.0 {
+        return vec![];
+    }
+    let mut out = Vec::new();
+    let mut stack = vec![h.root];
+    while let Some(id) = stack.pop() {
+        if id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > threshold {
+            out.push(id);
+            continue;
+        }
+        stack.extend(h.nodes[id].children());
+    }
+    out.sort();
+    out
+}
+
+/// Applies an adjustment to the shape: leaves take their new box, symmetry nodes their new
+/// group, and explicit copies are regenerated from their generator so groups stay consistent.
+pub fn apply_adjustment(shape: &mut Shape, adj: &Adjustment) -> Result<()> {
+    let h = shape
+        .hierarchy
+        .as_mut()
+        .ok_or_else(|| Error::invalid("composition", "shape has no hierarchy"))?;
+    for (i, b) in adj.boxes.iter().enumerate() {
+        if let Some(b) = b {
+            shape.parts[i].obb = *b;
+        }
+    }
+    for (id, node) in h.nodes.iter_mut().enumerate() {
+        if let Node::Sym { symmetry, copies, .. } = node {
+            if let Some(Some(s)) = adj.symmetries.get(id) {
+                // A group with real copies must keep its instance count.
+                if copies.is_empty() || s.count() == symmetry.count() {
+                    *symmetry = *s;
+                }
+            }
+        }
+    }
+    for node in &h.nodes {
+        if let Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } = node
+        {
+            if let (Node::Leaf { part }, false) = (&h.nodes[*child], copies.is_empty()) {
+                let gen = shape.parts[*part].obb;
+                for (k, &c) in copies.iter().enumerate() {
+                    shape.parts[c].obb = symmetry.apply(&gen, k as u32 + 1);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Replaces the subtree at `node` by a synthesised substructure. Its boxes (with symmetry
+/// instances over single leaves made explicit) are matched greedily, by box error, to the parts
+/// the subtree had: matched parts keep their identity (mesh, provenance) and take the new box,
+/// new boxes become added parts, unmatched old parts are removed. A box and a part only match
+/// when their corners are within `match_distance` of each other ([`Obb::corner_distance`]).
+/// Returns (removed parts, indices of added parts) in the new shape.
+pub fn splice_substructure(
+    shape: &mut Shape,
+    node: NodeId,
+    sub: &Substructure,
+    match_distance: f64,
+) -> Result<(Vec<Part>, Vec<usize>)> {
+    let h = shape
+        .hierarchy
+        .clone()
+        .ok_or_else(|| Error::invalid("composition", "shape has no hierarchy"))?;
+    sub.hierarchy.validate(sub.boxes.len())?;
+    let old_parts = h.all_parts(node);
+    // New subtree with every leaf-generator symmetry instance as its own box.
+    let mut boxes = sub.boxes.clone();
+    let mut sh = sub.hierarchy.clone();
+    for id in 0..sh.nodes.len() {
+        if let Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } = &sh.nodes[id]
+        {
+            if copies.is_empty() {
+                if let Node::Leaf { part } = sh.nodes[*child] {
+                    let mut new_copies = Vec::new();
+                    for k in 1..symmetry.count() {
+                        boxes.push(symmetry.apply(&sub.boxes[part], k));
+                        new_copies.push(boxes.len() - 1);
+                    }
+                    let (c, s) = (*child, *symmetry);
+                    sh.nodes[id] = Node::Sym {
+                        child: c,
+                        symmetry: s,
+                        copies: new_copies,
+                    };
+                }
+            }
+        }
+    }
+    // Greedy matching of new boxes to old parts.
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (bi, b) in boxes.iter().enumerate() {
+        for &p in &old_parts {
+            if b.corner_distance(&shape.parts[p].obb) <= match_distance {
+                pairs.push((box_error(b, &shape.parts[p].obb), bi, p));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut box_part: Vec<Option<usize>> = vec![None; boxes.len()];
+    let mut used = std::collections::HashSet::new();
+    for (_, bi, p) in pairs {
+        if box_part[bi].is_none() && !used.contains(&p) {
+            box_part[bi] = Some(p);
+            used.insert(p);
+        }
+    }
+    // New part list: untouched parts, then matched/added ones.
+    let keep: Vec<usize> = (0..shape.parts.len())
+        .filter(|p| !old_parts.contains(p) || used.contains(p))
+        .collect();
+    let removed: Vec<Part> = old_parts
+        .iter()
+        .filter(|p| !used.contains(p))
+        .map(|&p| shape.parts[p].clone())
+        .collect();
+    let mut new_index = vec![usize::MAX; shape.parts.len()];
+    let mut parts: Vec<Part> = Vec::with_capacity(keep.len());
+    for &p in &keep {
+        new_index[p] = parts.len();
+        parts.push(shape.parts[p].clone());
+    }
+    let mut added = Vec::new();
+    let mut sub_part = vec![0usize; boxes.len()];
+    for (bi, b) in boxes.iter().enumerate() {
+        sub_part[bi] = match box_part[bi] {
+            Some(p) => {
+                parts[new_index[p]].obb = *b;
+                new_index[p]
+            }
+            None => {
+                // No provenance: a synthesised part.
+                let part = Part::from_obb(*b);
+                parts.push(part);
+                added.push(parts.len() - 1);
+                parts.len() - 1
+            }
+        };
+    }
+    // Rebuild the hierarchy: copy everything, replacing `node` by the new subtree.
+    let mut out = Hierarchy {
+        root: 0,
+        nodes: vec![],
+    };
+    fn copy(
+        h: &Hierarchy,
+        id: NodeId,
+        target: NodeId,
+        sub: &Hierarchy,
+        sub_part: &[usize],
+        map: &[usize],
+        out: &mut Hierarchy,
+    ) -> NodeId {
+        if id == target {
+            return copy_sub(sub, sub.root, sub_part, out);
+        }
+        let n = match &h.nodes[id] {
+            Node::Leaf { part } => Node::Leaf { part: map[*part] },
+            Node::Adj { left, right } => {
+                let l = copy(h, *left, target, sub, sub_part, map, out);
+                let r = copy(h, *right, target, sub, sub_part, map, out);
+                Node::Adj { left: l, right: r }
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let c = copy(h, *child, target, sub, sub_part, map, out);
+                Node::Sym {
+                    child: c,
+                    symmetry: *symmetry,
+                    copies: copies.iter().map(|&p| map[p]).collect(),
+                }
+            }
+        };
+        out.push(n)
+    }
+    fn copy_sub(sub: &Hierarchy, id: NodeId, sub_part: &[usize], out: &mut Hierarchy) -> NodeId {
+        let n = match &sub.nodes[id] {
+            Node::Leaf { part } => Node::Leaf {
+                part: sub_part[*part],
+            },
+            Node::Adj { left, right } => {
+                let l = copy_sub(sub, *left, sub_part, out);
+                let r = copy_sub(sub, *right, sub_part, out);
+                Node::Adj { left: l, right: r }
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let c = copy_sub(sub, *child, sub_part, out);
+                Node::Sym {
+                    child: c,
+                    symmetry: *symmetry,
+                    copies: copies.iter().map(|&p| sub_part[p]).collect(),
+                }
+            }
+        };
+        out.push(n)
+    }
+    out.root = copy(&h, h.root, node, &sh, &sub_part, &new_index, &mut out);
+    shape.parts = parts;
+    shape.hierarchy = Some(out.compacted());
+    shape.validate()?;
+    Ok((removed, added))
+}
+
+fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>, f64)> {
+    let h = shape
+        .hierarchy
+        .as_ref()
+        .expect("composition shapes have hierarchies");
+    let e = model
+        .node_errors(&shape.boxes(), std::slice::from_ref(h))?
+        .remove(0);
+    let total = energy(&e);
+    Ok((e, total))
+}
+
+/// Runs the optimisation on an assembled input shape (parts + initial hierarchy).
+///
+/// Each iteration: hierarchy inference (never raises the energy), then local adjustment, kept
+/// only if it lowers the energy, then re-synthesis of at most one substructure whose eta exceeds
+/// the threshold (at most `max_resyntheses` in all). Stops when the energy falls by less than
+/// `tolerance` (relative) in an iteration without re-synthesis, or after `iterations`.
+pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
+    input.validate()?;
+    if input.parts.len() < 2 {
+        return Err(Error::invalid("composition", "needs at least two parts"));
+    }
+    if input.hierarchy.is_none() {
+        return Err(Error::invalid("composition", "the input needs a hierarchy"));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut shape = input.clone();
+    // Every input part gets a provenance, so synthesised parts (without one) stand out.
+    for (i, part) in shape.parts.iter_mut().enumerate() {
+        part.provenance.get_or_insert_with(|| Provenance {
+            shape: input.id.clone(),
+            part: i,
+        });
+    }
+    let (_, initial_energy) = total_energy(model, &shape)?;
+    let mut current = initial_energy;
+    let mut removed = Vec::new();
+    let mut resyntheses = 0;
+    let mut log = Vec::new();
+    for iteration in 0..opts.iterations {
+        let t0 = std::time::Instant::now();
+        let mut candidates_scored = 0;
+        let mut energy_hierarchy = current;
+        if opts.resample {
+            let h = shape.hierarchy.as_ref().expect("has hierarchy");
+            let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample_options, &mut rng)?;
+            candidates_scored = out.candidates_scored;
+            energy_hierarchy = out.energy_after;
+            shape.hierarchy = Some(out.hierarchy);
+        }
+        let t1 = std::time::Instant::now();
+        let mut adjusted = shape.clone();
+        let adj = model.adjust(
+            &adjusted.boxes(),
+            adjusted.hierarchy.as_ref().expect("has hierarchy"),
+        )?;
+        apply_adjustment(&mut adjusted, &adj)?;
+        let (mut errors, mut after) = total_energy(model, &adjusted)?;
+        if after < energy_hierarchy {
+            shape = adjusted;
+        } else {
+            after = energy_hierarchy;
+            errors = total_energy(model, &shape)?.0;
+        }
+        let mut resynthesized = 0;
+        if resyntheses < opts.max_resyntheses {
+            let h = shape.hierarchy.clone().expect("has hierarchy");
+            let etas = eta(&h, &errors, opts.alpha);
+            let worst = nodes_to_resynthesize(&h, &etas, opts.eta_threshold)
+                .into_iter()
+                .max_by(|&a, &b| etas[a].total_cmp(&etas[b]));
+            if let Some(node) = worst {
+                let sub = model.synthesize(&shape.boxes(), &h, node)?;
+                let reach = opts.match_distance * shape.diagonal();
+                let (r, _) = splice_substructure(&mut shape, node, &sub, reach)?;
+                removed.extend(r);
+                resyntheses += 1;
+                resynthesized = 1;
+                after = total_energy(model, &shape)?.1;
+            }
+        }
+        let t2 = std::time::Instant::now();
+        log.push(IterationLog {
+            iteration,
+            energy_hierarchy,
+            energy: after,
+            candidates_scored,
+            resynthesized_nodes: resynthesized,
+            seconds_inference: (t1 - t0).as_secs_f64(),
+            seconds_adjustment: (t2 - t1).as_secs_f64(),
+        });
+        let relative = (current - after) / current.abs().max(1e-12);
+        current = after;
+        if resynthesized == 0 && relative < opts.tolerance {
+            break;
+        }
+    }
+    let added = shape
+        .parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.provenance.is_none())
+        .map(|(i, _)| i)
+        .collect();
+    Ok(Composition {
+        shape,
+        removed,
+        added,
+        log,
+        initial_energy,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::structmerge::merge_error;
+    use crate::geom::Vec3;
+
+    /// A stand-in for the network: plausible = close to a known layout. Node error = summed
+    /// box error of its leaves against the layout; adjustment moves boxes halfway there;
+    /// synthesis returns the layout's boxes nearest to the node's boxes, plus the missing ones.
+    struct Oracle {
+        truth: Vec<Obb>,
+    }
+
+    impl Oracle {
+        fn nearest(&self, b: &Obb) -> Obb {
+            *self
+                .truth
+                .iter()
+                .min_by(|x, y| box_error(b, x).total_cmp(&box_error(b, y)))
+                .unwrap()
+        }
+    }
+
+    impl NodeScorer for Oracle {
+        fn node_errors(&self, boxes: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            Ok(hs
+                .iter()
+                .map(|h| {
+                    (0..h.nodes.len())
+                        .map(|id| match h.nodes[id] {
+                            Node::Leaf { .. } => 0.0,
+                            _ => h
+                                .leaf_parts(id)
+                                .iter()
+                                .map(|&p| box_error(&boxes[p], &self.nearest(&boxes[p])))
+                                .sum(),
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+
+    impl CompositionModel for Oracle {
+        fn adjust(&self, boxes: &[Obb], _h: &Hierarchy) -> Result<Adjustment> {
+            Ok(Adjustment {
+                boxes: boxes
+                    .iter()
+                    .map(|b| {
+                        let t = self.nearest(b);
+                        Some(Obb::from_frame(
+                            (b.center + t.center) * 0.5,
+                            (b.lengths + t.lengths) * 0.5,
+                            t.axes[0],
+                            t.axes[1],
+                        ))
+                    })
+                    .collect(),
+                symmetries: vec![],
+            })
+        }
+
+        fn synthesize(&self, _boxes: &[Obb], _h: &Hierarchy, _node: NodeId) -> Result<Substructure> {
+            // The last two layout boxes, side by side.
+            let boxes = self.truth[2..].to_vec();
+            let mut h = Hierarchy::leaf(0);
+            let l = h.push(Node::Leaf { part: 1 });
+            h.root = h.push(Node::Adj { left: 0, right: l });
+            Ok(Substructure { boxes, hierarchy: h })
+        }
+    }
+
+    fn unit(x: f64, y: f64) -> Obb {
+        Obb::axis_aligned(Vec3::new(x, y, 0.0), Vec3::new(0.5, 0.5, 0.5))
+    }
+
+    fn chain(n: usize) -> Hierarchy {
+        let mut h = Hierarchy::leaf(0);
+        for p in 1..n {
+            let l = h.push(Node::Leaf { part: p });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
+        }
+        h
+    }
+
+    #[test]
+    fn eta_grows_with_error_and_depth() {
+        let h = chain(4); // depths: root 0, then 1, 2 (internal); leaves deeper
+        let errors: Vec<f64> = (0..h.nodes.len()).map(|i| i as f64).collect();
+        let e = eta(&h, &errors, 0.3);
+        assert_eq!(e[h.root], 0.0);
+        assert_eq!(e[0], 0.0, "leaves have no eta");
+        // Node 2 = adj(0, 1): depth 2 of 3, error 2 of the largest internal error 6 (the root).
+        let d_max: f64 = 3.0;
+        let e_max = errors[h.root];
+        assert!((e[2] - (2.0 / e_max).powf(0.3) * (2.0 / d_max).powf(0.7)).abs() < 1e-12);
+        assert!(nodes_to_resynthesize(&h, &e, 1.0).is_empty());
+        assert_eq!(nodes_to_resynthesize(&h, &vec![0.9; h.nodes.len()], 0.7), vec![4]);
+    }
+
+    #[test]
+    fn composition_converges_to_the_layout_and_keeps_parts() {
+        let truth = vec![unit(0.0, 0.0), unit(1.0, 0.0), unit(0.0, 1.0), unit(1.0, 1.0)];
+        let noisy: Vec<Obb> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, b)| b.translated(&Vec3::new(0.15 * i as f64 - 0.2, 0.1, 0.05)))
+            .collect();
+        let shape = Shape::new(
+            "in",
+            noisy.iter().map(|&b| Part::from_obb(b)).collect(),
+            Some(chain(4)),
+        );
+        let model = Oracle { truth: truth.clone() };
+        let opts = ComposeOptions {
+            eta_threshold: 1.0,
+            ..Default::default()
+        };
+        let out = compose(&model, &shape, &opts).unwrap();
+        assert_eq!(out.shape.parts.len(), 4);
+        assert!(out.added.is_empty() && out.removed.is_empty());
+        let before = merge_error(&noisy, &truth);
+        let after = merge_error(&out.shape.boxes(), &truth);
+        assert!(after < 0.01 * before, "{before} -> {after}");
+        for w in out.log.windows(2) {
+            assert!(w[1].energy <= w[0].energy + 1e-12);
+        }
+        assert!(out.log.len() >= 3);
+        assert_eq!(out.shape.parts[2].provenance.as_ref().unwrap().part, 2);
+    }
+
+    #[test]
+    fn splice_matches_parts_and_reports_added_and_removed() {
+        let truth = vec![unit(0.0, 0.0), unit(1.0, 0.0), unit(0.0, 1.0), unit(1.0, 1.0)];
+        let model = Oracle { truth: truth.clone() };
+        // Three parts; node 2 = adj(0, 1) is replaced by the two layout boxes at y = 1.
+        let mut parts: Vec<Part> = [unit(0.0, 1.05), unit(5.0, 5.0), unit(1.0, 0.0)]
+            .iter()
+            .map(|&b| Part::from_obb(b))
+            .collect();
+        parts[0].mesh = Some("keep.obj".into());
+        let mut shape = Shape::new("s", parts, Some(chain(3)));
+        let h = shape.hierarchy.clone().unwrap();
+        let sub = model.synthesize(&shape.boxes(), &h, 2).unwrap();
+        let (removed, added) = splice_substructure(&mut shape, 2, &sub, 0.5).unwrap();
+        assert_eq!(shape.parts.len(), 3);
+        assert_eq!(removed.len(), 1);
+        assert!((removed[0].obb.center - Vec3::new(5.0, 5.0, 0.0)).norm() < 1e-12);
+        assert_eq!(added.len(), 1);
+        // The part near (0, 1) kept its mesh and moved onto the synthesised box.
+        let kept = shape.parts.iter().find(|p| p.mesh.is_some()).unwrap();
+        assert!((kept.obb.center - Vec3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+        shape.validate().unwrap();
+    }
+}
