@@ -1,3 +1,4 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
 
+pub mod plausibility;
 pub mod structmerge;
