@@ -4,5 +4,6 @@
 pub mod init;
 pub mod optimize;
 pub mod resample;
+pub mod spec;
 
 pub use init::{assemble, induced_hierarchy, Assembly, Source};
