@@ -67,11 +67,7 @@ pub fn fit_points(points: &[Vec3]) -> Result<Obb> {
     let floor = min_thickness((hi - lo).norm());
     if (hi - lo).norm() <= MIN_THICKNESS_ABS {
         // All points (nearly) coincide: no orientation is better than another.
-        return Ok(measured(
-            points,
-            &Matrix3::identity(),
-            floor,
-        ));
+        return Ok(measured(points, &Matrix3::identity(), floor));
     }
     let unique = dedup(points);
     let mut axes: Vec<Vec3> = Vec::new();
@@ -79,13 +75,20 @@ pub fn fit_points(points: &[Vec3]) -> Result<Obb> {
     let work: &[Vec3] = match &hull {
         Some((verts, tris)) => {
             axes.extend(face_axes(verts, tris));
-            axes.extend(pca_frame(&surface_covariance(verts, tris)).column_iter().map(|c| c.into_owned()));
+            axes.extend(
+                pca_frame(&surface_covariance(verts, tris))
+                    .column_iter()
+                    .map(|c| c.into_owned()),
+            );
             verts
         }
         None => &unique,
     };
     let pca = pca_frame(&point_covariance(points));
     axes.extend(pca.column_iter().map(|c| c.into_owned()));
+    // World axes: parts modelled axis-aligned get exactly that box, and the fit never loses to
+    // the axis-aligned bounds.
+    axes.extend([Vec3::x(), Vec3::y(), Vec3::z()]);
 
     let mut best = (objective(work, &pca, floor), pca);
     for n in &axes {
@@ -97,9 +100,12 @@ pub fn fit_points(points: &[Vec3]) -> Result<Obb> {
         }
     }
     let mut frame = refine(work, best.1, best.0, floor);
-    // The search objective differs slightly from the true volume; never end worse than PCA.
-    if volume_of(work, &pca, floor) < volume_of(work, &frame, floor) {
-        frame = pca;
+    // The search objective differs slightly from the true volume; never end worse than the PCA
+    // box or the axis-aligned bounds.
+    for fallback in [pca, Matrix3::identity()] {
+        if volume_of(work, &fallback, floor) < volume_of(work, &frame, floor) {
+            frame = fallback;
+        }
     }
     Ok(measured(points, &frame, floor))
 }
@@ -211,8 +217,8 @@ fn surface_covariance(verts: &[Vec3], tris: &[[u32; 3]]) -> Matrix3<f64> {
         area += w;
         first += s * (w / 3.0);
         // Exact second moment of a triangle: (a aT + b bT + c cT + s sT) / 12 per unit area.
-        second += (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose())
-            * (w / 12.0);
+        second +=
+            (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose()) * (w / 12.0);
     }
     if area <= 0.0 {
         return point_covariance(verts);
@@ -225,8 +231,7 @@ fn surface_covariance(verts: &[Vec3], tris: &[[u32; 3]]) -> Matrix3<f64> {
 fn pca_frame(cov: &Matrix3<f64>) -> Matrix3<f64> {
     let eig = SymmetricEigen::new(*cov);
     let e = eig.eigenvectors;
-    orthonormal(e.column(0).into_owned(), e.column(1).into_owned())
-        .unwrap_or_else(Matrix3::identity)
+    orthonormal(e.column(0).into_owned(), e.column(1).into_owned()).unwrap_or_else(Matrix3::identity)
 }
 
 /// Right-handed orthonormal frame from two (roughly orthogonal) directions.
@@ -282,9 +287,8 @@ pub(crate) fn hull_2d(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
     if pts.len() < 3 {
         return pts;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
+    let cross =
+        |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
     let mut h: Vec<[f64; 2]> = Vec::with_capacity(2 * pts.len());
     for pass in 0..2 {
         let start = h.len();
@@ -320,9 +324,8 @@ pub(crate) fn min_area_direction(poly: &[[f64; 2]]) -> Option<[f64; 2]> {
     }
     let dot = |p: [f64; 2], d: [f64; 2]| p[0] * d[0] + p[1] * d[1];
     let at = |i: usize| poly[i % n];
-    let argmax = |f: &dyn Fn([f64; 2]) -> f64| {
-        (0..n).fold(0, |b, i| if f(poly[i]) > f(poly[b]) { i } else { b })
-    };
+    let argmax =
+        |f: &dyn Fn([f64; 2]) -> f64| (0..n).fold(0, |b, i| if f(poly[i]) > f(poly[b]) { i } else { b });
     // Calipers: j is the farthest vertex along the edge direction, m against it, k across it
     // (along the inward normal). Each only moves forward as the edges turn counter-clockwise.
     let (mut j, mut k, mut m) = (0usize, 0usize, 0usize);
@@ -415,14 +418,7 @@ fn measured(points: &[Vec3], frame: &Matrix3<f64>, floor: f64) -> Obb {
 /// Of the 24 right-handed frames made by permuting and negating the axes, the one closest to the
 /// world axes (largest trace). Makes fitted boxes independent of search order.
 fn canonical(frame: &Matrix3<f64>) -> Matrix3<f64> {
-    const PERMS: [[usize; 3]; 6] = [
-        [0, 1, 2],
-        [0, 2, 1],
-        [1, 0, 2],
-        [1, 2, 0],
-        [2, 0, 1],
-        [2, 1, 0],
-    ];
+    const PERMS: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
     let cols: [Vec3; 3] = std::array::from_fn(|i| frame.column(i).into_owned());
     let mut best: Option<(f64, Matrix3<f64>)> = None;
     for p in PERMS {
@@ -516,11 +512,7 @@ mod tests {
             let b = rotated_box(seed);
             let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
             let pts: Vec<Vec3> = (0..200)
-                .map(|_| {
-                    b.to_world(&Vec3::from_fn(|k, _| {
-                        rng.random_range(-0.5..0.5) * b.lengths[k]
-                    }))
-                })
+                .map(|_| b.to_world(&Vec3::from_fn(|k, _| rng.random_range(-0.5..0.5) * b.lengths[k])))
                 .collect();
             let fit = fit_points(&pts).unwrap();
             assert!(right_handed(&fit));
@@ -531,7 +523,12 @@ mod tests {
             assert!(fit.volume() <= pca.volume() * (1.0 + 1e-9));
             // Random interior points fill the box: the fit is close to the true box.
             assert!(fit.volume() <= b.volume() * 1.0 + 1e-12);
-            assert!(fit.volume() >= b.volume() * 0.7, "{} vs {}", fit.volume(), b.volume());
+            assert!(
+                fit.volume() >= b.volume() * 0.7,
+                "{} vs {}",
+                fit.volume(),
+                b.volume()
+            );
         }
     }
 
@@ -576,7 +573,14 @@ mod tests {
         // A tilted flat rectangle: exact rectangle, thin third side.
         let r = Rotation3::from_euler_angles(0.3, 0.9, -0.2);
         let mut flat = vec![];
-        for (x, y) in [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (0.0, 1.0), (1.0, 0.5), (0.3, 0.7)] {
+        for (x, y) in [
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 1.0),
+            (0.0, 1.0),
+            (1.0, 0.5),
+            (0.3, 0.7),
+        ] {
             flat.push(r * Vec3::new(x, y, 0.0));
         }
         let fit = fit_points(&flat).unwrap();

@@ -32,9 +32,37 @@ pub struct ObjGroup {
 
 /// Statements that carry no triangle geometry; skipped.
 const IGNORED: [&str; 31] = [
-    "vp", "l", "p", "s", "mg", "usemtl", "mtllib", "usemap", "maplib", "cstype", "deg", "bmat",
-    "step", "curv", "curv2", "surf", "parm", "trim", "hole", "scrv", "sp", "end", "con", "bevel",
-    "c_interp", "d_interp", "lod", "shadow_obj", "trace_obj", "ctech", "stech",
+    "vp",
+    "l",
+    "p",
+    "s",
+    "mg",
+    "usemtl",
+    "mtllib",
+    "usemap",
+    "maplib",
+    "cstype",
+    "deg",
+    "bmat",
+    "step",
+    "curv",
+    "curv2",
+    "surf",
+    "parm",
+    "trim",
+    "hole",
+    "scrv",
+    "sp",
+    "end",
+    "con",
+    "bevel",
+    "c_interp",
+    "d_interp",
+    "lod",
+    "shadow_obj",
+    "trace_obj",
+    "ctech",
+    "stech",
 ];
 
 /// Reads an OBJ file into its groups, in order of first appearance; groups without faces are
@@ -65,9 +93,9 @@ pub fn parse_obj(text: &str, path: &Path) -> Result<Vec<ObjGroup>> {
                 let mut vals = [0.0; 3];
                 let mut n = 0;
                 for tok in tokens {
-                    let v: f64 = tok.parse().map_err(|_| {
-                        err(format!("{keyword}: {:?} is not a number", clip(tok)))
-                    })?;
+                    let v: f64 = tok
+                        .parse()
+                        .map_err(|_| err(format!("{keyword}: {:?} is not a number", clip(tok))))?;
                     if !v.is_finite() {
                         return Err(err(format!("{keyword}: value {tok} is NaN or infinite")));
                     }
@@ -84,7 +112,11 @@ pub fn parse_obj(text: &str, path: &Path) -> Result<Vec<ObjGroup>> {
                 if n < lo || n > hi {
                     return Err(err(format!(
                         "{keyword} has {n} values, expected {}",
-                        if lo == hi { lo.to_string() } else { format!("{lo} to {hi}") }
+                        if lo == hi {
+                            lo.to_string()
+                        } else {
+                            format!("{lo} to {hi}")
+                        }
                     )));
                 }
                 match keyword {
@@ -213,9 +245,7 @@ fn resolve(tok: &str, count: usize, what: &str) -> std::result::Result<usize, St
         }
     };
     if idx >= count as u64 {
-        return Err(format!(
-            "{what} index {k} out of range ({count} defined so far)"
-        ));
+        return Err(format!("{what} index {k} out of range ({count} defined so far)"));
     }
     Ok(idx as usize)
 }
@@ -264,9 +294,8 @@ pub(crate) fn prepare_shape(
     let mut out = Vec::with_capacity(parts.len());
     let mut meshes = Vec::with_capacity(parts.len());
     for (k, p) in parts.into_iter().enumerate() {
-        let obb = fit_mesh(&p.mesh).map_err(|e| {
-            Error::invalid(format!("shape {id} part {k}"), format!("cannot fit a box: {e}"))
-        })?;
+        let obb = fit_mesh(&p.mesh)
+            .map_err(|e| Error::invalid(format!("shape {id} part {k}"), format!("cannot fit a box: {e}")))?;
         let file = format!("part_{k}.obj");
         out.push(Part {
             obb,
@@ -309,9 +338,10 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
     for (file, r) in results {
         let name = file.display().to_string();
         match r {
-            Ok(p) if !seen.insert(p.shape.id.clone()) => {
-                skipped.push((name, format!("shape id {:?} is used by an earlier file", p.shape.id)))
-            }
+            Ok(p) if !seen.insert(p.shape.id.clone()) => skipped.push((
+                name,
+                format!("shape id {:?} is used by an earlier file", p.shape.id),
+            )),
             Ok(p) => ok.push(p),
             Err(e) => skipped.push((name, e.to_string())),
         }
@@ -358,11 +388,7 @@ fn obj_files(input: &Path) -> Result<Vec<PathBuf>> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(input)
         .map_err(|e| Error::io(input, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.is_file()
-                && p.extension()
-                    .is_some_and(|x| x.eq_ignore_ascii_case("obj"))
-        })
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
         .collect();
     files.sort();
     if files.is_empty() {
@@ -383,7 +409,10 @@ fn import_file(file: &Path, opts: &ImportOptions) -> Result<PreparedShape> {
         .to_string();
     let groups = read_obj(file)?;
     if groups.is_empty() {
-        return Err(Error::invalid(file.display().to_string(), "the file has no faces"));
+        return Err(Error::invalid(
+            file.display().to_string(),
+            "the file has no faces",
+        ));
     }
     let parts = groups
         .into_iter()
@@ -405,7 +434,8 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const TWO_PARTS: &str = "# two parts\nmtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n\
+    const TWO_PARTS: &str =
+        "# two parts\nmtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n\
 g seat\nusemtl wood\ns 1\nf 1/1/1 2/1/1 3/1/1 4/1/1\nv 0 0 1\nv 1 0 1\nv 0 1 1\ng back\nf -3//1 -2//1 -1//1\n\
 g seat\nf 1/1 3/1 4/1\n";
 
@@ -425,7 +455,11 @@ g seat\nf 1/1 3/1 4/1\n";
         assert_eq!(g[1].mesh.triangles, vec![[0, 1, 2]]);
         assert_eq!(
             g[1].mesh.positions,
-            vec![Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)]
+            vec![
+                Vec3::new(0.0, 0.0, 1.0),
+                Vec3::new(1.0, 0.0, 1.0),
+                Vec3::new(0.0, 1.0, 1.0)
+            ]
         );
         let g = parse("o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\ng x\nf 1 2 3\no b\nf 3 2 1\n").unwrap();
         let names: Vec<&str> = g.iter().map(|g| g.name.as_str()).collect();
@@ -492,8 +526,21 @@ g seat\nf 1/1 3/1 4/1\n";
                 let c = [0, 1, 2].map(|k| if i >> k & 1 == 1 { hi[k] } else { lo[k] });
                 s += &format!("v {} {} {}\n", c[0], c[1], c[2]);
             }
-            for f in [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]] {
-                s += &format!("f {} {} {} {}\n", f[0] + base, f[1] + base, f[2] + base, f[3] + base);
+            for f in [
+                [0, 1, 3, 2],
+                [4, 6, 7, 5],
+                [0, 4, 5, 1],
+                [2, 3, 7, 6],
+                [0, 2, 6, 4],
+                [1, 5, 7, 3],
+            ] {
+                s += &format!(
+                    "f {} {} {} {}\n",
+                    f[0] + base,
+                    f[1] + base,
+                    f[2] + base,
+                    f[3] + base
+                );
             }
             s
         };
@@ -515,7 +562,11 @@ g seat\nf 1/1 3/1 4/1\n";
         assert_eq!(idx.shapes.len(), 1);
         assert_eq!(idx.skipped.len(), 1);
         assert!(idx.skipped[0].source.ends_with("broken.obj"));
-        assert!(idx.skipped[0].reason.contains("line 2"), "{}", idx.skipped[0].reason);
+        assert!(
+            idx.skipped[0].reason.contains("line 2"),
+            "{}",
+            idx.skipped[0].reason
+        );
         let shape = crate::io::load_shape(out.join(&idx.shapes[0].file)).unwrap();
         assert_eq!(shape.id, "chair1");
         assert_eq!(shape.category.as_deref(), Some("chair"));
@@ -526,7 +577,11 @@ g seat\nf 1/1 3/1 4/1\n";
         assert!((seat.obb.center - Vec3::new(0.5, 0.05, 0.5)).norm() < 1e-9);
         assert!((seat.obb.lengths - Vec3::new(1.0, 0.1, 1.0)).norm() < 1e-9);
         let back = &shape.parts[1];
-        assert!((back.obb.lengths - Vec3::new(1.0, 0.9, 0.1)).norm() < 1e-9, "{:?}", back.obb);
+        assert!(
+            (back.obb.lengths - Vec3::new(1.0, 0.9, 0.1)).norm() < 1e-9,
+            "{:?}",
+            back.obb
+        );
         // The part mesh file sits beside the shape file and reads back.
         let part = read_obj(out.join("shapes").join(seat.mesh.as_ref().unwrap())).unwrap();
         assert_eq!(part[0].mesh.triangles.len(), 12);

@@ -91,7 +91,10 @@ pub fn parse_off(text: &str, path: &Path) -> Result<OffMesh> {
         count(2, "edge")?;
     }
     if nv > u32::MAX as usize {
-        return Err(err(cline, format!("{nv} vertices are more than this reader supports")));
+        return Err(err(
+            cline,
+            format!("{nv} vertices are more than this reader supports"),
+        ));
     }
     // Counts come from the file: never reserve more than the text could hold.
     let cap = text.len() / 4;
@@ -105,14 +108,20 @@ pub fn parse_off(text: &str, path: &Path) -> Result<OffMesh> {
         let mut xyz = [0.0; 3];
         let mut t = l.split_ascii_whitespace();
         for (k, slot) in xyz.iter_mut().enumerate() {
-            let tok = t.next().ok_or_else(|| {
-                err(line, format!("vertex {i} has {k} coordinates, expected 3"))
-            })?;
+            let tok = t
+                .next()
+                .ok_or_else(|| err(line, format!("vertex {i} has {k} coordinates, expected 3")))?;
             let v: f64 = tok.parse().map_err(|_| {
-                err(line, format!("vertex {i}: coordinate {:?} is not a number", clip(tok)))
+                err(
+                    line,
+                    format!("vertex {i}: coordinate {:?} is not a number", clip(tok)),
+                )
             })?;
             if !v.is_finite() {
-                return Err(err(line, format!("vertex {i}: coordinate {tok} is NaN or infinite")));
+                return Err(err(
+                    line,
+                    format!("vertex {i}: coordinate {tok} is NaN or infinite"),
+                ));
             }
             *slot = v;
         }
@@ -132,21 +141,30 @@ pub fn parse_off(text: &str, path: &Path) -> Result<OffMesh> {
         let n: usize = first.parse().map_err(|_| {
             err(
                 line,
-                format!("face {f}: vertex count {:?} is not a non-negative integer", clip(first)),
+                format!(
+                    "face {f}: vertex count {:?} is not a non-negative integer",
+                    clip(first)
+                ),
             )
         })?;
         if n < 3 {
-            return Err(err(line, format!("face {f} has {n} vertices; a face needs at least 3")));
+            return Err(err(
+                line,
+                format!("face {f} has {n} vertices; a face needs at least 3"),
+            ));
         }
         corners.clear();
         for k in 0..n {
-            let tok = t.next().ok_or_else(|| {
-                err(line, format!("face {f} says {n} vertices but lists {k}"))
-            })?;
+            let tok = t
+                .next()
+                .ok_or_else(|| err(line, format!("face {f} says {n} vertices but lists {k}")))?;
             let v: usize = tok.parse().map_err(|_| {
                 err(
                     line,
-                    format!("face {f}: vertex index {:?} is not a non-negative integer", clip(tok)),
+                    format!(
+                        "face {f}: vertex index {:?} is not a non-negative integer",
+                        clip(tok)
+                    ),
                 )
             })?;
             if v >= nv {
@@ -173,10 +191,7 @@ pub fn parse_off(text: &str, path: &Path) -> Result<OffMesh> {
         ));
     }
     Ok(OffMesh {
-        mesh: Mesh {
-            positions,
-            triangles,
-        },
+        mesh: Mesh { positions, triangles },
         faces: nf,
         triangle_face,
     })
@@ -239,7 +254,10 @@ mod tests {
         let e = err_of("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n");
         assert!(e.contains("at least 3"), "{e}");
         let e = err_of("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 2\n");
-        assert!(e.contains("line 7") && e.contains("after the 3 vertices and 1 faces"), "{e}");
+        assert!(
+            e.contains("line 7") && e.contains("after the 3 vertices and 1 faces"),
+            "{e}"
+        );
         let e = err_of("OFF\n3 -1 0\n");
         assert!(e.contains("line 2") && e.contains("face count"), "{e}");
         let e = err_of("OFF\n3\n");

@@ -60,6 +60,8 @@ struct ModelInfo {
     merged: usize,
 }
 
+type ModelResult = Result<(PreparedShape, ModelInfo)>;
+
 /// Imports a PSB folder (with `off/` and `seg/`) into a dataset folder `out`.
 pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportReport> {
     let off_dir = input.join("off");
@@ -70,7 +72,11 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
         if !path.extension().is_some_and(|x| x.eq_ignore_ascii_case("off")) {
             continue;
         }
-        match path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse().ok()) {
+        match path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .and_then(|s| s.parse().ok())
+        {
             Some(n) => models.push((n, path)),
             None => skipped.push((
                 path.display().to_string(),
@@ -100,7 +106,7 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
         ));
     }
     let wanted = opts.segmentation.unwrap_or(0);
-    let results: Vec<(u32, PathBuf, Result<(PreparedShape, ModelInfo)>)> = models
+    let results: Vec<(u32, PathBuf, ModelResult)> = models
         .par_iter()
         .map(|(n, path)| (*n, path.clone(), import_model(input, *n, path, wanted)))
         .collect();
@@ -168,12 +174,7 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
 }
 
 /// Reads model `n` and turns it into a shape.
-fn import_model(
-    input: &Path,
-    n: u32,
-    off: &Path,
-    wanted: usize,
-) -> Result<(PreparedShape, ModelInfo)> {
+fn import_model(input: &Path, n: u32, off: &Path, wanted: usize) -> Result<(PreparedShape, ModelInfo)> {
     let m = read_off(off)?;
     if m.mesh.triangles.is_empty() {
         return Err(Error::invalid(off.display().to_string(), "the mesh has no faces"));
@@ -194,8 +195,7 @@ fn import_model(
             }),
         })
         .collect();
-    let shape = prepare_shape(&id, category_of(n).map(String::from), parts)
-        .map_err(|e| e.in_file(off))?;
+    let shape = prepare_shape(&id, category_of(n).map(String::from), parts).map_err(|e| e.in_file(off))?;
     Ok((
         shape,
         ModelInfo {
@@ -222,9 +222,12 @@ fn pick_segmentation(dir: &Path, n: u32, wanted: usize) -> Result<(PathBuf, usiz
             Some((k, e.path()))
         })
         .min();
-    lowest
-        .map(|(k, p)| (p, k))
-        .ok_or_else(|| Error::invalid(dir.display().to_string(), format!("no {n}_K.seg segmentation files")))
+    lowest.map(|(k, p)| (p, k)).ok_or_else(|| {
+        Error::invalid(
+            dir.display().to_string(),
+            format!("no {n}_K.seg segmentation files"),
+        )
+    })
 }
 
 /// A connected piece of one segment.
@@ -369,12 +372,13 @@ fn weld(positions: &[Vec3], tol: f64) -> (Vec<Vec3>, Vec<u32>) {
         'search: for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    let key = [c[0].saturating_add(dx), c[1].saturating_add(dy), c[2].saturating_add(dz)];
+                    let key = [
+                        c[0].saturating_add(dx),
+                        c[1].saturating_add(dy),
+                        c[2].saturating_add(dz),
+                    ];
                     if let Some(ids) = grid.get(&key) {
-                        if let Some(&id) = ids
-                            .iter()
-                            .find(|&&id| (kept[id as usize] - p).amax() <= tol)
-                        {
+                        if let Some(&id) = ids.iter().find(|&&id| (kept[id as usize] - p).amax() <= tol) {
                             found = Some(id);
                             break 'search;
                         }
@@ -437,7 +441,14 @@ mod tests {
         let positions = (0..8)
             .map(|i| Vec3::from_fn(|k, _| if i >> k & 1 == 1 { hi[k] } else { lo[k] }))
             .collect();
-        let quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        let quads = [
+            [0, 1, 3, 2],
+            [4, 6, 7, 5],
+            [0, 4, 5, 1],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 5, 7, 3],
+        ];
         let triangles = quads
             .iter()
             .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
@@ -456,7 +467,11 @@ mod tests {
             box_mesh([0.0, 1.0, 0.0], [1.0, 2.0, 1.0]),
         ] {
             let soup = Mesh {
-                positions: b.triangles.iter().flat_map(|t| t.map(|v| b.positions[v as usize])).collect(),
+                positions: b
+                    .triangles
+                    .iter()
+                    .flat_map(|t| t.map(|v| b.positions[v as usize]))
+                    .collect(),
                 triangles: (0..12u32).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect(),
             };
             m.append(&soup);

@@ -70,14 +70,23 @@ mod tests {
         assert_eq!(parse("0\n3\n 2 \n\n", 3).unwrap(), vec![0, 3, 2]);
         assert_eq!(parse("", 0).unwrap(), Vec::<u32>::new());
         let e = parse("0\n1\n", 3).unwrap_err().to_string();
-        assert!(e.contains("m.seg") && e.contains("2 segment ids") && e.contains("3 faces"), "{e}");
+        assert!(
+            e.contains("m.seg") && e.contains("2 segment ids") && e.contains("3 faces"),
+            "{e}"
+        );
         let e = parse("0\n1\n1\n1\n", 3).unwrap_err().to_string();
         assert!(e.contains("4 segment ids") && e.contains("3 faces"), "{e}");
     }
 
     #[test]
     fn rejects_bad_lines() {
-        for (text, line) in [("0\nx\n1\n", 2), ("0\n-1\n1\n", 2), ("0\n1 2\n1\n", 2), ("0\n\n1\n", 2), ("1.5\n", 1)] {
+        for (text, line) in [
+            ("0\nx\n1\n", 2),
+            ("0\n-1\n1\n", 2),
+            ("0\n1 2\n1\n", 2),
+            ("0\n\n1\n", 2),
+            ("1.5\n", 1),
+        ] {
             let e = parse(text, 3).unwrap_err().to_string();
             assert!(e.contains(&format!("m.seg: line {line}")), "{text:?}: {e}");
         }
