@@ -645,6 +645,26 @@ mod tests {
         }
 
         #[test]
+        fn nearly_flat_or_straight_inputs_fit(
+            pts in proptest::collection::vec((-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64), 4..40),
+            noise in prop_oneof![Just(0.0), Just(1e-13), Just(1e-9), Just(1e-6)],
+            line in any::<bool>(),
+        ) {
+            // Squash the cloud onto a tilted plane (or line) plus a little noise.
+            let r = Rotation3::from_euler_angles(0.7, -0.4, 1.9);
+            let pts: Vec<Vec3> = pts
+                .into_iter()
+                .map(|(x, y, z)| r * Vec3::new(x, if line { y * noise } else { y }, z * noise))
+                .collect();
+            let fit = fit_points(&pts).unwrap();
+            prop_assert!(right_handed(&fit));
+            prop_assert!(fit.lengths.iter().all(|&l| l >= MIN_THICKNESS_ABS));
+            for p in &pts {
+                prop_assert!(fit.contains(p, 1e-12));
+            }
+        }
+
+        #[test]
         fn fit_never_panics_and_contains(pts in proptest::collection::vec((-3i32..3, -3i32..3, -3i32..3), 1..30), scale in 1e-3..1e3f64) {
             // Integer grids make many coplanar / collinear / repeated points.
             let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f64, y as f64, z as f64) * scale).collect();

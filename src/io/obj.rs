@@ -74,6 +74,7 @@ pub fn read_obj(path: impl AsRef<Path>) -> Result<Vec<ObjGroup>> {
 
 /// Parses OBJ text; `path` names the source in errors.
 pub fn parse_obj(text: &str, path: &Path) -> Result<Vec<ObjGroup>> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut positions: Vec<Vec3> = Vec::new();
     let (mut n_vt, mut n_vn) = (0usize, 0usize);
     let mut groups: Vec<(String, Vec<[u32; 3]>)> = Vec::new();

@@ -34,6 +34,7 @@ const HEADERS: [&str; 8] = [
 
 /// Parses OFF text; `path` names the source in errors.
 pub fn parse_off(text: &str, path: &Path) -> Result<OffMesh> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let err = |line: usize, msg: String| Error::parse(path, format!("line {line}"), msg);
     let mut lines = text
         .lines()
