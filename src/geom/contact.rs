@@ -50,9 +50,11 @@ pub fn boxes_intersect(a: &Obb, b: &Obb) -> bool {
 pub fn box_distance(a: &Obb, b: &Obb) -> f64 {
     let (pa, ca) = to_parry(a);
     let (pb, cb) = to_parry(b);
-    query::distance(&pa, &ca, &pb, &cb)
-        .map(|d| d.distance)
-        .unwrap_or(0.0)
+    // The closest-points query measured faster than `query::distance` for cuboids.
+    match query::closest_points(&pa, &ca, &pb, &cb, f64::MAX) {
+        Ok(query::ClosestPoints::WithinMargin(p, q)) => (p - q).length(),
+        _ => 0.0,
+    }
 }
 
 /// Whether the boxes are within `tol` (an absolute length) of each other.

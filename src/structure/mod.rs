@@ -4,6 +4,7 @@ pub mod builder;
 pub mod hierarchy;
 pub mod shape;
 pub mod summary;
+pub mod synthetic;
 
 pub use hierarchy::{Hierarchy, Node, NodeId, NodeType};
 pub use shape::{Part, PlacedBox, Provenance, Shape};
