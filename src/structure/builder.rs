@@ -26,15 +26,15 @@ pub struct BuildOptions {
     /// Two boxes are the same box when their corner sets are this close (symmetric Hausdorff
     /// distance of the 8 corners, which ignores how the axes are signed or ordered): the
     /// tolerance for every symmetry test, for points on a symmetry plane, ring or line, and
-    /// for equal sizes.
+    /// for equal sizes. Default 0.02.
     pub match_tol: f64,
     /// ...but never looser than this fraction of the smaller box's own diagonal, so small parts
-    /// are compared at their own scale.
+    /// are compared at their own scale. Default 0.15.
     pub part_match_tol: f64,
-    /// Boxes (and nodes) at most this far apart are in contact.
+    /// Boxes (and nodes) at most this far apart are in contact. Default 0.02.
     pub contact_tol: f64,
     /// Reflection planes whose normals differ by less than this angle (radians) and whose
-    /// offsets differ by less than `match_tol` are one plane.
+    /// offsets differ by less than `match_tol` are one plane. Default 0.05 (about 3 degrees).
     pub plane_angle_tol: f64,
     pub reflections: bool,
     /// Rotational groups: at least 3 equal boxes equally spaced on a circle, turning with it.
@@ -1048,6 +1048,12 @@ mod tests {
         assert!(matches!(h.nodes[h.root], Node::Sym { .. }));
     }
 
+    fn grid_like(n: usize) -> Vec<Obb> {
+        (0..n)
+            .map(|i| Obb::axis_aligned(Vec3::new(i as f64, 0.0, 0.0), Vec3::new(0.5, 0.7, 0.9)))
+            .collect()
+    }
+
     #[test]
     fn degenerate_layouts_never_panic() {
         let unit = Obb::axis_aligned(Vec3::zeros(), Vec3::repeat(1.0));
@@ -1080,6 +1086,10 @@ mod tests {
         let h = build_hierarchy(&mixed, &opts());
         h.validate(mixed.len()).unwrap();
         assert_instances_match(&h, &mixed, 0.02);
+        // Even a NaN box (which `Obb::new` would reject) gives a valid tree, not a panic.
+        let mut nan = grid_like(5);
+        nan[2].center.x = f64::NAN;
+        build_hierarchy(&nan, &opts()).validate(5).unwrap();
         // Many identical boxes in a row: one long translation.
         let row: Vec<Obb> = (0..40)
             .map(|i| unit.translated(&Vec3::new(2.0 * i as f64, 0.0, 0.0)))
