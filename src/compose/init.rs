@@ -26,8 +26,10 @@ pub struct Assembly {
 
 /// The subtree of `h` induced by the parts `keep` (renumbered `0..keep.len()` in the order of
 /// `keep`). Nodes left with one child collapse into it. A symmetry group with implied instances
-/// is kept when any generator leaf is kept; a group with explicit copies is kept whole only when
-/// all of its parts are kept, otherwise its kept parts become plain leaves.
+/// is kept when any generator leaf is kept. A group with explicit copies is kept whole only when
+/// all of its parts ([`Hierarchy::all_parts`]) are kept; otherwise it becomes the induced
+/// subtree of its generator (where nested groups that are still whole stay groups) followed by
+/// its kept copies as plain leaves, joined left to right by adjacency nodes.
 pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
     let max = keep.iter().copied().max()?;
     let mut new_index = vec![usize::MAX; max + 1];
@@ -79,21 +81,27 @@ pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
                 symmetry,
                 copies,
             } => {
-                let gen = h.leaf_parts(*child)[0];
-                if kept(gen) && copies.iter().all(|&c| kept(c)) {
-                    let c = out.push(Node::Leaf { part: idx[gen] });
+                let whole = h.all_parts(id).iter().all(|&p| kept(p));
+                // With every part kept, the generator comes back unchanged.
+                let gen = go(h, *child, out, kept, idx);
+                if whole {
                     return Some(out.push(Node::Sym {
-                        child: c,
+                        child: gen?,
                         symmetry: *symmetry,
                         copies: copies.iter().map(|&p| idx[p]).collect(),
                     }));
                 }
-                let leaves: Vec<NodeId> = std::iter::once(gen)
-                    .chain(copies.iter().copied())
-                    .filter(|&p| kept(p))
-                    .map(|p| out.push(Node::Leaf { part: idx[p] }))
+                let rest: Vec<NodeId> = gen
+                    .into_iter()
+                    .chain(
+                        copies
+                            .iter()
+                            .filter(|&&p| kept(p))
+                            .map(|&p| out.push(Node::Leaf { part: idx[p] }))
+                            .collect::<Vec<_>>(),
+                    )
                     .collect();
-                chain(out, leaves)
+                chain(out, rest)
             }
         }
     }
@@ -245,6 +253,64 @@ mod tests {
         assert_eq!(i.type_counts(), (2, 1, 0));
         assert_eq!(i.leaf_parts(i.root), vec![1, 0]);
         assert!(induced_hierarchy(h, &[]).is_none());
+    }
+
+    /// adj(leaf 0, sym_z(sym_x(leaf 1, [2]), [3, 4])) over five boxes.
+    fn nested_source() -> Shape {
+        let refl = |n: Vec3| Symmetry::Reflect {
+            normal: n,
+            point: Vec3::zeros(),
+        };
+        let h = Hierarchy {
+            root: 4,
+            nodes: vec![
+                Node::Leaf { part: 1 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: refl(Vec3::x()),
+                    copies: vec![2],
+                },
+                Node::Sym {
+                    child: 1,
+                    symmetry: refl(Vec3::z()),
+                    copies: vec![3, 4],
+                },
+                Node::Leaf { part: 0 },
+                Node::Adj { left: 3, right: 2 },
+            ],
+        };
+        Shape::new("n", (0..5).map(|i| boxed(i as f64)).collect(), Some(h))
+    }
+
+    #[test]
+    fn induced_subtree_of_nested_copies() {
+        let s = nested_source();
+        let h = s.hierarchy.as_ref().unwrap();
+        // Everything but the seat: the nested group, whole, parts renumbered.
+        let i = induced_hierarchy(h, &[4, 3, 2, 1]).unwrap();
+        i.validate(4).unwrap();
+        assert_eq!(i.type_counts(), (1, 0, 2));
+        assert_eq!(i.all_parts(i.root), vec![3, 2, 1, 0]);
+        assert_eq!(i.sym_instances(i.root), vec![(1, 3, 1), (1, 2, 0)]);
+        // One z-copy dropped: the inner pair stays a group, the other copy a leaf.
+        let i = induced_hierarchy(h, &[0, 1, 2, 4]).unwrap();
+        i.validate(4).unwrap();
+        assert_eq!(i.type_counts(), (3, 2, 1));
+        assert_eq!(i.all_parts(i.root), vec![0, 1, 2, 3]);
+        let Node::Adj { right, .. } = i.nodes[i.root] else {
+            panic!("{i:?}")
+        };
+        let Node::Adj { left: pair, .. } = i.nodes[right] else {
+            panic!("{i:?}")
+        };
+        assert_eq!(i.sym_instances(pair), vec![(1, 1, 2)]);
+        // The inner pair broken too: plain leaves, generator side first.
+        let i = induced_hierarchy(h, &[3, 2]).unwrap();
+        i.validate(2).unwrap();
+        assert_eq!(i.type_counts(), (2, 1, 0));
+        assert_eq!(i.leaf_parts(i.root), vec![1, 0]);
+        let i = induced_hierarchy(h, &[1, 4]).unwrap();
+        assert_eq!((i.type_counts(), i.leaf_parts(i.root)), ((2, 1, 0), vec![0, 1]));
     }
 
     #[test]

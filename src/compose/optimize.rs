@@ -138,7 +138,8 @@ pub fn nodes_to_resynthesize(h: &Hierarchy, etas: &[f64], threshold: f64) -> Vec
 }
 
 /// Applies an adjustment to the shape: leaves take their new box, symmetry nodes their new
-/// group, and explicit copies are regenerated from their generator so groups stay consistent.
+/// group, and explicit copies are regenerated from their generator parts so groups stay
+/// consistent (inner groups first, so a nested group copies already regenerated boxes).
 pub fn apply_adjustment(shape: &mut Shape, adj: &Adjustment) -> Result<()> {
     let h = shape
         .hierarchy
@@ -159,26 +160,18 @@ pub fn apply_adjustment(shape: &mut Shape, adj: &Adjustment) -> Result<()> {
             }
         }
     }
-    for node in &h.nodes {
-        if let Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } = node
-        {
-            if let (Node::Leaf { part }, false) = (&h.nodes[*child], copies.is_empty()) {
-                let gen = shape.parts[*part].obb;
-                for (k, &c) in copies.iter().enumerate() {
-                    shape.parts[c].obb = symmetry.apply(&gen, k as u32 + 1);
-                }
+    for id in h.post_order() {
+        if let Node::Sym { symmetry, .. } = &h.nodes[id] {
+            for (k, gen, c) in h.sym_instances(id) {
+                shape.parts[c].obb = symmetry.apply(&shape.parts[gen].obb, k);
             }
         }
     }
     Ok(())
 }
 
-/// Replaces the subtree at `node` by a synthesised substructure. Its boxes (with symmetry
-/// instances over single leaves made explicit) are matched greedily, by box error, to the parts
+/// Replaces the subtree at `node` by a synthesised substructure. Its boxes (with every implied
+/// symmetry instance made an explicit copy) are matched greedily, by box error, to the parts
 /// the subtree had: matched parts keep their identity (mesh, provenance) and take the new box,
 /// new boxes become added parts, unmatched old parts are removed. A box and a part only match
 /// when their corners are within `match_distance` of each other ([`Obb::corner_distance`]).
@@ -195,10 +188,11 @@ pub fn splice_substructure(
         .ok_or_else(|| Error::invalid("composition", "shape has no hierarchy"))?;
     sub.hierarchy.validate(sub.boxes.len())?;
     let old_parts = h.all_parts(node);
-    // New subtree with every leaf-generator symmetry instance as its own box.
+    // New subtree with every symmetry instance as its own box: inner groups first, so an outer
+    // group copies the inner copies too (copy order as `Hierarchy::all_parts` defines it).
     let mut boxes = sub.boxes.clone();
     let mut sh = sub.hierarchy.clone();
-    for id in 0..sh.nodes.len() {
+    for id in sh.post_order() {
         if let Node::Sym {
             child,
             symmetry,
@@ -206,19 +200,20 @@ pub fn splice_substructure(
         } = &sh.nodes[id]
         {
             if copies.is_empty() {
-                if let Node::Leaf { part } = sh.nodes[*child] {
-                    let mut new_copies = Vec::new();
-                    for k in 1..symmetry.count() {
-                        boxes.push(symmetry.apply(&sub.boxes[part], k));
+                let (c, s) = (*child, *symmetry);
+                let gen = sh.all_parts(c);
+                let mut new_copies = Vec::with_capacity(gen.len() * (s.count() as usize - 1));
+                for k in 1..s.count() {
+                    for &g in &gen {
+                        boxes.push(s.apply(&boxes[g], k));
                         new_copies.push(boxes.len() - 1);
                     }
-                    let (c, s) = (*child, *symmetry);
-                    sh.nodes[id] = Node::Sym {
-                        child: c,
-                        symmetry: s,
-                        copies: new_copies,
-                    };
                 }
+                sh.nodes[id] = Node::Sym {
+                    child: c,
+                    symmetry: s,
+                    copies: new_copies,
+                };
             }
         }
     }
@@ -589,6 +584,127 @@ mod tests {
         }
         assert!(out.log.len() >= 3);
         assert_eq!(out.shape.parts[2].provenance.as_ref().unwrap().part, 2);
+    }
+
+    fn refl(n: Vec3) -> Symmetry {
+        Symmetry::Reflect {
+            normal: n,
+            point: Vec3::zeros(),
+        }
+    }
+
+    /// Seat 0 and four legs as sym_z(sym_x(leg 1, [2]), [3, 4]); legs have meshes.
+    fn four_legs() -> Shape {
+        let leg = |x: f64, z: f64| Obb::axis_aligned(Vec3::new(x, -0.3, z), Vec3::new(0.05, 0.4, 0.06));
+        let mut parts: Vec<Part> = [
+            Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.1, 1.0)),
+            leg(0.4, 0.3),
+            leg(-0.4, 0.3),
+            leg(0.4, -0.3),
+            leg(-0.4, -0.3),
+        ]
+        .iter()
+        .map(|&b| Part::from_obb(b))
+        .collect();
+        for (i, p) in parts.iter_mut().enumerate().skip(1) {
+            p.mesh = Some(format!("leg{i}.obj"));
+        }
+        let h = Hierarchy {
+            root: 4,
+            nodes: vec![
+                Node::Leaf { part: 1 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: refl(Vec3::x()),
+                    copies: vec![2],
+                },
+                Node::Sym {
+                    child: 1,
+                    symmetry: refl(Vec3::z()),
+                    copies: vec![3, 4],
+                },
+                Node::Leaf { part: 0 },
+                Node::Adj { left: 3, right: 2 },
+            ],
+        };
+        let s = Shape::new("legs", parts, Some(h));
+        s.validate().unwrap();
+        s
+    }
+
+    #[test]
+    fn adjustment_regenerates_nested_copies() {
+        let mut s = four_legs();
+        let moved = Obb::axis_aligned(Vec3::new(0.35, -0.25, 0.2), Vec3::new(0.04, 0.5, 0.05));
+        let mut symmetries = vec![None; 5];
+        // The outer plane moves to z = 0.1; the inner group is unchanged.
+        symmetries[2] = Some(Symmetry::Reflect {
+            normal: Vec3::z(),
+            point: Vec3::new(0.0, 0.0, 0.1),
+        });
+        let adj = Adjustment {
+            boxes: vec![None, Some(moved), None, None, None],
+            symmetries,
+        };
+        apply_adjustment(&mut s, &adj).unwrap();
+        let c = |i: usize| s.parts[i].obb.center;
+        assert!((c(1) - Vec3::new(0.35, -0.25, 0.2)).norm() < 1e-12);
+        assert!((c(2) - Vec3::new(-0.35, -0.25, 0.2)).norm() < 1e-12);
+        assert!((c(3) - Vec3::new(0.35, -0.25, 0.0)).norm() < 1e-12);
+        assert!((c(4) - Vec3::new(-0.35, -0.25, 0.0)).norm() < 1e-12);
+        for i in 2..5 {
+            assert!((s.parts[i].obb.lengths - moved.lengths).norm() < 1e-12);
+        }
+        s.validate().unwrap();
+    }
+
+    #[test]
+    fn splice_makes_nested_implied_instances_explicit() {
+        let mut s = four_legs();
+        // Synthesis returns GRASS-style legs: one box, implied x then z reflections.
+        let mut hierarchy = Hierarchy::leaf(0);
+        let inner = hierarchy.push(Node::Sym {
+            child: 0,
+            symmetry: refl(Vec3::x()),
+            copies: vec![],
+        });
+        hierarchy.root = hierarchy.push(Node::Sym {
+            child: inner,
+            symmetry: refl(Vec3::z()),
+            copies: vec![],
+        });
+        let leg = Obb::axis_aligned(Vec3::new(0.41, -0.3, 0.3), Vec3::new(0.05, 0.4, 0.06));
+        let sub = Substructure {
+            boxes: vec![leg],
+            hierarchy,
+        };
+        let (removed, added) = splice_substructure(&mut s, 2, &sub, 0.1).unwrap();
+        // All four legs were matched: meshes kept, nothing added or removed.
+        assert!(removed.is_empty() && added.is_empty(), "{removed:?} {added:?}");
+        assert_eq!(s.parts.len(), 5);
+        assert_eq!(s.parts.iter().filter(|p| p.mesh.is_some()).count(), 4);
+        let h = s.hierarchy.as_ref().unwrap();
+        let outer = (0..h.nodes.len())
+            .find(|&id| h.sym_instances(id).len() == 2)
+            .unwrap();
+        for (k, g, c) in h.sym_instances(outer) {
+            let Node::Sym { symmetry, .. } = h.nodes[outer] else {
+                unreachable!()
+            };
+            assert!(
+                symmetry
+                    .apply(&s.parts[g].obb, k)
+                    .corner_distance(&s.parts[c].obb)
+                    < 1e-12
+            );
+        }
+        // Each leg sits where its mesh was (x moved by 0.01 outward at most).
+        for p in &s.parts[1..] {
+            let i: usize = p.mesh.as_ref().unwrap()[3..4].parse().unwrap();
+            let was = four_legs().parts[i].obb.center;
+            assert!((p.obb.center - was).norm() <= 0.01 + 1e-12, "{i}");
+        }
+        assert_eq!(s.placed_boxes().len(), 5);
     }
 
     #[test]

@@ -155,6 +155,47 @@ mod tests {
         assert_eq!(shape_to_string(&back), text);
     }
 
+    #[test]
+    fn nested_copies_round_trip_exactly() {
+        use crate::structure::builder::{build_hierarchy, BuildOptions};
+        use crate::structure::synthetic::chair;
+        // Builder output on a turned, moved chair: nested groups with explicit copies and
+        // symmetry parameters that are not round numbers.
+        let turn = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 0.7);
+        let boxes: Vec<Obb> = chair(true)
+            .boxes
+            .iter()
+            .map(|b| b.rotated_about(&turn, &Vec3::new(0.1, 1.0 / 3.0, -0.2)))
+            .collect();
+        let h = build_hierarchy(&boxes, &BuildOptions::default());
+        let nested = h.nodes.iter().any(|n| match n {
+            Node::Sym { child, copies, .. } => {
+                !copies.is_empty() && matches!(h.nodes[*child], Node::Sym { .. })
+            }
+            _ => false,
+        });
+        assert!(nested, "{h:?}");
+        let s = Shape::new("nested", boxes.into_iter().map(Part::from_obb).collect(), Some(h));
+        s.validate().unwrap();
+        let text = shape_to_string(&s);
+        let back = shape_from_str(&text, Path::new("n.json")).unwrap();
+        assert_eq!(back, s);
+        assert_eq!(shape_to_string(&back), text);
+        // A copy count that does not fit the generator is refused with the node named.
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let nodes = v["hierarchy"]["nodes"].as_array_mut().unwrap();
+        let outer = nodes
+            .iter_mut()
+            .find(|n| n["copies"].as_array().is_some_and(|c| c.len() == 2))
+            .unwrap();
+        outer["copies"].as_array_mut().unwrap().pop();
+        let e = err(&v.to_string());
+        assert!(
+            e.contains("hierarchy node") && e.contains("expected (instances - 1)"),
+            "{e}"
+        );
+    }
+
     fn err(text: &str) -> String {
         shape_from_str(text, Path::new("bad.json"))
             .unwrap_err()

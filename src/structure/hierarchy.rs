@@ -24,9 +24,13 @@ pub enum Node {
     Leaf { part: usize },
     /// Two adjacent substructures.
     Adj { left: NodeId, right: NodeId },
-    /// A generator substructure repeated by a symmetry group. When the generator is a single
-    /// leaf, `copies` may list the parts that realise instances 1..count (each has its own box
-    /// and mesh); otherwise the instances are implied, as in GRASS.
+    /// A generator substructure repeated by a symmetry group. With empty `copies` the instances
+    /// are implied, as in GRASS. Otherwise `copies` lists the parts that realise them (each has
+    /// its own box and mesh, e.g. the real legs of a scanned chair): with `G =
+    /// all_parts(child)` ([`Hierarchy::all_parts`]), `copies[(k - 1) * G.len() + j]` realises
+    /// instance `k` (1..count) of generator part `G[j]`. A generator with explicit copies may
+    /// hold no group with implied instances (those instances would be neither parts nor
+    /// implied by anything for the copies).
     Sym {
         child: NodeId,
         symmetry: Symmetry,
@@ -84,7 +88,8 @@ impl Hierarchy {
 
     /// Checks the tree invariants against a shape with `num_parts` parts: ids in range, every node
     /// reachable from the root exactly once, and every part covered exactly once (as a leaf or a
-    /// symmetry copy). `copies` must match the group's instance count and sit over a leaf.
+    /// symmetry copy). Non-empty `copies` must hold `(count - 1) * G` parts for a generator of
+    /// `G` parts, and that generator may hold no group with implied instances.
     pub fn validate(&self, num_parts: usize) -> Result<()> {
         let n = self.nodes.len();
         let ctx = |id: NodeId| format!("hierarchy node {id}");
@@ -97,7 +102,38 @@ impl Hierarchy {
                 format!("root {} is not a node (there are {n})", self.root),
             ));
         }
+        // Pass 1: the arena is a tree under the root.
         let mut seen = vec![false; n];
+        let mut stack = vec![self.root];
+        while let Some(id) = stack.pop() {
+            if seen[id] {
+                return Err(Error::invalid(
+                    ctx(id),
+                    "is reached twice (the hierarchy is not a tree)",
+                ));
+            }
+            seen[id] = true;
+            let node = &self.nodes[id];
+            if let Node::Adj { left, right } = node {
+                if left == right {
+                    return Err(Error::invalid(ctx(id), "both children are the same node"));
+                }
+            }
+            for c in node.children() {
+                if c >= n {
+                    return Err(Error::invalid(
+                        ctx(id),
+                        format!("child {c} is not a node (there are {n})"),
+                    ));
+                }
+                stack.push(c);
+            }
+        }
+        if let Some(id) = seen.iter().position(|s| !s) {
+            return Err(Error::invalid(ctx(id), "is not reachable from the root"));
+        }
+
+        // Pass 2, children first: symmetry groups, copy counts and part coverage.
         let mut covered: Vec<Option<NodeId>> = vec![None; num_parts];
         let mut cover = |part: usize, by: NodeId| -> Result<()> {
             match covered.get_mut(part) {
@@ -115,31 +151,19 @@ impl Hierarchy {
                 }
             }
         };
-        let mut stack = vec![self.root];
-        while let Some(id) = stack.pop() {
-            if seen[id] {
-                return Err(Error::invalid(
-                    ctx(id),
-                    "is reached twice (the hierarchy is not a tree)",
-                ));
-            }
-            seen[id] = true;
-            let node = &self.nodes[id];
-            for c in node.children() {
-                if c >= n {
-                    return Err(Error::invalid(
-                        ctx(id),
-                        format!("child {c} is not a node (there are {n})"),
-                    ));
+        // Explicit parts under each node, and a group with implied instances under it if any.
+        let mut parts_under = vec![0usize; n];
+        let mut implied_under: Vec<Option<NodeId>> = vec![None; n];
+        for id in self.post_order() {
+            match &self.nodes[id] {
+                Node::Leaf { part } => {
+                    parts_under[id] = 1;
+                    cover(*part, id)?;
                 }
-                stack.push(c);
-            }
-            match node {
-                Node::Leaf { part } => cover(*part, id)?,
-                Node::Adj { left, right } if left == right => {
-                    return Err(Error::invalid(ctx(id), "both children are the same node"));
+                Node::Adj { left, right } => {
+                    parts_under[id] = parts_under[*left] + parts_under[*right];
+                    implied_under[id] = implied_under[*left].or(implied_under[*right]);
                 }
-                Node::Adj { .. } => {}
                 Node::Sym {
                     child,
                     symmetry,
@@ -148,32 +172,38 @@ impl Hierarchy {
                     symmetry
                         .validated()
                         .map_err(|e| Error::invalid(ctx(id), e.to_string()))?;
-                    if !copies.is_empty() {
-                        if !matches!(self.nodes[*child], Node::Leaf { .. }) {
-                            return Err(Error::invalid(
-                                ctx(id),
-                                "symmetry copies are only allowed over a leaf",
-                            ));
-                        }
-                        if copies.len() + 1 != symmetry.count() as usize {
-                            return Err(Error::invalid(
-                                ctx(id),
-                                format!(
-                                    "{} copies for a group of {} instances",
-                                    copies.len(),
-                                    symmetry.count()
-                                ),
-                            ));
-                        }
-                        for &p in copies {
-                            cover(p, id)?;
-                        }
+                    let g = parts_under[*child];
+                    parts_under[id] = g + copies.len();
+                    if copies.is_empty() {
+                        implied_under[id] = Some(id);
+                        continue;
+                    }
+                    if let Some(inner) = implied_under[*child] {
+                        return Err(Error::invalid(
+                            ctx(id),
+                            format!(
+                                "has symmetry copies but its generator holds node {inner}, a \
+                                 group with implied instances (give that group copies too)"
+                            ),
+                        ));
+                    }
+                    let c = symmetry.count() as usize;
+                    if copies.len() != (c - 1) * g {
+                        return Err(Error::invalid(
+                            ctx(id),
+                            format!(
+                                "{} copies for a group of {c} instances over a generator of {g} \
+                                 part(s): expected (instances - 1) x (generator parts) = {}",
+                                copies.len(),
+                                (c - 1) * g
+                            ),
+                        ));
+                    }
+                    for &p in copies {
+                        cover(p, id)?;
                     }
                 }
             }
-        }
-        if let Some(id) = seen.iter().position(|s| !s) {
-            return Err(Error::invalid(ctx(id), "is not reachable from the root"));
         }
         if let Some(p) = covered.iter().position(|c| c.is_none()) {
             return Err(Error::invalid(
@@ -248,24 +278,56 @@ impl Hierarchy {
         out
     }
 
-    /// Every part under `id`: leaves and symmetry copies.
+    /// Every part under `id`, leaves and symmetry copies, in a fixed order that explicit copies
+    /// are indexed by: depth first, left before right, and at a symmetry node the parts of its
+    /// generator followed by its `copies` as stored (all of instance 1, then instance 2, ...).
+    /// So `sym(sym(leaf a, [b]), [c, d])` lists `[a, b, c, d]`.
     pub fn all_parts(&self, id: NodeId) -> Vec<usize> {
+        enum Step {
+            Visit(NodeId),
+            Copies(NodeId),
+        }
         let mut out = Vec::new();
-        let mut stack = vec![id];
-        while let Some(n) = stack.pop() {
-            match &self.nodes[n] {
-                Node::Leaf { part } => out.push(*part),
-                Node::Adj { left, right } => {
-                    stack.push(*right);
-                    stack.push(*left);
+        let mut stack = vec![Step::Visit(id)];
+        while let Some(step) = stack.pop() {
+            match step {
+                Step::Copies(n) => {
+                    if let Node::Sym { copies, .. } = &self.nodes[n] {
+                        out.extend_from_slice(copies);
+                    }
                 }
-                Node::Sym { child, copies, .. } => {
-                    out.extend_from_slice(copies);
-                    stack.push(*child);
-                }
+                Step::Visit(n) => match &self.nodes[n] {
+                    Node::Leaf { part } => out.push(*part),
+                    Node::Adj { left, right } => {
+                        stack.push(Step::Visit(*right));
+                        stack.push(Step::Visit(*left));
+                    }
+                    Node::Sym { child, .. } => {
+                        stack.push(Step::Copies(n));
+                        stack.push(Step::Visit(*child));
+                    }
+                },
             }
         }
         out
+    }
+
+    /// The explicit instances of symmetry node `id`: `(k, generator part, copy part)` for every
+    /// instance `k >= 1` of every generator part, in `copies` order (empty for a node that is
+    /// not a symmetry node or implies its instances).
+    pub fn sym_instances(&self, id: NodeId) -> Vec<(u32, usize, usize)> {
+        let Node::Sym { child, copies, .. } = &self.nodes[id] else {
+            return Vec::new();
+        };
+        if copies.is_empty() {
+            return Vec::new();
+        }
+        let gen = self.all_parts(*child);
+        copies
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| ((i / gen.len()) as u32 + 1, gen[i % gen.len()], c))
+            .collect()
     }
 
     /// Reachable node count by type: (leaves, adjacency, symmetry).
@@ -442,6 +504,114 @@ mod tests {
             copies: vec![3, 1],
         };
         assert!(copies.validate(4).unwrap_err().to_string().contains("copies"));
+    }
+
+    /// adj(leaf 0, sym_z(sym_x(leaf 1, [2]), [3, 4])): four legs under one node.
+    fn nested() -> Hierarchy {
+        let rz = Symmetry::Reflect {
+            normal: Vec3::z(),
+            point: Vec3::zeros(),
+        };
+        Hierarchy {
+            root: 4,
+            nodes: vec![
+                Node::Leaf { part: 1 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: reflect(),
+                    copies: vec![2],
+                },
+                Node::Sym {
+                    child: 1,
+                    symmetry: rz,
+                    copies: vec![3, 4],
+                },
+                Node::Leaf { part: 0 },
+                Node::Adj { left: 3, right: 2 },
+            ],
+        }
+    }
+
+    #[test]
+    fn nested_copies_validate_and_list_in_order() {
+        let h = nested();
+        h.validate(5).unwrap();
+        assert_eq!(h.all_parts(h.root), vec![0, 1, 2, 3, 4]);
+        assert_eq!(h.all_parts(2), vec![1, 2, 3, 4]);
+        assert_eq!(h.leaf_parts(h.root), vec![0, 1]);
+        assert_eq!(h.sym_instances(2), vec![(1, 1, 3), (1, 2, 4)]);
+        assert_eq!(h.sym_instances(1), vec![(1, 1, 2)]);
+        assert!(h.sym_instances(0).is_empty());
+        // A translation of three over the pair: copies of instance 1, then of instance 2.
+        let mut t = nested();
+        t.nodes[2] = Node::Sym {
+            child: 1,
+            symmetry: Symmetry::Translate {
+                displacement: Vec3::z(),
+                count: 3,
+            },
+            copies: vec![3, 4, 5, 6],
+        };
+        t.validate(7).unwrap();
+        assert_eq!(
+            t.sym_instances(2),
+            vec![(1, 1, 3), (1, 2, 4), (2, 1, 5), (2, 2, 6)]
+        );
+        // Leaf generators are the one-part case.
+        assert_eq!(sample().sym_instances(4), vec![(1, 2, 3)]);
+    }
+
+    #[test]
+    fn nested_copy_errors_are_named() {
+        let err = |h: &Hierarchy, parts: usize| h.validate(parts).unwrap_err().to_string();
+        let mut short = nested();
+        short.nodes[2] = Node::Sym {
+            child: 1,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::z(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![3],
+        };
+        let e = err(&short, 4);
+        assert!(
+            e.contains("hierarchy node 2") && e.contains("generator of 2 part(s)"),
+            "{e}"
+        );
+        assert!(e.contains("= 2"), "{e}");
+        // An inner group with implied instances under explicit copies.
+        let mut implied = nested();
+        implied.nodes[1] = Node::Sym {
+            child: 0,
+            symmetry: reflect(),
+            copies: vec![],
+        };
+        implied.nodes[2] = Node::Sym {
+            child: 1,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::z(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![3],
+        };
+        let e = err(&implied, 4);
+        assert!(e.contains("node 1") && e.contains("implied instances"), "{e}");
+        // ...while implied instances over explicit copies are fine (GRASS-style nesting).
+        let mut outer_implied = nested();
+        outer_implied.nodes[2] = Node::Sym {
+            child: 1,
+            symmetry: reflect(),
+            copies: vec![],
+        };
+        outer_implied.validate(3).unwrap();
+        // A copy that is also a leaf.
+        let mut twice = nested();
+        twice.nodes[2] = Node::Sym {
+            child: 1,
+            symmetry: reflect(),
+            copies: vec![3, 1],
+        };
+        assert!(err(&twice, 4).contains("part 1 is already covered"));
     }
 
     #[test]

@@ -86,8 +86,9 @@ impl Shape {
         self.parts.iter().map(|p| p.obb).collect()
     }
 
-    /// Every box of the shape with implied symmetry instances generated. Parts realised as
-    /// symmetry copies appear once, as themselves. Nested groups compose.
+    /// Every box of the shape with implied symmetry instances generated, in
+    /// [`Hierarchy::all_parts`] order for the parts. Parts realised as explicit symmetry copies
+    /// (at any depth) appear once, as themselves, with instance 0. Nested implied groups compose.
     pub fn placed_boxes(&self) -> Vec<PlacedBox> {
         let Some(h) = &self.hierarchy else {
             return self
@@ -162,6 +163,71 @@ impl Shape {
 mod tests {
     use super::*;
     use crate::geom::Symmetry;
+
+    #[test]
+    fn explicit_nested_copies_appear_as_themselves() {
+        // Four real legs: sym_z(sym_x(leg 1, [2]), [3, 4]) beside the seat 0; an implied
+        // reflection in y over the whole thing doubles every box.
+        let leg = |x: f64, z: f64| {
+            Part::from_obb(Obb::axis_aligned(
+                Vec3::new(x, -0.3, z),
+                Vec3::new(0.05, 0.4, 0.06),
+            ))
+        };
+        let seat = Part::from_obb(Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.1, 1.0)));
+        let parts = vec![
+            seat,
+            leg(0.4, 0.3),
+            leg(-0.4, 0.3),
+            leg(0.4, -0.3),
+            leg(-0.4, -0.3),
+        ];
+        let refl = |n: Vec3| Symmetry::Reflect {
+            normal: n,
+            point: Vec3::zeros(),
+        };
+        let mut h = Hierarchy {
+            root: 4,
+            nodes: vec![
+                Node::Leaf { part: 1 },
+                Node::Sym {
+                    child: 0,
+                    symmetry: refl(Vec3::x()),
+                    copies: vec![2],
+                },
+                Node::Sym {
+                    child: 1,
+                    symmetry: refl(Vec3::z()),
+                    copies: vec![3, 4],
+                },
+                Node::Leaf { part: 0 },
+                Node::Adj { left: 3, right: 2 },
+            ],
+        };
+        let s = Shape::new("t", parts.clone(), Some(h.clone()));
+        s.validate().unwrap();
+        let placed = s.placed_boxes();
+        assert_eq!(
+            placed.iter().map(|b| b.part).collect::<Vec<_>>(),
+            vec![0, 1, 2, 3, 4]
+        );
+        for b in &placed {
+            assert_eq!((b.obb, b.instance), (parts[b.part].obb, 0));
+        }
+        h.nodes.push(Node::Sym {
+            child: 4,
+            symmetry: refl(Vec3::y()),
+            copies: vec![],
+        });
+        h.root = 5;
+        let s = Shape::new("t", parts, Some(h));
+        s.validate().unwrap();
+        let placed = s.placed_boxes();
+        assert_eq!(placed.len(), 10);
+        assert_eq!(placed[5].part, 0);
+        assert_eq!(placed[6].instance, 1);
+        assert!((placed[6].obb.center - Vec3::new(0.4, 0.3, 0.3)).norm() < 1e-12);
+    }
 
     #[test]
     fn placed_boxes_expand_nested_symmetry() {
