@@ -196,6 +196,18 @@ mod tests {
         );
     }
 
+    proptest::proptest! {
+        /// Any finite coordinates read back bit for bit (serde_json needs its
+        /// `float_roundtrip` feature for this; the default parser can be off by one ulp).
+        #[test]
+        fn coordinates_round_trip_bit_for_bit(x in -1e3f64..1e3, y in -1.0f64..1.0, z in proptest::num::f64::NORMAL) {
+            let mut s = sample();
+            s.parts[0].obb.center = Vec3::new(x, y, z);
+            let back = shape_from_str(&shape_to_string(&s), Path::new("p.json")).unwrap();
+            proptest::prop_assert_eq!(back.parts[0].obb.center, s.parts[0].obb.center);
+        }
+    }
+
     fn err(text: &str) -> String {
         shape_from_str(text, Path::new("bad.json"))
             .unwrap_err()

@@ -7,9 +7,11 @@
 //! no hash maps are iterated. Tolerances are fractions of the shape's bounding diagonal, so a
 //! shape and a moved or uniformly scaled copy of it get the same tree.
 //!
-//! Symmetry between already merged substructures (GRASS's "two leg pairs") is not detected:
-//! a [`Node::Sym`] over a non-leaf implies its instances, which would leave the parts that
-//! realise them uncovered, and every part here has its own box.
+//! Symmetry between substructures (GRASS's "two leg pairs" under one node) is detected too
+//! (see [`try_build_hierarchy`] and the `nested` module): every part here has its own box, so
+//! such groups list the parts realising their instances as explicit copies.
+
+mod nested;
 
 use super::{Hierarchy, Node, NodeId};
 use crate::error::{Error, Result};
@@ -45,6 +47,10 @@ pub struct BuildOptions {
     /// maps onto each other (e.g. tilted slats side by side). A pair that a reflection explains
     /// stays a reflection.
     pub translation_pairs: bool,
+    /// Symmetry between whole substructures: groups of groups (two leg pairs related by a
+    /// second reflection, rows of equal modules) and equal assemblies formed while merging.
+    /// Reflections and translations only; the switches above apply to them too.
+    pub nested: bool,
 }
 
 impl Default for BuildOptions {
@@ -58,6 +64,7 @@ impl Default for BuildOptions {
             rotations: true,
             translations: true,
             translation_pairs: true,
+            nested: true,
         }
     }
 }
@@ -538,19 +545,23 @@ fn verify_chain(ctx: &Ctx, chain: &[usize]) -> Option<SymmetryGroup> {
 /// then reflections whose plane explains more parts; then the smaller part indices. Sorted by
 /// generator.
 pub fn detect_symmetry_groups(boxes: &[Obb], opts: &BuildOptions) -> Vec<SymmetryGroup> {
-    let ctx = Ctx::new(boxes, opts);
+    part_groups(&Ctx::new(boxes, opts))
+}
+
+fn part_groups(ctx: &Ctx) -> Vec<SymmetryGroup> {
+    let opts = ctx.opts;
     let mut cands = Vec::new();
     let (refl, reflected) = if opts.reflections {
-        reflection_candidates(&ctx)
+        reflection_candidates(ctx)
     } else {
         (Vec::new(), BTreeSet::new())
     };
     cands.extend(refl);
     if opts.rotations {
-        cands.extend(rotation_candidates(&ctx));
+        cands.extend(rotation_candidates(ctx));
     }
     if opts.translations {
-        cands.extend(translation_candidates(&ctx, &reflected));
+        cands.extend(translation_candidates(ctx, &reflected));
     }
     cands.sort_by(|a, b| {
         b.parts
@@ -560,7 +571,7 @@ pub fn detect_symmetry_groups(boxes: &[Obb], opts: &BuildOptions) -> Vec<Symmetr
             .then(b.support.cmp(&a.support))
             .then(a.parts.cmp(&b.parts))
     });
-    let mut used = vec![false; boxes.len()];
+    let mut used = vec![false; ctx.boxes.len()];
     let mut groups = Vec::new();
     for c in cands {
         if c.parts.iter().any(|&p| used[p]) {
@@ -582,15 +593,24 @@ pub fn build_hierarchy(boxes: &[Obb], opts: &BuildOptions) -> Hierarchy {
 }
 
 /// [`build_hierarchy`], failing on an empty box list.
+///
+/// Steps: (a) symmetry groups of single parts ([`detect_symmetry_groups`]); (b) symmetry
+/// between the resulting substructures, repeated while new groups appear, so two reflection
+/// pairs of legs become a reflection over a reflection ([`BuildOptions::nested`]); (c)
+/// bottom-up merging of the pair in contact with the smallest union bounds, and after each
+/// merge (b) again for the merged node (e.g. two equal assemblies). Every symmetry node lists
+/// its instances as explicit copies, verified part by part within the matching tolerance.
 pub fn try_build_hierarchy(boxes: &[Obb], opts: &BuildOptions) -> Result<Hierarchy> {
     if boxes.is_empty() {
         return Err(Error::invalid("hierarchy builder", "there are no boxes"));
     }
-    let groups = detect_symmetry_groups(boxes, opts);
-    Ok(merge_nodes(boxes, &groups, opts))
+    let ctx = Ctx::new(boxes, opts);
+    let groups = part_groups(&ctx);
+    Ok(merge_nodes(&ctx, &groups))
 }
 
-/// A node not yet merged: its arena id, its parts and their axis-aligned bounds.
+/// A node not yet merged: its arena id, its parts (in [`Hierarchy::all_parts`] order) and their
+/// axis-aligned bounds.
 struct Active {
     id: NodeId,
     parts: Vec<usize>,
@@ -599,20 +619,114 @@ struct Active {
     hi: Vec3,
 }
 
-/// Bottom-up merging (step b and c): nodes are the groups and the remaining single parts;
-/// repeatedly merge the pair in contact whose union has the smallest bounding box (AABB volume)
-/// or, when no pair is in contact, the closest pair.
-fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> Hierarchy {
+impl Active {
+    fn new(boxes: &[Obb], id: NodeId, parts: Vec<usize>) -> Self {
+        let (lo, hi) = crate::geom::obb::bounds_of(parts.iter().map(|&p| &boxes[p]))
+            .unwrap_or((Vec3::zeros(), Vec3::zeros()));
+        Active {
+            id,
+            first_part: parts.iter().copied().min().unwrap_or(0),
+            parts,
+            lo,
+            hi,
+        }
+    }
+}
+
+/// The nodes not yet merged, with their pairwise distances (minimum box distance over their
+/// parts) and the arena they live in.
+struct Forest<'a> {
+    ctx: &'a Ctx<'a>,
+    h: Hierarchy,
+    active: Vec<Active>,
+    dist: Vec<Vec<f64>>,
+}
+
+impl Forest<'_> {
+    /// Replaces the nodes at `members` by `node`, which goes to the smallest of their positions;
+    /// its distances are the minima over the members'. Returns its position.
+    fn replace(&mut self, members: &[usize], node: Active) -> usize {
+        let at = *members.iter().min().expect("members");
+        let row: Vec<f64> = (0..self.active.len())
+            .map(|x| members.iter().map(|&m| self.dist[m][x]).fold(f64::MAX, f64::min))
+            .collect();
+        for (x, d) in row.into_iter().enumerate() {
+            self.dist[at][x] = d;
+            self.dist[x][at] = d;
+        }
+        self.dist[at][at] = 0.0;
+        self.active[at] = node;
+        let mut gone: Vec<usize> = members.iter().copied().filter(|&m| m != at).collect();
+        gone.sort_unstable();
+        for &m in gone.iter().rev() {
+            self.active.remove(m);
+            self.dist.remove(m);
+            for row in &mut self.dist {
+                row.remove(m);
+            }
+        }
+        at
+    }
+
+    /// Forms a symmetry node for every group among the active nodes (only groups containing
+    /// position `with`, if given), repeating while new groups appear. Returns whether any did.
+    fn group_substructures(&mut self, mut with: Option<usize>) -> bool {
+        if !self.ctx.opts.nested {
+            return false;
+        }
+        let mut any = false;
+        loop {
+            let groups = {
+                let views: Vec<&[usize]> = self.active.iter().map(|a| a.parts.as_slice()).collect();
+                nested::node_groups(self.ctx, &views, with)
+            };
+            if groups.is_empty() {
+                return any;
+            }
+            any = true;
+            // Positions shift as groups are applied: track nodes by arena id.
+            let ids: Vec<Vec<NodeId>> = groups
+                .iter()
+                .map(|g| g.members.iter().map(|&m| self.active[m].id).collect())
+                .collect();
+            let mut last = None;
+            for (g, ids) in groups.into_iter().zip(ids) {
+                let members: Vec<usize> = ids
+                    .iter()
+                    .map(|id| self.active.iter().position(|a| a.id == *id).expect("active"))
+                    .collect();
+                let gen = &self.active[members[0]];
+                let id = self.h.push(Node::Sym {
+                    child: gen.id,
+                    symmetry: g.symmetry,
+                    copies: g.copies.clone(),
+                });
+                let mut parts = gen.parts.clone();
+                parts.extend_from_slice(&g.copies);
+                let node = Active::new(self.ctx.boxes, id, parts);
+                last = Some(self.replace(&members, node));
+            }
+            if with.is_some() {
+                with = last;
+            }
+        }
+    }
+}
+
+/// Bottom-up merging (steps b and c of [`try_build_hierarchy`]): nodes are the groups and the
+/// remaining single parts; repeatedly merge the pair in contact whose union has the smallest
+/// bounding box (AABB volume) or, when no pair is in contact, the closest pair.
+fn merge_nodes(ctx: &Ctx, groups: &[SymmetryGroup]) -> Hierarchy {
+    let boxes = ctx.boxes;
     let n = boxes.len();
-    let diag = shape_diagonal(boxes).max(f64::MIN_POSITIVE);
-    let contact = opts.contact_tol * diag;
+    let diag = ctx.diag;
+    let contact = ctx.opts.contact_tol * diag;
     let mut h = Hierarchy {
         root: 0,
         nodes: Vec::with_capacity(2 * n),
     };
     let mut active: Vec<Active> = Vec::new();
     let mut grouped = vec![false; n];
-    let mut node_parts: Vec<Vec<usize>> = Vec::new();
     for g in groups {
         let leaf = h.push(Node::Leaf { part: g.generator });
         let id = h.push(Node::Sym {
@@ -623,13 +737,11 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
         for p in g.parts() {
             grouped[p] = true;
         }
-        node_parts.push(g.parts());
-        active.push(make_active(boxes, id, g.parts()));
+        active.push(Active::new(boxes, id, g.parts()));
     }
     for p in (0..n).filter(|&p| !grouped[p]) {
         let id = h.push(Node::Leaf { part: p });
-        node_parts.push(vec![p]);
-        active.push(make_active(boxes, id, vec![p]));
+        active.push(Active::new(boxes, id, vec![p]));
     }
     // Canonical order: by smallest part.
     active.sort_by_key(|a| a.first_part);
@@ -657,6 +769,8 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
             dist[b][a] = d;
         }
     }
+    let mut f = Forest { ctx, h, active, dist };
+    f.group_substructures(None);
 
     // Costs within this relative margin count as ties (broken by part indices), so rounding
     // noise (e.g. from a global translation) cannot change the tree.
@@ -668,15 +782,16 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
             x.total_cmp(&y)
         }
     };
-    while active.len() > 1 {
-        let k = active.len();
+    while f.active.len() > 1 {
+        let k = f.active.len();
+        let active = &f.active;
         // (apart, distance if apart, volume, a, b): pairs in contact first, then the closer,
         // then the smaller merged bounds, then the smaller parts.
         let mut best: Option<(bool, f64, f64, usize, usize)> = None;
         for a in 0..k {
             for b in a + 1..k {
-                let apart = dist[a][b] > contact;
-                let d = if apart { dist[a][b] } else { 0.0 };
+                let apart = f.dist[a][b] > contact;
+                let d = if apart { f.dist[a][b] } else { 0.0 };
                 let vol = union_volume(&active[a], &active[b], floor);
                 let better = match best {
                     None => true,
@@ -684,7 +799,7 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
                         .cmp(&bap)
                         .then(cmp(d, bd))
                         .then(cmp(vol, bv))
-                        .then(pair_key(&active, a, b).cmp(&pair_key(&active, ba, bb)))
+                        .then(pair_key(active, a, b).cmp(&pair_key(active, ba, bb)))
                         .is_lt(),
                 };
                 if better {
@@ -698,12 +813,13 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
         } else {
             (b, a)
         };
-        let id = h.push(Node::Adj {
+        let id = f.h.push(Node::Adj {
             left: active[left].id,
             right: active[right].id,
         });
-        let mut parts = active[a].parts.clone();
-        parts.extend_from_slice(&active[b].parts);
+        // Left parts first: the order `Hierarchy::all_parts` lists them in.
+        let mut parts = active[left].parts.clone();
+        parts.extend_from_slice(&active[right].parts);
         let merged = Active {
             id,
             first_part: active[a].first_part.min(active[b].first_part),
@@ -711,34 +827,11 @@ fn merge_nodes(boxes: &[Obb], groups: &[SymmetryGroup], opts: &BuildOptions) -> 
             hi: active[a].hi.sup(&active[b].hi),
             parts,
         };
-        // Row of the merged node: minimum of the two rows. Replace `a`, drop `b` (b > a).
-        let row: Vec<f64> = dist[a].iter().zip(&dist[b]).map(|(x, y)| x.min(*y)).collect();
-        for (x, d) in row.into_iter().enumerate() {
-            dist[a][x] = d;
-            dist[x][a] = d;
-        }
-        dist[a][a] = 0.0;
-        dist.remove(b);
-        for row in &mut dist {
-            row.remove(b);
-        }
-        active[a] = merged;
-        active.remove(b);
+        let at = f.replace(&[a, b], merged);
+        f.group_substructures(Some(at));
     }
-    h.root = active[0].id;
-    h.compacted()
-}
-
-fn make_active(boxes: &[Obb], id: NodeId, parts: Vec<usize>) -> Active {
-    let (lo, hi) = crate::geom::obb::bounds_of(parts.iter().map(|&p| &boxes[p]))
-        .unwrap_or((Vec3::zeros(), Vec3::zeros()));
-    Active {
-        id,
-        first_part: parts.iter().copied().min().unwrap_or(0),
-        parts,
-        lo,
-        hi,
-    }
+    f.h.root = f.active[0].id;
+    f.h.compacted()
 }
 
 /// Volume of the bounds of two nodes together (each side at least `floor`).
@@ -756,13 +849,15 @@ fn pair_key(active: &[Active], a: usize, b: usize) -> (usize, usize) {
 /// How well a hierarchy's symmetry nodes match expected groups of parts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SymmetryRecovery {
-    /// Expected groups found exactly (same set of parts under one symmetry node).
+    /// Expected groups found exactly (same set of parts under one symmetry node, nested
+    /// groups included: all of the node's parts, [`Hierarchy::all_parts`]).
     pub recovered: usize,
     pub expected: usize,
-    /// Symmetry nodes with copies in the hierarchy.
+    /// Groups the hierarchy expresses: symmetry nodes with copies, plus the instances of groups
+    /// nested in their generators.
     pub found: usize,
-    /// Largest corner distance between instance k of a symmetry node and its part
-    /// `copies[k - 1]`, as a fraction of the shape diagonal.
+    /// Largest corner distance between instance k of a generator part of a symmetry node and
+    /// the copy realising it ([`Hierarchy::sym_instances`]), as a fraction of the shape diagonal.
     pub max_instance_error: f64,
 }
 
@@ -785,32 +880,50 @@ impl SymmetryRecovery {
 }
 
 /// Compares the symmetry nodes of `h` (over the parts `boxes`) with `expected` groups of parts.
+///
+/// A group of groups also expresses every instance of the groups inside its generator (the two
+/// back legs of a reflected leg pair are a pair too), so those images count as found groups:
+/// the score does not depend on which instance became the generator.
 pub fn evaluate_symmetry_recovery(h: &Hierarchy, boxes: &[Obb], expected: &[Vec<usize>]) -> SymmetryRecovery {
     let diag = shape_diagonal(boxes).max(f64::MIN_POSITIVE);
-    let mut found: Vec<Vec<usize>> = Vec::new();
     let mut max_err: f64 = 0.0;
+    // Groups expressed under each node (part lists), bottom-up.
+    let mut under: Vec<Vec<Vec<usize>>> = vec![Vec::new(); h.nodes.len()];
     for id in h.post_order() {
-        if let Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } = &h.nodes[id]
-        {
-            let Node::Leaf { part } = h.nodes[*child] else {
-                continue;
-            };
-            if copies.is_empty() {
-                continue;
+        under[id] = match &h.nodes[id] {
+            Node::Leaf { .. } => Vec::new(),
+            Node::Adj { left, right } => {
+                let mut g = std::mem::take(&mut under[*left]);
+                g.append(&mut under[*right]);
+                g
             }
-            for (k, &c) in copies.iter().enumerate() {
-                let image = symmetry.apply(&boxes[part], k as u32 + 1);
-                max_err = max_err.max(box_match_distance(&image, &boxes[c]) / diag);
+            Node::Sym { child, symmetry, .. } => {
+                let mut g = std::mem::take(&mut under[*child]);
+                let instances = h.sym_instances(id);
+                if !instances.is_empty() {
+                    let image: std::collections::BTreeMap<(u32, usize), usize> =
+                        instances.iter().map(|&(k, p, c)| ((k, p), c)).collect();
+                    for &(k, p, c) in &instances {
+                        max_err =
+                            max_err.max(box_match_distance(&symmetry.apply(&boxes[p], k), &boxes[c]) / diag);
+                    }
+                    let inner = g.clone();
+                    for k in 1..symmetry.count() {
+                        g.extend(
+                            inner
+                                .iter()
+                                .map(|grp| grp.iter().map(|p| image[&(k, *p)]).collect()),
+                        );
+                    }
+                    g.push(h.all_parts(id));
+                }
+                g
             }
-            let mut parts = copies.clone();
-            parts.push(part);
-            parts.sort_unstable();
-            found.push(parts);
-        }
+        };
+    }
+    let mut found = std::mem::take(&mut under[h.root]);
+    for g in &mut found {
+        g.sort_unstable();
     }
     let recovered = expected
         .iter()
@@ -838,41 +951,42 @@ mod tests {
         BuildOptions::default()
     }
 
-    /// Every symmetry node with copies reproduces them (corner distance below tolerance).
+    /// Every symmetry node has explicit copies and reproduces them (corner distance below
+    /// `rel` times the shape diagonal), nested or not.
     fn assert_instances_match(h: &Hierarchy, boxes: &[Obb], rel: f64) {
         let diag = shape_diagonal(boxes);
-        for node in &h.nodes {
-            if let Node::Sym {
+        for id in h.post_order() {
+            let Node::Sym {
                 child,
                 symmetry,
                 copies,
-            } = node
-            {
-                let Node::Leaf { part } = h.nodes[*child] else {
-                    panic!("symmetry over a non-leaf");
-                };
-                assert_eq!(copies.len() + 1, symmetry.count() as usize);
-                for (k, &c) in copies.iter().enumerate() {
-                    let image = symmetry.apply(&boxes[part], k as u32 + 1);
-                    let err = box_match_distance(&image, &boxes[c]);
-                    assert!(err <= rel * diag, "instance {} of part {part}: {err}", k + 1);
-                }
+            } = &h.nodes[id]
+            else {
+                continue;
+            };
+            let gen = h.all_parts(*child);
+            assert_eq!(copies.len(), (symmetry.count() as usize - 1) * gen.len());
+            for (k, g, c) in h.sym_instances(id) {
+                let image = symmetry.apply(&boxes[g], k);
+                let err = box_match_distance(&image, &boxes[c]);
+                assert!(
+                    err <= rel * diag,
+                    "node {id}: instance {k} of part {g} vs {c}: {err}"
+                );
             }
         }
     }
 
-    fn sym_groups(h: &Hierarchy) -> Vec<(Symmetry, usize, Vec<usize>)> {
-        h.nodes
-            .iter()
-            .filter_map(|n| match n {
+    /// (symmetry, generator parts, copies) of every symmetry node, in post-order.
+    fn sym_groups(h: &Hierarchy) -> Vec<(Symmetry, Vec<usize>, Vec<usize>)> {
+        h.post_order()
+            .into_iter()
+            .filter_map(|id| match &h.nodes[id] {
                 Node::Sym {
                     child,
                     symmetry,
                     copies,
-                } => match h.nodes[*child] {
-                    Node::Leaf { part } => Some((*symmetry, part, copies.clone())),
-                    _ => None,
-                },
+                } => Some((*symmetry, h.all_parts(*child), copies.clone())),
                 _ => None,
             })
             .collect()
@@ -892,29 +1006,156 @@ mod tests {
     }
 
     #[test]
-    fn chair_legs_and_arms_become_reflection_pairs() {
+    fn chair_legs_nest_under_one_symmetry_node() {
         let s = chair(true);
         let h = build_hierarchy(&s.boxes, &opts());
         h.validate(s.boxes.len()).unwrap();
         assert_instances_match(&h, &s.boxes, 1e-9);
         let groups = sym_groups(&h);
-        let mut got: Vec<(usize, Vec<usize>)> = groups.iter().map(|(_, g, c)| (*g, c.clone())).collect();
-        got.sort();
-        assert_eq!(got, vec![(2, vec![3]), (4, vec![5]), (6, vec![7])]);
-        for (sym, _, _) in &groups {
-            // The shared plane x = 0.
-            let Symmetry::Reflect { normal, point } = sym else {
-                panic!("{sym:?}")
-            };
-            assert!((normal - Vec3::x()).norm() < 1e-12, "{normal}");
-            assert!(point.x.abs() < 1e-12);
-        }
-        let (leaves, adj, syms) = h.type_counts();
-        assert_eq!((leaves, adj, syms), (5, 4, 3));
+        let got: Vec<(&str, Vec<usize>, Vec<usize>)> = groups
+            .iter()
+            .map(|(s, g, c)| (s.kind_name(), g.clone(), c.clone()))
+            .collect();
+        // The front legs mirrored in x, that pair mirrored in z (legs 4 and 5 realise its
+        // instance: 4 is the image of 2, 5 of 3), and the arms.
+        assert_eq!(
+            got,
+            vec![
+                ("reflect", vec![2], vec![3]),
+                ("reflect", vec![2, 3], vec![4, 5]),
+                ("reflect", vec![6], vec![7]),
+            ]
+        );
+        let planes: Vec<(Vec3, Vec3)> = groups
+            .iter()
+            .map(|(s, _, _)| match s {
+                Symmetry::Reflect { normal, point } => (*normal, *point),
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert!((planes[0].0 - Vec3::x()).norm() < 1e-12 && planes[0].1.x.abs() < 1e-12);
+        assert!((planes[1].0 - Vec3::z()).norm() < 1e-12 && planes[1].1.z.abs() < 1e-12);
+        assert!((planes[2].0 - Vec3::x()).norm() < 1e-12 && planes[2].1.x.abs() < 1e-12);
+        // ONE node holds all four legs.
+        let legs = (0..h.nodes.len())
+            .filter(|&id| matches!(h.nodes[id], Node::Sym { .. }))
+            .filter(|&id| {
+                let mut p = h.all_parts(id);
+                p.sort_unstable();
+                p == [2, 3, 4, 5]
+            })
+            .count();
+        assert_eq!(legs, 1);
+        // Seat, back, front-left leg, arm; three symmetry nodes; three adjacency nodes.
+        assert_eq!(h.type_counts(), (4, 3, 3));
         let r = evaluate_symmetry_recovery(&h, &s.boxes, &s.groups);
-        assert_eq!((r.recovered, r.expected, r.found), (3, 3, 3));
+        assert_eq!((r.recovered, r.expected, r.found), (4, 4, 4));
         assert!(r.max_instance_error < 1e-12);
         assert_eq!(h.depth(), 5);
+        // The placed boxes are the parts themselves.
+        let shape = crate::structure::Shape::new(
+            "c",
+            s.boxes
+                .iter()
+                .map(|&b| crate::structure::Part::from_obb(b))
+                .collect(),
+            Some(h),
+        );
+        assert_eq!(shape.placed_boxes().len(), s.boxes.len());
+    }
+
+    #[test]
+    fn nesting_can_be_switched_off() {
+        let s = chair(true);
+        let o = BuildOptions {
+            nested: false,
+            ..opts()
+        };
+        let h = build_hierarchy(&s.boxes, &o);
+        h.validate(s.boxes.len()).unwrap();
+        let got: Vec<(Vec<usize>, Vec<usize>)> = sym_groups(&h).into_iter().map(|(_, g, c)| (g, c)).collect();
+        assert_eq!(got.len(), 3);
+        assert!(got.iter().all(|(g, c)| g.len() == 1 && c.len() == 1));
+        assert_eq!(h.type_counts(), (5, 4, 3));
+    }
+
+    #[test]
+    fn shuffled_chairs_nest_legs_whatever_the_part_order() {
+        for seed in 0..20 {
+            let s = chair(true).shuffled(seed);
+            let h = build_hierarchy(&s.boxes, &opts());
+            h.validate(s.boxes.len()).unwrap();
+            assert_instances_match(&h, &s.boxes, 1e-9);
+            let r = evaluate_symmetry_recovery(&h, &s.boxes, &s.groups);
+            assert_eq!(
+                (r.recovered, r.found),
+                (4, 4),
+                "seed {seed}: {:?}",
+                sym_groups(&h)
+            );
+        }
+    }
+
+    #[test]
+    fn grids_nest_rows_of_rows() {
+        // A 4 x 3 grid of equal cubes: rows of 4, then a row of 3 rows, all under one node.
+        let unit = Obb::axis_aligned(Vec3::zeros(), Vec3::repeat(1.0));
+        let grid: Vec<Obb> = (0..12)
+            .map(|i| unit.translated(&Vec3::new((i % 4) as f64 * 1.5, 0.0, (i / 4) as f64 * 2.5)))
+            .collect();
+        let h = build_hierarchy(&grid, &opts());
+        h.validate(12).unwrap();
+        assert_instances_match(&h, &grid, 1e-9);
+        let Node::Sym { child, symmetry, .. } = &h.nodes[h.root] else {
+            panic!("{h:?}")
+        };
+        let Symmetry::Translate {
+            displacement,
+            count: 3,
+        } = symmetry
+        else {
+            panic!("{symmetry:?}")
+        };
+        assert!((displacement - Vec3::new(0.0, 0.0, 2.5)).norm() < 1e-12);
+        let Node::Sym { symmetry: inner, .. } = &h.nodes[*child] else {
+            panic!("{h:?}")
+        };
+        assert_eq!(inner.count(), 4);
+        assert_eq!(h.all_parts(h.root), (0..12).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn equal_assemblies_formed_while_merging_become_a_group() {
+        // Two modules (a post with a cap on it) side by side. Without part groups (as if single
+        // parts had not paired up) the modules form by merging, and the second one is then
+        // recognised as the mirror image of the first.
+        let post = Obb::axis_aligned(Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.1, 1.0, 0.1));
+        let cap = Obb::axis_aligned(Vec3::new(0.55, 1.05, 0.0), Vec3::new(0.3, 0.1, 0.2));
+        let mirror = Symmetry::Reflect {
+            normal: Vec3::x(),
+            point: Vec3::zeros(),
+        };
+        let boxes = vec![post, cap, mirror.apply(&cap, 1), mirror.apply(&post, 1)];
+        let o = opts();
+        let ctx = Ctx::new(&boxes, &o);
+        let h = merge_nodes(&ctx, &[]);
+        h.validate(4).unwrap();
+        assert_instances_match(&h, &boxes, 1e-9);
+        let Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } = &h.nodes[h.root]
+        else {
+            panic!("{h:?}")
+        };
+        assert!(matches!(h.nodes[*child], Node::Adj { .. }));
+        assert_eq!(symmetry.kind_name(), "reflect");
+        assert_eq!((h.all_parts(*child), copies.clone()), (vec![0, 1], vec![3, 2]));
+        // The full builder pairs the single parts first, then nests nothing (the two pairs
+        // differ).
+        let h = build_hierarchy(&boxes, &o);
+        assert_eq!(h.type_counts(), (2, 1, 2));
     }
 
     #[test]
@@ -964,12 +1205,11 @@ mod tests {
                     ) => {
                         assert_eq!((ca, pa), (cb, pb));
                         assert_eq!(sa.kind_name(), sb.kind_name());
-                        let Node::Leaf { part } = h.nodes[*ca] else {
-                            panic!()
-                        };
-                        for k in 1..sa.count() {
-                            let (x, y) = (sa.apply(&s.boxes[part], k), sb.apply(&s.boxes[part], k));
-                            assert!(x.max_param_diff(&y) < 1e-9);
+                        for part in h.all_parts(*ca) {
+                            for k in 1..sa.count() {
+                                let (x, y) = (sa.apply(&s.boxes[part], k), sb.apply(&s.boxes[part], k));
+                                assert!(x.max_param_diff(&y) < 1e-9);
+                            }
                         }
                     }
                     _ => assert_eq!(a, b),
@@ -1156,7 +1396,7 @@ mod tests {
             h.validate(noisy.len()).unwrap();
             assert_instances_match(&h, &noisy, opts().match_tol);
             let r = evaluate_symmetry_recovery(&h, &noisy, &s.groups);
-            assert_eq!((r.recovered, r.found), (3, 3), "{r:?}");
+            assert_eq!((r.recovered, r.found), (4, 4), "{r:?}");
             assert!(r.max_instance_error > 0.0 && r.max_instance_error < 0.01);
         }
     }

@@ -10,7 +10,10 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone, PartialEq)]
 pub struct SyntheticShape {
     pub boxes: Vec<Obb>,
-    /// Each group lists its parts, generator first, then in instance order.
+    /// Each group lists its parts in hierarchy order (generator parts, then the parts of each
+    /// instance). Groups are disjoint or nested: a group of groups lists the inner group's
+    /// parts, then the copies of its instances, and each instance of the inner group is listed
+    /// as a group too (which of them is the generator is arbitrary).
     pub groups: Vec<Vec<usize>>,
 }
 
@@ -27,6 +30,26 @@ impl SyntheticShape {
             .into_iter()
             .map(|b| self.push(b))
             .collect();
+        self.groups.push(parts.clone());
+        parts
+    }
+
+    /// Adds instances 1.. of `symmetry` on the parts of group `inner` (all of instance 1, then
+    /// instance 2, ...) and records each instance of `inner` (a group too) and the group of
+    /// groups.
+    fn nest_group(&mut self, inner: &[usize], symmetry: &Symmetry) -> Vec<usize> {
+        let mut parts = inner.to_vec();
+        for k in 1..symmetry.count() {
+            let image: Vec<usize> = inner
+                .iter()
+                .map(|&p| {
+                    let b = symmetry.apply(&self.boxes[p], k);
+                    self.push(b)
+                })
+                .collect();
+            parts.extend_from_slice(&image);
+            self.groups.push(image);
+        }
         self.groups.push(parts.clone());
         parts
     }
@@ -75,9 +98,17 @@ fn reflect_x() -> Symmetry {
     }
 }
 
+fn reflect_z() -> Symmetry {
+    Symmetry::Reflect {
+        normal: Vec3::z(),
+        point: Vec3::zeros(),
+    }
+}
+
 /// A four-legged chair: seat 0, back 1, legs 2..6 (front-left, front-right, back-left,
 /// back-right), arms 6 and 7 when `arms`. The seat is not square, so the legs form two
-/// reflection pairs across x = 0 (they are also symmetric across z = 0).
+/// reflection pairs across x = 0, related by the reflection across z = 0: groups [2, 3],
+/// [4, 5] and [2, 3, 4, 5] (a group of groups), and the arms [6, 7].
 pub fn chair(arms: bool) -> SyntheticShape {
     let mut s = SyntheticShape {
         boxes: vec![
@@ -86,17 +117,16 @@ pub fn chair(arms: bool) -> SyntheticShape {
         ],
         groups: Vec::new(),
     };
-    let leg = |z: f64| aa([0.22, 0.21, z], [0.04, 0.42, 0.05]);
-    s.push_group(leg(0.19), &reflect_x());
-    s.push_group(leg(-0.19), &reflect_x());
+    let pair = s.push_group(aa([0.22, 0.21, 0.19], [0.04, 0.42, 0.05]), &reflect_x());
+    s.nest_group(&pair, &reflect_z());
     if arms {
         s.push_group(aa([0.23, 0.62, 0.0], [0.04, 0.04, 0.4]), &reflect_x());
     }
     s
 }
 
-/// A random chair-like structure, always with a seat and a back: either four legs (two
-/// reflection pairs) or a swivel base (column plus a ring of 3 to 6 feet), optionally arms (a
+/// A random chair-like structure, always with a seat and a back: either four legs (a
+/// reflection pair of reflection pairs) or a swivel base (column plus a ring of 3 to 6 feet), optionally arms (a
 /// pair), and optionally a row of 3 to 5 back slats (a translation).
 pub fn random_chair(seed: u64) -> SyntheticShape {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -138,9 +168,9 @@ pub fn random_chair(seed: u64) -> SyntheticShape {
     }
     if rng.random_bool(0.6) {
         let lt = rng.random_range(0.03..0.06);
-        let leg = |z: f64| aa([w / 2.0 - lt, h / 2.0, z], [lt, h - t / 2.0, lt * 1.3]);
-        s.push_group(leg(d / 2.0 - lt), &reflect_x());
-        s.push_group(leg(-d / 2.0 + lt), &reflect_x());
+        let leg = aa([w / 2.0 - lt, h / 2.0, d / 2.0 - lt], [lt, h - t / 2.0, lt * 1.3]);
+        let pair = s.push_group(leg, &reflect_x());
+        s.nest_group(&pair, &reflect_z());
     } else {
         let col_h = h * 0.7;
         s.push(aa([0.0, h - col_h / 2.0, 0.0], [0.06, col_h, 0.06]));
@@ -246,12 +276,19 @@ mod tests {
     fn groups_are_what_they_claim() {
         for s in [chair(true), random_chair(4), random_structured(40, 1)] {
             assert!(s.groups.iter().all(|g| g.len() >= 2));
-            let mut all: Vec<usize> = s.groups.iter().flatten().copied().collect();
-            all.sort_unstable();
-            all.dedup();
-            assert_eq!(all.len(), s.groups.iter().map(Vec::len).sum::<usize>());
-            assert!(all.iter().all(|&p| p < s.boxes.len()));
+            // Disjoint or nested, never overlapping otherwise.
+            for a in &s.groups {
+                for b in &s.groups {
+                    let shared = a.iter().filter(|p| b.contains(p)).count();
+                    assert!(shared == 0 || shared == a.len().min(b.len()), "{a:?} {b:?}");
+                }
+                assert!(a.iter().all(|&p| p < s.boxes.len()));
+            }
         }
+        // The chair's legs: a pair and the pair of pairs, mirrored in z.
+        let c = chair(false);
+        assert_eq!(c.groups, vec![vec![2, 3], vec![4, 5], vec![2, 3, 4, 5]]);
+        assert!((c.boxes[5].center - Vec3::new(-0.22, 0.21, -0.19)).norm() < 1e-15);
         assert_eq!(random_structured(37, 2).boxes.len(), 37);
         assert_eq!(random_structured(1, 2).boxes.len(), 1);
         let a = random_structured(30, 5);
