@@ -3,6 +3,7 @@
 //! `cargo bench --bench builder`
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use scores::geom::contact::{box_distance, closest_points, overlap_volume};
+use scores::geom::{Obb, Vec3};
 use scores::structure::builder::{build_hierarchy, detect_symmetry_groups, BuildOptions};
 use scores::structure::synthetic::{chair, random_structured};
 use std::hint::black_box;
@@ -19,6 +20,27 @@ fn bench_build(c: &mut Criterion) {
     let s = chair(true);
     g.bench_function("chair8", |b| {
         b.iter(|| build_hierarchy(black_box(&s.boxes), &opts))
+    });
+    // Without symmetry between substructures, for comparison.
+    let flat = BuildOptions {
+        nested: false,
+        ..BuildOptions::default()
+    };
+    g.bench_function("chair8/flat", |b| {
+        b.iter(|| build_hierarchy(black_box(&s.boxes), &flat))
+    });
+    let s30 = random_structured(30, 42);
+    g.bench_function("structured/30/flat", |b| {
+        b.iter(|| build_hierarchy(black_box(&s30.boxes), &flat))
+    });
+    // Nesting-heavy: a 6 x 5 grid of equal boxes (rows, then a row of rows).
+    let unit = Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.6, 0.8));
+    let grid: Vec<Obb> = (0..30)
+        .map(|i| unit.translated(&Vec3::new((i % 6) as f64 * 1.5, 0.0, (i / 6) as f64 * 2.5)))
+        .collect();
+    g.bench_function("grid30", |b| b.iter(|| build_hierarchy(black_box(&grid), &opts)));
+    g.bench_function("grid30/flat", |b| {
+        b.iter(|| build_hierarchy(black_box(&grid), &flat))
     });
     g.finish();
 

@@ -25,10 +25,10 @@ use std::f64::consts::TAU;
 /// diagonal (the diagonal of the axis-aligned bounds of all boxes).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BuildOptions {
-    /// Two boxes are the same box when their corner sets are this close (symmetric Hausdorff
-    /// distance of the 8 corners, which ignores how the axes are signed or ordered): the
-    /// tolerance for every symmetry test, for points on a symmetry plane, ring or line, and
-    /// for equal sizes. Default 0.02.
+    /// Two boxes are the same box when their sorted edge lengths and their corner sets are
+    /// this close (symmetric Hausdorff distance of the 8 corners, which ignores how the axes
+    /// are signed or ordered): the tolerance for every symmetry test, for points on a
+    /// symmetry plane, ring or line, and for equal sizes. Default 0.02.
     pub match_tol: f64,
     /// ...but never looser than this fraction of the smaller box's own diagonal, so small parts
     /// are compared at their own scale. Default 0.15.
@@ -150,7 +150,10 @@ impl<'a> Ctx<'a> {
         (self.opts.match_tol * self.diag).min(self.opts.part_match_tol * self.diags[i].min(self.diags[j]))
     }
 
-    /// Same sizes within `tol` (a cheap filter before the corner test).
+    /// Same sizes within `tol` (sorted lengths), checked before the corner test. This is part
+    /// of the matching criterion, not only a filter: corners within `tol` alone would let
+    /// lengths differ by up to `2 tol` (e.g. slats taken for the slightly thicker posts beside
+    /// them).
     fn similar(&self, i: usize, j: usize, tol: f64) -> bool {
         let (a, b) = (&self.sorted_lengths[i], &self.sorted_lengths[j]);
         (0..3).all(|k| (a[k] - b[k]).abs() <= tol)
