@@ -1,0 +1,73 @@
+//! An 8-bit RGB picture and its PNG encoding.
+
+use crate::error::{write_file, Error, Result};
+use std::path::Path;
+
+/// An RGB picture, rows top to bottom, 3 bytes per pixel (sRGB).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<u8>,
+}
+
+impl RgbImage {
+    /// A picture filled with one colour.
+    pub fn filled(width: u32, height: u32, color: [u8; 3]) -> Self {
+        let n = width as usize * height as usize;
+        let mut pixels = Vec::with_capacity(n * 3);
+        for _ in 0..n {
+            pixels.extend_from_slice(&color);
+        }
+        RgbImage {
+            width,
+            height,
+            pixels,
+        }
+    }
+
+    /// The pixel at column `x`, row `y` (panics outside the picture).
+    pub fn get(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = (y as usize * self.width as usize + x as usize) * 3;
+        [self.pixels[i], self.pixels[i + 1], self.pixels[i + 2]]
+    }
+
+    /// Sets a pixel; coordinates outside the picture are ignored.
+    pub fn put(&mut self, x: i64, y: i64, color: [u8; 3]) {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return;
+        }
+        let i = (y as usize * self.width as usize + x as usize) * 3;
+        self.pixels[i..i + 3].copy_from_slice(&color);
+    }
+
+    /// Copies `other` into this picture with its top-left corner at (`x`, `y`), clipped.
+    pub fn blit(&mut self, other: &RgbImage, x: u32, y: u32) {
+        let w = other.width.min(self.width.saturating_sub(x)) as usize;
+        for row in 0..other.height.min(self.height.saturating_sub(y)) as usize {
+            let src = row * other.width as usize * 3;
+            let dst = ((y as usize + row) * self.width as usize + x as usize) * 3;
+            self.pixels[dst..dst + w * 3].copy_from_slice(&other.pixels[src..src + w * 3]);
+        }
+    }
+}
+
+/// The PNG file bytes of a picture.
+pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let fail = |e: png::EncodingError| Error::invalid("png", e.to_string());
+    let mut enc = png::Encoder::new(&mut bytes, image.width, image.height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::High);
+    let mut w = enc.write_header().map_err(fail)?;
+    w.write_image_data(&image.pixels).map_err(fail)?;
+    w.finish().map_err(fail)?;
+    Ok(bytes)
+}
+
+/// Writes a picture as PNG, creating the folder.
+pub fn save_png(image: &RgbImage, path: &Path) -> Result<()> {
+    let bytes = encode_png(image).map_err(|e| e.in_file(path))?;
+    write_file(path, &bytes)
+}
