@@ -179,10 +179,12 @@ fn scaled(shape: &Shape, k: f64) -> Shape {
     }
     if let Some(h) = &mut s.hierarchy {
         for n in &mut h.nodes {
-            if let Node::Sym { symmetry, .. } = n {
-                if let Symmetry::Reflect { point, .. } = symmetry {
-                    *point *= k;
-                }
+            if let Node::Sym {
+                symmetry: Symmetry::Reflect { point, .. },
+                ..
+            } = n
+            {
+                *point *= k;
             }
         }
     }

@@ -95,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let shapes = args
         .shapes
         .iter()
-        .map(|p| load_shape(p))
+        .map(load_shape)
         .collect::<Result<Vec<_>, _>>()?;
     let folders: Vec<PathBuf> = args.shapes.iter().map(|p| folder_of(p)).collect();
     let mut views = View::standard(args.views as usize);

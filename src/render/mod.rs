@@ -22,7 +22,7 @@ use crate::error::{Error, Result};
 use crate::geom::Vec3;
 use crate::io::export::Rgb;
 use crate::structure::Shape;
-use raster::{Canvas, ScreenTriangle};
+use raster::{rasterize, Raster, ScreenLine, ScreenTriangle};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -161,7 +161,14 @@ const LIGHT: [f64; 3] = [0.15, 0.45, 0.88];
 const AMBIENT: f64 = 0.35;
 /// Share of the panel left free on each side.
 const MARGIN: f64 = 0.06;
-const CAPTION_SCALE: u32 = 2;
+/// Caption font scale: 16-pixel letters, or 8 in narrow panels.
+fn caption_scale(opts: &RenderOptions) -> u32 {
+    if opts.panel_width >= 480 {
+        2
+    } else {
+        1
+    }
+}
 const CAPTION_COLOR: Rgb = [60, 60, 60];
 
 /// Placement of a scene in a panel: screen point `center` goes to the middle of the drawing
@@ -175,7 +182,7 @@ struct Frame {
 
 fn caption_band(opts: &RenderOptions) -> f64 {
     if opts.captions {
-        (text::GLYPH * CAPTION_SCALE + 8) as f64
+        (text::GLYPH * caption_scale(opts) + 8) as f64
     } else {
         0.0
     }
@@ -184,7 +191,6 @@ fn caption_band(opts: &RenderOptions) -> f64 {
 fn draw_panel(scene: &Scene, cam: &Camera, frame: &Frame, opts: &RenderOptions) -> RgbImage {
     let ss = opts.supersample as usize;
     let (w, h) = (opts.panel_width as usize, opts.panel_height as usize);
-    let mut canvas = Canvas::new(w * ss, h * ss, opts.background);
     let k = frame.scale * ss as f64;
     let mid_x = w as f64 * ss as f64 / 2.0;
     let mid_y = (frame.top + (h as f64 - frame.top) / 2.0) * ss as f64;
@@ -208,6 +214,7 @@ fn draw_panel(scene: &Scene, cam: &Camera, frame: &Frame, opts: &RenderOptions) 
     } else {
         0.0
     };
+    let mut tris = Vec::with_capacity(scene.triangles.len());
     for t in &scene.triangles {
         let facing = t.normal.dot(&cam.toward);
         if t.closed && facing <= 0.0 {
@@ -219,32 +226,37 @@ fn draw_panel(scene: &Scene, cam: &Camera, frame: &Frame, opts: &RenderOptions) 
         let shade = AMBIENT + (1.0 - AMBIENT) * lambert;
         let color = scene::darken(t.color, shade);
         let lift = t.layer as f64 * layer_lift;
-        canvas.triangle(
-            &ScreenTriangle {
-                v: [
-                    to_screen(&t.p[0], lift),
-                    to_screen(&t.p[1], lift),
-                    to_screen(&t.p[2], lift),
-                ],
-                color,
-                edge_color: scene::darken(color, 0.35),
-                edges: if t.outline && opts.edges { 0b011 } else { 0 },
-            },
-            edge_width,
-        );
+        tris.push(ScreenTriangle {
+            v: [
+                to_screen(&t.p[0], lift),
+                to_screen(&t.p[1], lift),
+                to_screen(&t.p[2], lift),
+            ],
+            color,
+            edge_color: scene::darken(color, 0.35),
+            edges: if t.outline && opts.edges { 0b011 } else { 0 },
+        });
     }
-    let line_width = opts.edge_width.max(0.5) * ss as f32;
-    for l in &scene.lines {
-        canvas.line(
-            to_screen(&l.a, 0.0),
-            to_screen(&l.b, 0.0),
-            l.color,
-            line_width,
-            // Lines on a surface are not hidden by it.
-            2.0,
-        );
-    }
-    canvas.downsample(ss)
+    let lines: Vec<ScreenLine> = scene
+        .lines
+        .iter()
+        .map(|l| ScreenLine {
+            a: to_screen(&l.a, 0.0),
+            b: to_screen(&l.b, 0.0),
+            color: l.color,
+        })
+        .collect();
+    let raster = Raster {
+        width: w,
+        height: h,
+        supersample: ss,
+        background: opts.background,
+        edge_width,
+        line_width: opts.edge_width.max(0.5) * ss as f32,
+        // Lines on a surface are not hidden by it (depths are in output pixels).
+        line_bias: 2.0,
+    };
+    rasterize(&raster, &tris, &lines)
 }
 
 /// Draws several shapes (rows) in every view of `opts` (columns).
@@ -316,14 +328,14 @@ pub fn render_items(items: &[RenderItem], opts: &RenderOptions) -> Result<RgbIma
                 caption = format!("{caption} - {}", opts.views[j].name());
             }
             // Keep the caption inside its panel.
-            let fits = (pw.saturating_sub(16) / (text::GLYPH * CAPTION_SCALE)) as usize;
+            let fits = (pw.saturating_sub(16) / (text::GLYPH * caption_scale(opts))) as usize;
             let caption: String = caption.chars().take(fits).collect();
             text::draw_text(
                 &mut out,
                 x as i64 + 8,
                 y as i64 + 6,
                 &caption,
-                CAPTION_SCALE,
+                caption_scale(opts),
                 CAPTION_COLOR,
             );
         }

@@ -1,17 +1,12 @@
 //! The z-buffer rasteriser: filled triangles with optional outlined edges, thick lines, and a
 //! box-filter downsample for supersampled anti-aliasing.
 //!
-//! Coordinates are pixels of the (supersampled) canvas, y down; depth grows toward the viewer.
+//! Coordinates are pixels of the supersampled picture, y down; depth grows toward the viewer.
+//! The picture is made in bands of rows, each drawn and downsampled on its own (in parallel),
+//! so the supersampled buffers stay small enough for the cache.
 
 use super::image::RgbImage;
-
-/// A colour and depth buffer.
-pub struct Canvas {
-    pub width: usize,
-    pub height: usize,
-    color: Vec<[u8; 3]>,
-    depth: Vec<f32>,
-}
+use rayon::prelude::*;
 
 /// A triangle ready to draw: screen vertices `[x, y, depth]`, fill colour, and which of its
 /// edges (bit k: vertex k to vertex k+1) to outline in `edge_color`.
@@ -22,131 +17,245 @@ pub struct ScreenTriangle {
     pub edges: u8,
 }
 
-impl Canvas {
-    pub fn new(width: usize, height: usize, background: [u8; 3]) -> Canvas {
-        Canvas {
-            width,
-            height,
-            color: vec![background; width * height],
-            depth: vec![f32::NEG_INFINITY; width * height],
-        }
-    }
+/// A line from `a` to `b` (screen `[x, y, depth]`).
+pub struct ScreenLine {
+    pub a: [f32; 3],
+    pub b: [f32; 3],
+    pub color: [u8; 3],
+}
 
-    /// Draws a triangle with depth test (nearer wins). Outlined edges cover the pixels within
-    /// `edge_width` of them, inside the triangle, so outlines are hidden exactly like faces.
-    pub fn triangle(&mut self, t: &ScreenTriangle, edge_width: f32) {
+/// What to make: output size, supersampling factor and the widths (in supersampled pixels).
+pub struct Raster {
+    pub width: usize,
+    pub height: usize,
+    pub supersample: usize,
+    pub background: [u8; 3],
+    /// Outlines cover pixels this close to outlined edges.
+    pub edge_width: f32,
+    pub line_width: f32,
+    /// Lines show where they are at most this far behind what is drawn.
+    pub line_bias: f32,
+}
+
+/// Output rows per band.
+const BAND_ROWS: usize = 8;
+
+/// A triangle prepared for filling: barycentric weights as linear functions of the pixel,
+/// depth per vertex, and per-edge outline thresholds.
+struct Setup {
+    /// Weight k = `w[k].0 * x + w[k].1 * y + w[k].2`.
+    w: [(f32, f32, f32); 3],
+    z: [f32; 3],
+    /// Pixels with weight k below `outline[k]` lie on an outlined edge (negative: none).
+    outline: [f32; 3],
+    x_range: (f32, f32),
+    y_range: (usize, usize),
+    color: u32,
+    edge_color: u32,
+}
+
+impl Setup {
+    fn new(t: &ScreenTriangle, edge_width: f32) -> Option<Setup> {
         let [a, b, c] = t.v;
         let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
         if area.abs() < 1e-12 || !area.is_finite() {
-            return;
+            return None;
         }
         let inv_area = 1.0 / area;
-        let min_x = a[0].min(b[0]).min(c[0]).floor().max(0.0) as usize;
-        let min_y = a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize;
-        let max_x = (a[0].max(b[0]).max(c[0]).ceil() as usize).min(self.width);
-        let max_y = (a[1].max(b[1]).max(c[1]).ceil() as usize).min(self.height);
-        if min_x >= max_x || min_y >= max_y {
-            return;
-        }
-        // Edge function k is zero on the edge opposite vertex k; divided by the area it is the
-        // barycentric weight of vertex k.
+        // Weight k is zero on the edge opposite vertex k and one at vertex k.
         let edge = |p: [f32; 3], q: [f32; 3]| {
             let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
-            // w(x, y) = cross(q - p, (x, y) - p), scaled to a barycentric weight.
+            // cross(q - p, (x, y) - p), scaled to a barycentric weight.
             (-dy * inv_area, dx * inv_area, (p[0] * dy - p[1] * dx) * inv_area)
         };
-        let e = [edge(b, c), edge(c, a), edge(a, b)];
-        // Distance to the edge opposite vertex k is w_k times the height from vertex k.
         let length = |p: [f32; 3], q: [f32; 3]| ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt();
-        let height = [
-            area.abs() / length(b, c).max(1e-12),
-            area.abs() / length(c, a).max(1e-12),
-            area.abs() / length(a, b).max(1e-12),
-        ];
-        // Bit k outlines edge (k, k+1), which is opposite vertex k+2.
-        let outlined = [t.edges & 2 != 0, t.edges & 4 != 0, t.edges & 1 != 0];
-        let any_edge = t.edges & 7 != 0;
-        for y in min_y..max_y {
+        // Distance to the edge opposite vertex k is its weight times the height from vertex k;
+        // bit k of `edges` outlines edge (k, k+1), which is opposite vertex k+2.
+        let threshold = |bit: u8, p: [f32; 3], q: [f32; 3]| {
+            if t.edges & bit != 0 {
+                edge_width * length(p, q) / area.abs()
+            } else {
+                -1.0
+            }
+        };
+        let min_y = a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize;
+        let max_y = a[1].max(b[1]).max(c[1]).ceil().max(0.0) as usize;
+        Some(Setup {
+            w: [edge(b, c), edge(c, a), edge(a, b)],
+            z: [a[2], b[2], c[2]],
+            outline: [threshold(2, b, c), threshold(4, c, a), threshold(1, a, b)],
+            x_range: (a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0])),
+            y_range: (min_y, max_y),
+            color: pack(t.color),
+            edge_color: pack(t.edge_color),
+        })
+    }
+
+    /// Fills the part of the triangle in rows `y0..y1` of a band whose buffers start at row `y0`.
+    fn fill(&self, color: &mut [u32], depth: &mut [f32], width: usize, y0: usize, y1: usize) {
+        let (ys, ye) = (self.y_range.0.max(y0), self.y_range.1.min(y1));
+        let w = &self.w;
+        for y in ys..ye {
             let py = y as f32 + 0.5;
-            let row = y * self.width;
-            for x in min_x..max_x {
+            // Weight k at this row is a_k * x + c_k: intersect the three half-lines w_k >= 0.
+            let mut lo = self.x_range.0;
+            let mut hi = self.x_range.1;
+            for (a, b, c) in w {
+                let c = b * py + c;
+                if *a > 0.0 {
+                    lo = lo.max(-c / a);
+                } else if *a < 0.0 {
+                    hi = hi.min(-c / a);
+                } else if c < 0.0 {
+                    hi = f32::NEG_INFINITY;
+                }
+            }
+            // Pixel centers x + 0.5 in [lo, hi], one pixel of slack each side (tested below).
+            let xs = (lo - 1.5).max(0.0) as usize;
+            let xe = ((hi + 0.5).max(0.0) as usize + 1).min(width);
+            let row = (y - y0) * width;
+            for x in xs..xe {
                 let px = x as f32 + 0.5;
-                let w0 = e[0].0 * px + e[0].1 * py + e[0].2;
-                let w1 = e[1].0 * px + e[1].1 * py + e[1].2;
+                let w0 = w[0].0 * px + w[0].1 * py + w[0].2;
+                let w1 = w[1].0 * px + w[1].1 * py + w[1].2;
                 let w2 = 1.0 - w0 - w1;
                 if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
                     continue;
                 }
-                let z = w0 * a[2] + w1 * b[2] + w2 * c[2];
+                let z = w0 * self.z[0] + w1 * self.z[1] + w2 * self.z[2];
                 let i = row + x;
-                if z <= self.depth[i] {
+                if z <= depth[i] {
                     continue;
                 }
-                self.depth[i] = z;
-                let on_edge = any_edge
-                    && [w0, w1, w2]
-                        .iter()
-                        .zip(height)
-                        .zip(outlined)
-                        .any(|((w, h), o)| o && w * h < edge_width);
-                self.color[i] = if on_edge { t.edge_color } else { t.color };
+                depth[i] = z;
+                let on_edge = w0 < self.outline[0] || w1 < self.outline[1] || w2 < self.outline[2];
+                color[i] = if on_edge { self.edge_color } else { self.color };
             }
         }
     }
+}
 
-    /// Draws a line of `width` pixels from `a` to `b` where it is not behind what is drawn
-    /// (depths are compared after adding `bias`).
-    pub fn line(&mut self, a: [f32; 3], b: [f32; 3], color: [u8; 3], width: f32, bias: f32) {
-        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        if !len.is_finite() {
+impl Setup {
+    fn rows(&self) -> (usize, usize) {
+        self.y_range
+    }
+}
+
+/// Stamps the part of a line within supersampled rows `y0..y1` into a band.
+fn stamp_line(
+    l: &ScreenLine,
+    r: &Raster,
+    color: &mut [u32],
+    depth: &mut [f32],
+    width: usize,
+    y0: usize,
+    y1: usize,
+) {
+    let (a, b) = (l.a, l.b);
+    let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    if !len.is_finite() {
+        return;
+    }
+    let half = (r.line_width * 0.5).max(0.5);
+    // Only the stretch of the line whose stamps reach these rows.
+    let (lo, hi) = (y0 as f32 - half - 1.0, y1 as f32 + half + 1.0);
+    let dy = b[1] - a[1];
+    let (t0, t1) = if dy.abs() < 1e-6 {
+        if a[1] < lo || a[1] > hi {
             return;
         }
-        let steps = (len * 2.0).ceil().max(1.0) as usize;
-        let r = (width * 0.5).max(0.5);
-        for s in 0..=steps {
-            let t = s as f32 / steps as f32;
-            let p = [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t);
-            let x0 = (p[0] - r).round().max(0.0) as usize;
-            let y0 = (p[1] - r).round().max(0.0) as usize;
-            let x1 = ((p[0] + r).round().max(0.0) as usize).min(self.width);
-            let y1 = ((p[1] + r).round().max(0.0) as usize).min(self.height);
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    let i = y * self.width + x;
-                    if p[2] + bias >= self.depth[i] {
-                        self.color[i] = color;
-                    }
+        (0.0, 1.0)
+    } else {
+        let (ta, tb) = ((lo - a[1]) / dy, (hi - a[1]) / dy);
+        (ta.min(tb).max(0.0), ta.max(tb).min(1.0))
+    };
+    if t0 > t1 {
+        return;
+    }
+    let steps = (len * (t1 - t0) * 2.0).ceil().max(1.0) as usize;
+    let packed = pack(l.color);
+    for s in 0..=steps {
+        let t = t0 + (t1 - t0) * s as f32 / steps as f32;
+        let p = [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t);
+        let xs = (p[0] - half).round().max(0.0) as usize;
+        let xe = ((p[0] + half).round().max(0.0) as usize).min(width);
+        let ys = ((p[1] - half).round().max(0.0) as usize).max(y0);
+        let ye = ((p[1] + half).round().max(0.0) as usize).min(y1);
+        for y in ys..ye {
+            for x in xs..xe {
+                let i = (y - y0) * width + x;
+                if p[2] + r.line_bias >= depth[i] {
+                    color[i] = packed;
                 }
             }
         }
     }
+}
 
-    /// Averages `factor` x `factor` blocks into one pixel.
-    pub fn downsample(&self, factor: usize) -> RgbImage {
-        let f = factor.max(1);
-        let (w, h) = (self.width / f, self.height / f);
-        let mut pixels = Vec::with_capacity(w * h * 3);
-        let n = (f * f) as u32;
-        for y in 0..h {
-            for x in 0..w {
-                let mut sum = [0u32; 3];
-                for dy in 0..f {
-                    let row = (y * f + dy) * self.width + x * f;
-                    for c in &self.color[row..row + f] {
-                        for k in 0..3 {
-                            sum[k] += c[k] as u32;
-                        }
+/// Draws triangles (depth-tested, in order) and then lines, and downsamples to the output size.
+pub fn rasterize(r: &Raster, tris: &[ScreenTriangle], lines: &[ScreenLine]) -> RgbImage {
+    let f = r.supersample.max(1);
+    let (w, h) = (r.width, r.height);
+    let sw = w * f;
+    let setups: Vec<Setup> = tris.iter().filter_map(|t| Setup::new(t, r.edge_width)).collect();
+    let mut pixels = vec![0u8; w * h * 3];
+    let n = (f * f) as u32;
+    let bg = pack(r.background);
+    pixels
+        .par_chunks_mut((BAND_ROWS * w * 3).max(1))
+        .enumerate()
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(color, depth), (band, out)| {
+                let out_rows = out.len() / (w * 3).max(1);
+                let (y0, y1) = (band * BAND_ROWS * f, (band * BAND_ROWS + out_rows) * f);
+                let size = (y1 - y0) * sw;
+                color.clear();
+                color.resize(size, bg);
+                depth.clear();
+                depth.resize(size, f32::NEG_INFINITY);
+                for s in &setups {
+                    let (ys, ye) = s.rows();
+                    if ys < y1 && ye > y0 {
+                        s.fill(color, depth, sw, y0, y1);
                     }
                 }
-                pixels.extend(sum.map(|s| ((s + n / 2) / n) as u8));
+                for l in lines {
+                    stamp_line(l, r, color, depth, sw, y0, y1);
+                }
+                downsample_rows(color, sw, f, n, out, w);
+            },
+        );
+    RgbImage {
+        width: w as u32,
+        height: h as u32,
+        pixels,
+    }
+}
+
+/// Averages `f` x `f` blocks of a band of packed colours into output rows.
+fn downsample_rows(color: &[u32], sw: usize, f: usize, n: u32, out: &mut [u8], w: usize) {
+    let mut sums = vec![0u32; w * 3];
+    for (oy, out_row) in out.chunks_exact_mut(w * 3).enumerate() {
+        sums.iter_mut().for_each(|s| *s = 0);
+        for dy in 0..f {
+            let row = &color[(oy * f + dy) * sw..][..w * f];
+            for (block, s) in row.chunks_exact(f).zip(sums.chunks_exact_mut(3)) {
+                for &c in block {
+                    s[0] += c >> 16;
+                    s[1] += (c >> 8) & 0xff;
+                    s[2] += c & 0xff;
+                }
             }
         }
-        RgbImage {
-            width: w as u32,
-            height: h as u32,
-            pixels,
+        for (o, s) in out_row.iter_mut().zip(&sums) {
+            *o = ((s + n / 2) / n) as u8;
         }
     }
+}
+
+fn pack(c: [u8; 3]) -> u32 {
+    (c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32
 }
 
 #[cfg(test)]
@@ -167,17 +276,25 @@ mod tests {
         }
     }
 
+    fn raster(width: usize, height: usize, supersample: usize, edge_width: f32) -> Raster {
+        Raster {
+            width,
+            height,
+            supersample,
+            background: WHITE,
+            edge_width,
+            line_width: 1.0,
+            line_bias: 0.0,
+        }
+    }
+
     #[test]
     fn nearer_triangle_wins_in_either_order() {
-        let far = tri([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]], RED, 0);
+        let far = || tri([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]], RED, 0);
         // Wound the other way round: both orientations fill.
-        let near = tri([[2.0, 2.0, 1.0], [2.0, 12.0, 1.0], [12.0, 2.0, 1.0]], BLUE, 0);
-        for order in [[&far, &near], [&near, &far]] {
-            let mut c = Canvas::new(20, 20, WHITE);
-            for t in order {
-                c.triangle(t, 0.0);
-            }
-            let img = c.downsample(1);
+        let near = || tri([[2.0, 2.0, 1.0], [2.0, 12.0, 1.0], [12.0, 2.0, 1.0]], BLUE, 0);
+        for tris in [vec![far(), near()], vec![near(), far()]] {
+            let img = rasterize(&raster(20, 20, 1, 0.0), &tris, &[]);
             assert_eq!(img.get(4, 4), BLUE);
             assert_eq!(img.get(15, 2), RED);
             assert_eq!(img.get(19, 19), WHITE);
@@ -185,14 +302,23 @@ mod tests {
     }
 
     #[test]
+    fn triangles_spanning_bands_fill_without_gaps() {
+        // A tall thin sliver crosses many bands; every row must be filled.
+        let t = tri([[9.0, 0.0, 0.0], [12.0, 0.0, 0.0], [9.0, 100.0, 0.0]], RED, 0);
+        let img = rasterize(&raster(20, 100, 1, 0.0), &[t], &[]);
+        // Column 9's centre (9.5) is inside while 12 - 3y/100 > 9.5.
+        for y in 0..83 {
+            assert_eq!(img.get(9, y), RED, "row {y}");
+        }
+        assert_eq!(img.get(9, 85), WHITE);
+        assert_eq!(img.get(12, 5), WHITE);
+    }
+
+    #[test]
     fn outlines_only_flagged_edges() {
-        let mut c = Canvas::new(40, 40, WHITE);
         // Right triangle: edge 0 (a-b) along y = 0, edge 1 (b-c) the hypotenuse, edge 2 (c-a) x = 0.
-        c.triangle(
-            &tri([[0.0, 0.0, 0.0], [40.0, 0.0, 0.0], [0.0, 40.0, 0.0]], RED, 1),
-            2.0,
-        );
-        let img = c.downsample(1);
+        let t = tri([[0.0, 0.0, 0.0], [40.0, 0.0, 0.0], [0.0, 40.0, 0.0]], RED, 1);
+        let img = rasterize(&raster(40, 40, 1, 2.0), &[t], &[]);
         assert_eq!(img.get(10, 0), BLACK);
         assert_eq!(img.get(10, 1), BLACK);
         assert_eq!(img.get(10, 3), RED);
@@ -202,33 +328,44 @@ mod tests {
 
     #[test]
     fn lines_respect_depth() {
-        let mut c = Canvas::new(20, 20, WHITE);
-        c.triangle(
-            &tri([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]], RED, 0),
-            0.0,
+        let t = tri([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]], RED, 0);
+        let line = |y: f32, z: f32| ScreenLine {
+            a: [0.0, y, z],
+            b: [20.0, y, z],
+            color: BLUE,
+        };
+        // A steep line crossing all bands.
+        let steep = ScreenLine {
+            a: [19.0, 0.0, 1.0],
+            b: [19.0, 20.0, 1.0],
+            color: BLUE,
+        };
+        let img = rasterize(
+            &raster(20, 20, 1, 0.0),
+            &[t],
+            &[line(15.0, -1.0), line(2.0, 1.0), steep],
         );
-        c.line([0.0, 15.0, -1.0], [20.0, 15.0, -1.0], BLUE, 1.0, 0.0);
-        c.line([0.0, 2.0, 1.0], [20.0, 2.0, 1.0], BLUE, 1.0, 0.0);
-        let img = c.downsample(1);
         assert_eq!(img.get(2, 15), RED); // behind the triangle
-        assert_eq!(img.get(18, 15), BLUE); // over the background
+        assert_eq!(img.get(17, 15), BLUE); // over the background
         assert_eq!(img.get(5, 2), BLUE); // in front
+        for y in 1..19 {
+            assert_eq!(img.get(19, y), BLUE, "row {y}");
+        }
     }
 
     #[test]
-    fn downsample_averages_blocks() {
-        let mut c = Canvas::new(4, 2, WHITE);
-        c.triangle(
-            &tri([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 0.0]], BLACK, 0),
-            0.0,
-        );
-        c.triangle(
-            &tri([[0.0, 0.0, 0.0], [2.0, 2.0, 0.0], [0.0, 2.0, 0.0]], BLACK, 0),
-            0.0,
-        );
-        let img = c.downsample(2);
-        assert_eq!((img.width, img.height), (2, 1));
+    fn supersampling_averages_blocks() {
+        let tris = [
+            tri([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 0.0]], BLACK, 0),
+            tri([[0.0, 0.0, 0.0], [2.0, 2.0, 0.0], [0.0, 2.0, 0.0]], BLACK, 0),
+            // Covers the left half of output pixel (1, 0).
+            tri([[2.0, 0.0, 0.0], [3.0, 0.0, 0.0], [3.0, 2.0, 0.0]], BLACK, 0),
+            tri([[2.0, 0.0, 0.0], [3.0, 2.0, 0.0], [2.0, 2.0, 0.0]], BLACK, 0),
+        ];
+        let img = rasterize(&raster(3, 1, 2, 0.0), &tris, &[]);
+        assert_eq!((img.width, img.height), (3, 1));
         assert_eq!(img.get(0, 0), BLACK);
-        assert_eq!(img.get(1, 0), WHITE);
+        assert_eq!(img.get(1, 0), [128, 128, 128]);
+        assert_eq!(img.get(2, 0), WHITE);
     }
 }

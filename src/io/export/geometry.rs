@@ -150,7 +150,7 @@ pub fn placed_parts(shape: &Shape, folder: Option<&Path>, use_meshes: bool) -> R
             });
             continue;
         };
-        if !loaded.contains_key(&inst.part) {
+        if let std::collections::hash_map::Entry::Vacant(slot) = loaded.entry(inst.part) {
             let Some(folder) = folder else {
                 return Err(Error::invalid(
                     format!("shape {} part {}", shape.id, inst.part),
@@ -165,7 +165,7 @@ pub fn placed_parts(shape: &Shape, folder: Option<&Path>, use_meshes: bool) -> R
                 ),
                 other => other,
             })?;
-            loaded.insert(inst.part, mesh);
+            slot.insert(mesh);
         }
         let mesh = &loaded[&inst.part];
         let placed = if inst.implied() {

@@ -91,7 +91,7 @@ fn push_view(
 ) -> json::Index<json::buffer::View> {
     let offset = bin.len();
     bin.extend_from_slice(bytes);
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     root.push(json::buffer::View {
@@ -255,10 +255,10 @@ pub fn to_glb(shape: &Shape, parts: &[PlacedPart], colors: &[Rgb]) -> Result<Vec
 /// Wraps JSON and binary chunks in the GLB container: 12-byte header, then chunks whose
 /// lengths are padded to 4 bytes (JSON with spaces, binary with zeros).
 fn glb_container(mut json: Vec<u8>, mut bin: Vec<u8>) -> Option<Vec<u8>> {
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
