@@ -288,3 +288,30 @@ fn ply_binary_and_ascii_parse_back() {
     assert_eq!(f[0], 3);
     assert!(f[1..].iter().all(|&i| i < 8));
 }
+
+#[test]
+fn huge_coordinates_are_refused_by_f32_formats() {
+    use scores::geom::{Obb, Vec3};
+    use scores::structure::{Part, Shape};
+    let shape = Shape::new(
+        "huge",
+        vec![Part::from_obb(Obb::axis_aligned(
+            Vec3::new(1e300, 0.0, 0.0),
+            Vec3::repeat(1.0),
+        ))],
+        None,
+    );
+    let parts = placed_parts(&shape, None, true).unwrap();
+    for e in [
+        to_glb(&shape, &parts, &[]).unwrap_err(),
+        to_ply(&shape, &parts, &[], false).unwrap_err(),
+    ] {
+        assert!(
+            e.to_string().contains("part 0") && e.to_string().contains("32-bit"),
+            "{e}"
+        );
+    }
+    // OBJ keeps f64 text, exactly.
+    let (objects, _, _) = parse_obj(&to_obj(&shape, &parts, None));
+    assert_eq!(objects[0].1[0][0], 1e300 - 0.5);
+}

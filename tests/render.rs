@@ -217,6 +217,20 @@ fn rows_share_one_scale_per_view() {
         let ratio = (b.3 - b.1 + 1) as f64 / (a.3 - a.1 + 1) as f64;
         assert!((ratio - 0.5).abs() < 0.03, "view {col}: {ratio}");
     }
+    // Fitted one by one, both fill their panels alike.
+    let each = render_items(&items, &RenderOptions { fit_each: true, ..o }).unwrap();
+    let height = |row: u32| {
+        let rows: Vec<u32> = (0..240)
+            .filter(|&y| (0..320).any(|x| each.get(x, row * 240 + y) != [255; 3]))
+            .collect();
+        rows.len() as f64
+    };
+    assert!(
+        (height(1) / height(0) - 1.0).abs() < 0.02,
+        "{} {}",
+        height(0),
+        height(1)
+    );
 }
 
 #[test]
@@ -326,4 +340,45 @@ fn bad_options_are_errors() {
     let mut broken = chair.clone();
     broken.parts.clear();
     assert!(render_shape(&broken, None, &opts(View::Top)).is_err());
+}
+
+mod robustness {
+    use super::*;
+    use proptest::prelude::*;
+    use scores::geom::Vec3;
+    use scores::structure::Part;
+
+    fn any_box() -> impl Strategy<Value = Obb> {
+        let coord = prop_oneof![-1e6f64..1e6, Just(0.0), Just(1e150), Just(-1e150)];
+        let len = prop_oneof![1e-9f64..10.0, Just(1e-9), Just(1e150)];
+        (
+            [coord.clone(), coord.clone(), coord],
+            [len.clone(), len.clone(), len],
+            -3.0f64..3.0,
+            -3.0f64..3.0,
+        )
+            .prop_map(|(c, l, a, b)| {
+                let r = nalgebra::Rotation3::from_euler_angles(a, b, a * b);
+                Obb::from_frame(Vec3::from(c), Vec3::from(l), r * Vec3::x(), r * Vec3::y())
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        #[test]
+        fn any_boxes_render_without_panic(boxes in proptest::collection::vec(any_box(), 1..6)) {
+            let shape = Shape::new("p", boxes.into_iter().map(Part::from_obb).collect(), None);
+            let o = RenderOptions {
+                panel_width: 48,
+                panel_height: 32,
+                views: View::standard(4),
+                supersample: 2,
+                captions: true,
+                geometry: Geometry::Both,
+                ..Default::default()
+            };
+            let img = render_shape(&shape, None, &o).unwrap();
+            prop_assert_eq!((img.width, img.height), (4 * 48, 32));
+        }
+    }
 }

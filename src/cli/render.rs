@@ -44,6 +44,9 @@ pub struct Args {
     /// Write the shape id and view name in each panel.
     #[arg(long)]
     captions: bool,
+    /// Scale each shape to fill its panel (default: one scale per view, to compare sizes).
+    #[arg(long)]
+    fit_each: bool,
     /// Anti-aliasing: supersampling factor per axis (1-8).
     #[arg(long, default_value_t = 3)]
     supersample: u32,
@@ -126,6 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         edges: !args.no_edges,
         supersample: args.supersample,
         captions: args.captions,
+        fit_each: args.fit_each,
         ..Default::default()
     };
     let items: Vec<RenderItem> = shapes

@@ -92,6 +92,24 @@ pub(crate) fn color_of(colors: &[Rgb], part: usize) -> Rgb {
     colors.get(part).copied().unwrap_or(DEFAULT_COLOR)
 }
 
+/// Fails when a vertex does not fit a 32-bit float (PLY and glTF store `f32`).
+pub(crate) fn ensure_f32_range(shape: &Shape, parts: &[PlacedPart]) -> Result<()> {
+    for p in parts {
+        if let Some(v) = p
+            .mesh
+            .positions
+            .iter()
+            .find(|v| v.iter().any(|x| !(*x as f32).is_finite()))
+        {
+            return Err(Error::invalid(
+                format!("shape {} part {}", shape.id, p.instance.part),
+                format!("vertex {v:?} is too large for 32-bit floats"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A stable, file-format-safe name for a part instance: `p<part>[_<label>][_c<instance>]`.
 pub fn instance_name(shape: &Shape, inst: &Instance) -> String {
     let mut name = format!("p{}", inst.part);

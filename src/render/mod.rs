@@ -2,7 +2,7 @@
 //! under a fixed light, supersampled anti-aliasing, thin dark box edges) writing PNG.
 //!
 //! Pictures are grids of panels: one row per shape, one column per view. Within a view column all
-//! shapes share one scale, so before/after pictures compare sizes honestly.
+//! shapes share one scale (unless `fit_each`), so before/after pictures compare sizes honestly.
 
 mod camera;
 mod demo;
@@ -47,6 +47,8 @@ pub struct RenderOptions {
     pub supersample: u32,
     /// Write the shape id (or the item's caption) and view name in each panel.
     pub captions: bool,
+    /// Frame each shape on its own instead of one scale per view for all shapes.
+    pub fit_each: bool,
     pub background: Rgb,
 }
 
@@ -63,6 +65,7 @@ impl Default for RenderOptions {
             edge_width: 1.0,
             supersample: 3,
             captions: false,
+            fit_each: false,
             background: [255, 255, 255],
         }
     }
@@ -289,14 +292,16 @@ pub fn render_items(items: &[RenderItem], opts: &RenderOptions) -> Result<RgbIma
                 .collect()
         })
         .collect();
-    let scales: Vec<f64> = extents
+    let fit =
+        |e: &[f64; 4]| (avail_w / (e[1] - e[0]).max(1e-12)).min(avail_h.max(1.0) / (e[3] - e[2]).max(1e-12));
+    // scales[view][item]
+    let scales: Vec<Vec<f64>> = extents
         .iter()
         .map(|col| {
+            let common = col.iter().map(fit).fold(f64::INFINITY, f64::min);
             col.iter()
-                .map(|e| {
-                    (avail_w / (e[1] - e[0]).max(1e-12)).min(avail_h.max(1.0) / (e[3] - e[2]).max(1e-12))
-                })
-                .fold(f64::INFINITY, f64::min)
+                .map(|e| if opts.fit_each { fit(e) } else { common })
+                .collect()
         })
         .collect();
     let jobs: Vec<(usize, usize)> = (0..items.len())
@@ -308,7 +313,7 @@ pub fn render_items(items: &[RenderItem], opts: &RenderOptions) -> Result<RgbIma
             let e = extents[j][i];
             let frame = Frame {
                 center: [(e[0] + e[1]) / 2.0, (e[2] + e[3]) / 2.0],
-                scale: scales[j],
+                scale: scales[j][i],
                 top,
             };
             draw_panel(&scenes[i], &cams[j], &frame, opts)

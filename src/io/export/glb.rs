@@ -133,6 +133,7 @@ fn accessor(
 pub fn to_glb(shape: &Shape, parts: &[PlacedPart], colors: &[Rgb]) -> Result<Vec<u8>> {
     use json::accessor::{ComponentType, Type};
     use json::buffer::Target;
+    super::ensure_f32_range(shape, parts)?;
     let mut root = json::Root {
         asset: json::Asset {
             generator: Some(format!("scores {}", env!("CARGO_PKG_VERSION"))),

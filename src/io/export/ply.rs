@@ -8,6 +8,7 @@ use std::fmt::Write;
 
 /// The PLY file of placed parts; every vertex carries its part's colour.
 pub fn to_ply(shape: &Shape, parts: &[PlacedPart], colors: &[Rgb], ascii: bool) -> Result<Vec<u8>> {
+    super::ensure_f32_range(shape, parts)?;
     let vertices: usize = parts.iter().map(|p| p.mesh.positions.len()).sum();
     let faces: usize = parts.iter().map(|p| p.mesh.triangles.len()).sum();
     if vertices > i32::MAX as usize {
