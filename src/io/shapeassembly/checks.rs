@@ -12,7 +12,10 @@ pub const ATTACH_TOL: f64 = 1e-4;
 /// A copy within this corner distance of its symmetry instance is that instance.
 pub const SYMMETRY_TOL: f64 = 1e-6;
 /// A cuboid reaching further than this outside its block's bbox (block frame) violates it.
-pub const BBOX_TOL: f64 = 1e-4;
+/// Programs give numbers to 3 decimals, so boxes that fit may still poke out by ~1e-3.
+pub const BBOX_TOL: f64 = 2e-3;
+/// Excess levels the summary counts blocks over.
+pub const EXCESS_LEVELS: [f64; 4] = [1e-4, BBOX_TOL, 1e-2, 5e-2];
 
 /// One `reflect`/`translate` group: its kind, whether the generator is a leaf cuboid (not a
 /// sub-program) and how far the copies are from the generator's instances.
@@ -114,6 +117,8 @@ impl Tally {
 pub struct CheckSummary {
     programs: usize,
     blocks: Tally,
+    /// Blocks whose excess is over each of [`EXCESS_LEVELS`].
+    blocks_over: [usize; 4],
     /// Blocks whose excess is over 1% of their bbox diagonal.
     blocks_over_1pct: usize,
     placed: Tally,
@@ -127,6 +132,11 @@ impl CheckSummary {
         self.programs += 1;
         for &(e, diag) in &c.bbox_excess {
             self.blocks.add(e, BBOX_TOL);
+            for (n, level) in self.blocks_over.iter_mut().zip(EXCESS_LEVELS) {
+                if e > level {
+                    *n += 1;
+                }
+            }
             if e > 0.01 * diag {
                 self.blocks_over_1pct += 1;
             }
@@ -154,12 +164,19 @@ impl CheckSummary {
             "checks over {} programs, {} executed blocks:",
             self.programs, self.blocks.n
         )];
+        let over: Vec<String> = EXCESS_LEVELS
+            .iter()
+            .zip(self.blocks_over)
+            .map(|(l, n)| format!("{n} by more than {l}"))
+            .collect();
         out.push(format!(
-            "  declared bbox holds its cuboids (tolerance {BBOX_TOL}): {} blocks violate ({} by more than 1% of the bbox diagonal), worst by {:.4}",
-            self.blocks.bad, self.blocks_over_1pct, self.blocks.max
+            "  declared bbox holds its cuboids: {} ({} by more than 1% of the bbox diagonal); worst by {:.4}",
+            over.join(", "),
+            self.blocks_over_1pct,
+            self.blocks.max
         ));
         out.push(format!(
-            "  sub-program cuboids inside the cuboid they refine (world): {} of {} blocks leave it, worst by {:.4}",
+            "  sub-program cuboids inside the cuboid they refine (world): {} of {} blocks leave it by more than {BBOX_TOL}, worst by {:.4}",
             self.placed.bad, self.placed.n, self.placed.max
         ));
         for (class, t) in &self.attach {

@@ -244,7 +244,21 @@ impl FlatOp {
                     pb,
                 }
             }
-            other => other.clone(),
+            FlatOp::Cuboid {
+                name,
+                dims,
+                aligned,
+                copy_of,
+            } => FlatOp::Cuboid {
+                name: name.clone(),
+                dims: *dims,
+                aligned: *aligned,
+                // The group is mirrored with the block: a translation along the axis reverses.
+                copy_of: copy_of.as_ref().map(|c| CopyOf {
+                    symmetry: c.symmetry.transformed(&axis.mirror(), &Vec3::zeros()),
+                    ..c.clone()
+                }),
+            },
         }
     }
 }
