@@ -5,7 +5,9 @@ use proptest::prelude::*;
 use scores::geom::{Obb, Symmetry, Vec3};
 use scores::io::shapeassembly::exec::AttachClass;
 use scores::io::shapeassembly::world::{corner_distance, Content};
-use scores::io::shapeassembly::{self as sa, build_shape, convert_text, execute, parse_program, CheckSummary};
+use scores::io::shapeassembly::{
+    self as sa, build_shape, convert_text, execute, parse_program, CheckSummary,
+};
 use scores::io::{DatasetIndex, ImportOptions, Split};
 use scores::structure::builder::BuildOptions;
 use scores::structure::{Node, Shape};
@@ -101,16 +103,31 @@ fn small_chair_has_known_parts_and_hierarchy() {
     for (x, z) in [(-0.45, -0.45), (0.45, -0.45), (-0.45, 0.45), (0.45, 0.45)] {
         assert!(has_box(&shape, Vec3::new(x, -0.25, z), leg), "leg at {x} {z}");
     }
-    assert!(has_box(&shape, Vec3::new(0.0, 0.05, 0.0), Vec3::new(1.0, 0.1, 1.0)));
+    assert!(has_box(
+        &shape,
+        Vec3::new(0.0, 0.05, 0.0),
+        Vec3::new(1.0, 0.1, 1.0)
+    ));
     // The sub-program sits on the seat at x = -0.3; its post is at the left of its block.
-    assert!(has_box(&shape, Vec3::new(-0.3 - 0.1 + 0.025, 0.3, 0.0), Vec3::new(0.05, 0.4, 0.05)));
+    assert!(has_box(
+        &shape,
+        Vec3::new(-0.3 - 0.1 + 0.025, 0.3, 0.0),
+        Vec3::new(0.05, 0.4, 0.05)
+    ));
     // Its reflected copy runs the mirrored sub-program: the post is at the right.
-    assert!(has_box(&shape, Vec3::new(0.3 + 0.1 - 0.025, 0.3, 0.0), Vec3::new(0.05, 0.4, 0.05)));
+    assert!(has_box(
+        &shape,
+        Vec3::new(0.3 + 0.1 - 0.025, 0.3, 0.0),
+        Vec3::new(0.05, 0.4, 0.05)
+    ));
     // Boards: z from -0.1 + 0.01 in steps of 0.2 * 0.8 / 3.
     for side in [-0.3, 0.3] {
         for k in 0..4 {
             let z = -0.08 + k as f64 * 0.16 / 3.0;
-            assert!(has_box(&shape, Vec3::new(side, 0.15, z), Vec3::new(0.02, 0.1, 0.02)), "{side} {k}");
+            assert!(
+                has_box(&shape, Vec3::new(side, 0.15, z), Vec3::new(0.02, 0.1, 0.02)),
+                "{side} {k}"
+            );
         }
     }
     // Every leaf-level part of the generator block has its mirror image in the copy's block.
@@ -122,7 +139,14 @@ fn small_chair_has_known_parts_and_hierarchy() {
     assert_eq!((gen_block.flipped, copy_block.flipped.is_some()), (None, true));
     for item in &gen_block.items {
         let m = mirror.apply(&item.obb, 1);
-        assert!(copy_block.items.iter().any(|o| corner_distance(&o.obb, &m) < 1e-9), "{}", item.name);
+        assert!(
+            copy_block
+                .items
+                .iter()
+                .any(|o| corner_distance(&o.obb, &m) < 1e-9),
+            "{}",
+            item.name
+        );
     }
     // Hierarchy: 2 leg reflections + a translation in each sub-program block are symmetry nodes;
     // the reflected sub-program is its own subtree.
@@ -154,7 +178,11 @@ fn small_chair_has_known_parts_and_hierarchy() {
     }
     // The checks see a clean program.
     let c = &exec.checks;
-    assert!(c.bbox_excess.iter().all(|(e, _)| *e < 1e-12), "{:?}", c.bbox_excess);
+    assert!(
+        c.bbox_excess.iter().all(|(e, _)| *e < 1e-12),
+        "{:?}",
+        c.bbox_excess
+    );
     assert!(c.symmetry.iter().all(|s| s.error < 1e-9));
     assert_eq!(c.attach_violations(AttachClass::First), 0);
 }
@@ -162,14 +190,57 @@ fn small_chair_has_known_parts_and_hierarchy() {
 #[test]
 fn unexecutable_programs_say_why() {
     for (from, to, needle) in [
-        ("squeeze(cube0, bbox, bbox, top", "squeeze(cube0, bbox, bbox, up", "face up"),
+        (
+            "squeeze(cube0, bbox, bbox, top",
+            "squeeze(cube0, bbox, bbox, up",
+            "face up",
+        ),
         ("reflect(cube0, X)", "reflect(cube9, X)", "no cuboid named cube9"),
-        ("Program_2 = Cuboid(0.2", "Program_7 = Cuboid(0.2", "no block named Program_7"),
-        ("cube0 = Cuboid(0.05, 0.4", "cube0 = Cuboid(0.0, 0.4", "degenerate"),
+        (
+            "Program_2 = Cuboid(0.2",
+            "Program_7 = Cuboid(0.2",
+            "no block named Program_7",
+        ),
+        (
+            "cube0 = Cuboid(0.05, 0.4",
+            "cube0 = Cuboid(0.0, 0.4",
+            "degenerate",
+        ),
     ] {
         let text = CHAIR.replacen(from, to, 1);
         let e = convert_text(&text, Path::new("prog.txt"), "x", None, &BuildOptions::default()).unwrap_err();
         assert!(e.message.starts_with("prog.txt: line "), "{}", e.message);
+        assert!(e.message.contains(needle), "{}", e.message);
+    }
+    for (text, needle) in [
+        // A sub-program that refines one of its own cuboids would never end.
+        (
+            CHAIR
+                .replace(
+                    "cube2 = Cuboid(0.02, 0.1, 0.02, True)",
+                    "Program_2 = Cuboid(0.02, 0.1, 0.02, True)",
+                )
+                .replace("(cube2", "(Program_2"),
+            "refined by Program_2, which contains it",
+        ),
+        (
+            "Assembly Program_0 {\n\tbbox = Cuboid(1.0, 1.0, 1.0, True)\n}\n".into(),
+            "makes no cuboids",
+        ),
+        (
+            "Assembly Program_0 {\n\tcube0 = Cuboid(1.0, 1.0, 1.0, True)\n}\n".into(),
+            "must start with `bbox",
+        ),
+        // A copy of a copy of a refined cuboid: the reference cannot tell what refines it.
+        (
+            CHAIR.replace(
+                "reflect(Program_2, X)",
+                "reflect(Program_2, X)\n\treflect(cube3, Z)",
+            ),
+            "itself a copy",
+        ),
+    ] {
+        let e = convert_text(&text, Path::new("p.txt"), "x", None, &BuildOptions::default()).unwrap_err();
         assert!(e.message.contains(needle), "{}", e.message);
     }
 }
@@ -182,9 +253,18 @@ fn write(path: &Path, text: &str) {
 /// A small data folder: two chairs and a table that work, a parse error and an unknown cuboid.
 fn data_folder(dir: &Path) {
     write(&dir.join("chair/10.txt"), CHAIR);
-    write(&dir.join("chair/11.txt"), &CHAIR.replace("0.125, 0.5)", "0.25, 0.5)"));
-    write(&dir.join("chair/12.txt"), &CHAIR.replace("0.05, 0.95)", "0.05, 0.9.5)"));
-    write(&dir.join("chair/13.txt"), &CHAIR.replace("reflect(cube1, X)", "reflect(cube5, X)"));
+    write(
+        &dir.join("chair/11.txt"),
+        &CHAIR.replace("0.125, 0.5)", "0.25, 0.5)"),
+    );
+    write(
+        &dir.join("chair/12.txt"),
+        &CHAIR.replace("0.05, 0.95)", "0.05, 0.9.5)"),
+    );
+    write(
+        &dir.join("chair/13.txt"),
+        &CHAIR.replace("reflect(cube1, X)", "reflect(cube5, X)"),
+    );
     write(&dir.join("table/7.txt"), CHAIR);
     write(&dir.join("splits/chair/train.txt"), "10\n13\n");
     write(&dir.join("splits/chair/val.txt"), "11\n99\n");
@@ -199,7 +279,10 @@ fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
             if p.is_dir() {
                 stack.push(p);
             } else {
-                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
             }
         }
     }
@@ -223,18 +306,36 @@ fn import_writes_index_splits_skips_and_notes() {
     assert!(idx.shapes.iter().all(|e| e.parts == 17));
     assert_eq!(idx.skipped.len(), 2);
     assert_eq!(idx.skipped[0].source, "chair/12.txt");
-    assert!(idx.skipped[0].reason.contains("12.txt: line 16:"), "{}", idx.skipped[0].reason);
+    assert!(
+        idx.skipped[0].reason.contains("12.txt: line 16:"),
+        "{}",
+        idx.skipped[0].reason
+    );
     assert!(idx.skipped[0].reason.contains("`0.9.5` is not a number"));
     assert!(idx.skipped[0].reason.contains("squeeze(cube1"));
     assert_eq!(idx.skipped[1].source, "chair/13.txt");
-    assert!(idx.skipped[1].reason.contains("line 18: Program_1: `reflect(cube5, X)`: no cuboid named cube5"));
+    assert!(idx.skipped[1]
+        .reason
+        .contains("line 18: Program_1: `reflect(cube5, X)`: no cuboid named cube5"));
     let notes = report.notes.join("\n");
-    assert!(notes.contains("chair: 2 imported (1 train, 1 test), 2 skipped"), "{notes}");
-    assert!(notes.contains("skip reasons: parse error 1, unknown cuboid 1"), "{notes}");
-    assert!(notes.contains("1 ids of the split lists have no program file"), "{notes}");
+    assert!(
+        notes.contains("chair: 2 imported (1 train, 1 test), 2 skipped"),
+        "{notes}"
+    );
+    assert!(
+        notes.contains("skip reasons: parse error 1, unknown cuboid 1"),
+        "{notes}"
+    );
+    assert!(
+        notes.contains("1 ids of the split lists have no program file"),
+        "{notes}"
+    );
     assert!(notes.contains("table: 1 imported"), "{notes}");
     assert!(notes.contains("1 programs are in neither split list"), "{notes}");
-    assert!(notes.contains("symmetry nodes: 6 reflect, 6 translate"), "{notes}");
+    assert!(
+        notes.contains("symmetry nodes: 6 reflect, 6 translate"),
+        "{notes}"
+    );
     let shape = scores::io::load_shape(out.join(&idx.shapes[0].file)).unwrap();
     assert_eq!(shape.id, "chair-10");
     assert_eq!(shape.category.as_deref(), Some("chair"));
@@ -261,7 +362,9 @@ fn import_writes_index_splits_skips_and_notes() {
         category: Some("lamp".into()),
         ..Default::default()
     };
-    let e = sa::import(&data, &tmp.path().join("l"), &bad).unwrap_err().to_string();
+    let e = sa::import(&data, &tmp.path().join("l"), &bad)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no category \"lamp\" (it has chair, table)"), "{e}");
     assert!(sa::import(&data.join("chair/10.txt"), &tmp.path().join("f"), &only).is_err());
 }
@@ -338,9 +441,17 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
         sym_nodes += stats.reflect_nodes + stats.translate_nodes;
         let c = &exec.checks;
         blocks += c.bbox_excess.len();
-        bad_box += c.bbox_excess.iter().filter(|(e, _)| *e > sa::checks::BBOX_TOL).count();
+        bad_box += c
+            .bbox_excess
+            .iter()
+            .filter(|(e, _)| *e > sa::checks::BBOX_TOL)
+            .count();
         first += c.attach_gaps.iter().filter(|g| g.0 == AttachClass::First).count();
-        second += c.attach_gaps.iter().filter(|g| g.0 == AttachClass::Second).count();
+        second += c
+            .attach_gaps
+            .iter()
+            .filter(|g| g.0 == AttachClass::Second)
+            .count();
         bad_first += c.attach_violations(AttachClass::First);
         bad_second += c.attach_violations(AttachClass::Second);
         leaf_groups += c.symmetry.iter().filter(|s| s.leaf).count();
@@ -359,10 +470,22 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
     // Measured on the whole data: 9.5% of blocks poke out of their bbox by more than 2e-3
     // (4% by more than 0.01); a first attachment is undone later in 82 of 133196 cases, a
     // second in 10 of 11818; 99.3% of leaf groups copy their generator exactly.
-    assert!(bad_box * 100 < blocks * 15, "{bad_box} of {blocks} blocks leave their bbox");
-    assert!(bad_first * 500 < first.max(1), "{bad_first} of {first} first attachments apart");
-    assert!(bad_second * 100 < second.max(1), "{bad_second} of {second} second attachments apart");
-    assert!(sym_nodes * 100 >= leaf_groups * 97, "{sym_nodes} symmetry nodes for {leaf_groups} groups");
+    assert!(
+        bad_box * 100 < blocks * 15,
+        "{bad_box} of {blocks} blocks leave their bbox"
+    );
+    assert!(
+        bad_first * 500 < first.max(1),
+        "{bad_first} of {first} first attachments apart"
+    );
+    assert!(
+        bad_second * 100 < second.max(1),
+        "{bad_second} of {second} second attachments apart"
+    );
+    assert!(
+        sym_nodes * 100 >= leaf_groups * 97,
+        "{sym_nodes} symmetry nodes for {leaf_groups} groups"
+    );
     assert!(copies > 0);
     summary
 }
@@ -397,10 +520,24 @@ fn real_chair_known_answer() {
     // squeezed at (u, v) = (0.083, 0.08) of its 0.597 x 0.706 x 0.59 block.
     let x = -0.3685 + 0.558 * 0.737 - 0.2985 + 0.083 * 0.597;
     let z = -0.4375 + 0.633 * 0.875 - 0.295 + 0.08 * 0.59;
-    assert!(has_box(s, Vec3::new(x, -0.7325 + 0.353, z), Vec3::new(0.099, 0.706, 0.094)));
+    assert!(has_box(
+        s,
+        Vec3::new(x, -0.7325 + 0.353, z),
+        Vec3::new(0.099, 0.706, 0.094)
+    ));
     let h = s.hierarchy.as_ref().unwrap();
-    assert_eq!(h.type_counts().2, 3, "two leg reflections and the slat translation");
-    assert!(h.nodes.iter().any(|n| matches!(n, Node::Sym { symmetry: Symmetry::Translate { count: 5, .. }, .. })));
+    assert_eq!(
+        h.type_counts().2,
+        3,
+        "two leg reflections and the slat translation"
+    );
+    assert!(h.nodes.iter().any(|n| matches!(
+        n,
+        Node::Sym {
+            symmetry: Symmetry::Translate { count: 5, .. },
+            ..
+        }
+    )));
 }
 
 #[test]
@@ -411,7 +548,11 @@ fn real_import_keeps_the_authors_split() {
     let data = tmp.path().join("sa");
     let lists = dir.join("splits/storage");
     let val_text = std::fs::read_to_string(lists.join("val.txt")).unwrap();
-    let val_ids: Vec<&str> = val_text.lines().map(str::trim).filter(|v| !v.is_empty()).collect();
+    let val_ids: Vec<&str> = val_text
+        .lines()
+        .map(str::trim)
+        .filter(|v| !v.is_empty())
+        .collect();
     let val: std::collections::HashSet<&str> = val_ids.iter().copied().collect();
     let train = std::fs::read_to_string(lists.join("train.txt")).unwrap();
     let mut ids: Vec<&str> = train.lines().map(str::trim).take(30).collect();
@@ -421,7 +562,10 @@ fn real_import_keeps_the_authors_split() {
         write(&data.join("storage").join(format!("{id}.txt")), &text);
     }
     for list in ["train.txt", "val.txt"] {
-        write(&data.join("splits/storage").join(list), &std::fs::read_to_string(lists.join(list)).unwrap());
+        write(
+            &data.join("splits/storage").join(list),
+            &std::fs::read_to_string(lists.join(list)).unwrap(),
+        );
     }
     let r = sa::import(&data, &tmp.path().join("ds"), &ImportOptions::default()).unwrap();
     assert_eq!(r.index.shapes.len(), 60);
@@ -429,7 +573,11 @@ fn real_import_keeps_the_authors_split() {
     let mut test = 0;
     for e in &r.index.shapes {
         let stem = e.id.strip_prefix("storage-").unwrap();
-        let want = if val.contains(stem) { Split::Test } else { Split::Train };
+        let want = if val.contains(stem) {
+            Split::Test
+        } else {
+            Split::Train
+        };
         assert_eq!(e.split, want, "{}", e.id);
         test += (want == Split::Test) as usize;
     }

@@ -57,7 +57,11 @@ pub fn excess<'a>(bbox: &CubeGeom, cubes: impl IntoIterator<Item = &'a CubeGeom>
 }
 
 impl Checks {
-    pub(crate) fn record_block<'a>(&mut self, bbox: &CubeGeom, cubes: impl IntoIterator<Item = &'a CubeGeom>) {
+    pub(crate) fn record_block<'a>(
+        &mut self,
+        bbox: &CubeGeom,
+        cubes: impl IntoIterator<Item = &'a CubeGeom>,
+    ) {
         self.bbox_excess.push((excess(bbox, cubes), bbox.dims.norm()));
     }
 
@@ -148,7 +152,10 @@ impl CheckSummary {
             self.attach.entry(class).or_default().add(g, ATTACH_TOL);
         }
         for s in &c.symmetry {
-            self.symmetry.entry((s.kind, s.leaf)).or_default().add(s.error, SYMMETRY_TOL);
+            self.symmetry
+                .entry((s.kind, s.leaf))
+                .or_default()
+                .add(s.error, SYMMETRY_TOL);
         }
         self.negative_dims += c.negative_dims;
     }
@@ -180,8 +187,14 @@ impl CheckSummary {
             self.placed.bad, self.placed.n, self.placed.max
         ));
         for (class, t) in &self.attach {
+            let why = match class {
+                AttachClass::Aligned => {
+                    " (by design: an aligned cuboid attached again only grows towards a detached target)"
+                }
+                _ => " (the cuboid or its target was moved by a later statement)",
+            };
             out.push(format!(
-                "  attachments ({class:?}): {} of {} end with points more than {ATTACH_TOL} apart, worst {:.4}",
+                "  attachments ({class:?}): {} of {} end with points more than {ATTACH_TOL} apart{why}, worst {:.4}",
                 t.bad, t.n, t.max
             ));
         }

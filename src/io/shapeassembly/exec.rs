@@ -267,8 +267,15 @@ impl fmt::Display for FlatOp {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let v = |v: &Vec3| format!("{:?}, {:?}, {:?}", v.x, v.y, v.z);
         match self {
-            FlatOp::Cuboid { name, dims, aligned, .. } => {
-                write!(f, "{name} = Cuboid({}, {})", v(dims), if *aligned { "True" } else { "False" })
+            FlatOp::Cuboid {
+                name, dims, aligned, ..
+            } => {
+                write!(
+                    f,
+                    "{name} = Cuboid({}, {})",
+                    v(dims),
+                    if *aligned { "True" } else { "False" }
+                )
             }
             FlatOp::Attach { a, b, pa, pb } => write!(f, "attach({a}, {b}, {}, {})", v(pa), v(pb)),
         }
@@ -339,8 +346,9 @@ pub struct LocalRun {
     pub cubes: Vec<Cube>,
     pub attaches: Vec<AttachLog>,
     pub groups: Vec<LocalGroup>,
-    /// The block as cuboid and attach statements only, in execution order.
+    /// The block as cuboid and attach statements only, in execution order (when recorded).
     pub expanded: Vec<FlatStmt>,
+    record: bool,
 }
 
 #[derive(Clone, Copy)]
@@ -363,10 +371,17 @@ impl Dim {
     }
 }
 
+/// The statement being executed (printed only for an error).
+#[derive(Clone, Copy)]
+enum StmtRef<'a> {
+    Src(&'a Op),
+    Flat(&'a FlatOp),
+}
+
 struct Ctx<'a> {
     block: &'a str,
     line: usize,
-    stmt: String,
+    stmt: StmtRef<'a>,
 }
 
 impl Ctx<'_> {
@@ -375,7 +390,10 @@ impl Ctx<'_> {
             kind,
             block: self.block.to_string(),
             line: self.line,
-            stmt: self.stmt.clone(),
+            stmt: match self.stmt {
+                StmtRef::Src(op) => op.to_string(),
+                StmtRef::Flat(op) => op.to_string(),
+            },
             message: message.into(),
         }
     }
@@ -384,8 +402,9 @@ impl Ctx<'_> {
 type Res<T> = std::result::Result<T, ExecError>;
 
 impl LocalRun {
-    fn new() -> Self {
+    fn new(record: bool) -> Self {
         LocalRun {
+            record,
             cubes: vec![Cube {
                 name: "bbox".into(),
                 line: 0,
@@ -404,12 +423,22 @@ impl LocalRun {
 
     /// Runs a block's source statements.
     pub fn run(block: &str, stmts: &[Stmt]) -> Res<LocalRun> {
-        let mut run = LocalRun::new();
+        Self::run_source(block, stmts, false)
+    }
+
+    /// The block expanded into cuboid and attach statements, as executed (the reference's
+    /// `flipRefSubProg` before flipping).
+    pub fn expand(block: &str, stmts: &[Stmt]) -> Res<Vec<FlatStmt>> {
+        Ok(Self::run_source(block, stmts, true)?.expanded)
+    }
+
+    fn run_source(block: &str, stmts: &[Stmt], record: bool) -> Res<LocalRun> {
+        let mut run = LocalRun::new(record);
         for s in stmts {
             let ctx = Ctx {
                 block,
                 line: s.line,
-                stmt: s.op.to_string(),
+                stmt: StmtRef::Src(&s.op),
             };
             run.op(&ctx, &s.op)?;
         }
@@ -418,12 +447,12 @@ impl LocalRun {
 
     /// Runs an expanded (possibly mirrored) block.
     pub fn run_flat(block: &str, stmts: &[FlatStmt]) -> Res<LocalRun> {
-        let mut run = LocalRun::new();
+        let mut run = LocalRun::new(false);
         for s in stmts {
             let ctx = Ctx {
                 block,
                 line: s.line,
-                stmt: s.op.to_string(),
+                stmt: StmtRef::Flat(&s.op),
             };
             match &s.op {
                 FlatOp::Cuboid {
@@ -467,16 +496,25 @@ impl LocalRun {
     }
 
     /// `Cuboid`: a new unit cube at the origin scaled to `dims`, or new dims for an existing name.
-    fn cuboid(&mut self, line: usize, name: &str, dims: Vec3, aligned: bool, copy_of: Option<CopyOf>) -> usize {
-        self.expanded.push(FlatStmt {
-            line,
-            op: FlatOp::Cuboid {
-                name: name.to_string(),
-                dims,
-                aligned,
-                copy_of,
-            },
-        });
+    fn cuboid(
+        &mut self,
+        line: usize,
+        name: &str,
+        dims: Vec3,
+        aligned: bool,
+        copy_of: Option<CopyOf>,
+    ) -> usize {
+        if self.record {
+            self.expanded.push(FlatStmt {
+                line,
+                op: FlatOp::Cuboid {
+                    name: name.to_string(),
+                    dims,
+                    aligned,
+                    copy_of,
+                },
+            });
+        }
         if let Some(i) = self.find(name) {
             self.cubes[i].geom.dims = dims;
             return i;
@@ -499,7 +537,11 @@ impl LocalRun {
     /// Records a copy declared in an expanded block in its group.
     fn regroup(&mut self, ctx: &Ctx, copy: usize, c: &CopyOf) -> Res<()> {
         let generator = self.lookup(ctx, &c.generator)?;
-        match self.groups.iter_mut().find(|g| g.line == c.line && g.generator == generator) {
+        match self
+            .groups
+            .iter_mut()
+            .find(|g| g.line == c.line && g.generator == generator)
+        {
             Some(g) => g.copies.push(copy),
             None => self.groups.push(LocalGroup {
                 line: c.line,
@@ -535,15 +577,17 @@ impl LocalRun {
         if ia == 0 {
             return Err(ctx.err(FailKind::MovesBbox, "the bbox cannot be moved"));
         }
-        self.expanded.push(FlatStmt {
-            line: ctx.line,
-            op: FlatOp::Attach {
-                a: a.to_string(),
-                b: b.to_string(),
-                pa,
-                pb,
-            },
-        });
+        if self.record {
+            self.expanded.push(FlatStmt {
+                line: ctx.line,
+                op: FlatOp::Attach {
+                    a: a.to_string(),
+                    b: b.to_string(),
+                    pa,
+                    pb,
+                },
+            });
+        }
         let ap2 = AttPt { cube: ib, p: pb };
         let gpos = self.pos(&ap2);
         self.cubes[ib].attachments.push(Att {
@@ -584,12 +628,13 @@ impl LocalRun {
         };
         self.cubes[ia].attachments.push(att);
         self.cubes[ia].move_atts.push(att);
-        self.attaches.push(AttachLog { a: ap1, b: ap2, class });
+        self.attaches.push(AttachLog {
+            a: ap1,
+            b: ap2,
+            class,
+        });
         if !self.cubes[ia].geom.is_finite() {
-            return Err(ctx.err(
-                FailKind::NotFinite,
-                format!("cuboid {a} became NaN or infinite"),
-            ));
+            return Err(ctx.err(FailKind::NotFinite, format!("cuboid {a} became NaN or infinite")));
         }
         Ok(())
     }
@@ -635,7 +680,9 @@ impl LocalRun {
         }
         if min_sf == 1e8 {
             let all = |p: &AttPt| {
-                self.change_vector(p, Dim::Height) + self.change_vector(p, Dim::Length) + self.change_vector(p, Dim::Width)
+                self.change_vector(p, Dim::Height)
+                    + self.change_vector(p, Dim::Length)
+                    + self.change_vector(p, Dim::Width)
             };
             let (sf, disc) = solve(all(ap), all(&p_ap));
             if !sf.is_nan() && disc > 0.0 {
@@ -758,17 +805,14 @@ impl LocalRun {
                 ),
             )
         };
-        let Some((b, c)) = closest_points(&a, &o).map_err(|_| singular())? else {
+        let mv = a.dims.max().max(o.dims.max());
+        let Some((b, c)) = closest_points(&a, &o, mv * 0.05).map_err(|_| singular())? else {
             return Ok(());
         };
-        let mv = a.dims.max().max(o.dims.max());
         if (b - c).norm() < mv * 0.05 {
             return Ok(());
         }
-        let rp = a
-            .rel_pos(&b)
-            .ok_or_else(singular)?
-            .map(|v| v.clamp(0.0, 1.0));
+        let rp = a.rel_pos(&b).ok_or_else(singular)?.map(|v| v.clamp(0.0, 1.0));
         let n_ap = AttPt { cube: ap.cube, p: rp };
         let o_ap = AttPt {
             cube: ap.cube,
@@ -796,12 +840,7 @@ impl LocalRun {
     }
 
     fn bbox_axis(&self, ctx: &Ctx, axis: &str) -> Res<Axis> {
-        Axis::parse(axis).ok_or_else(|| {
-            ctx.err(
-                FailKind::BadAxis,
-                format!("axis {axis} is not X, Y or Z"),
-            )
-        })
+        Axis::parse(axis).ok_or_else(|| ctx.err(FailKind::BadAxis, format!("axis {axis} is not X, Y or Z")))
     }
 
     fn generator(&self, ctx: &Ctx, a: &str) -> Res<usize> {
@@ -815,12 +854,15 @@ impl LocalRun {
     /// Relative position of `p` in cuboid `n`, clamped to the unit cube.
     fn clamped_rel(&self, ctx: &Ctx, n: usize, p: &Vec3) -> Res<Vec3> {
         let c = &self.cubes[n];
-        c.geom.rel_pos(p).map(|v| v.map(|x| x.clamp(0.0, 1.0))).ok_or_else(|| {
-            ctx.err(
-                FailKind::SingularCuboid,
-                format!("cuboid {} has a zero dimension", c.name),
-            )
-        })
+        c.geom
+            .rel_pos(p)
+            .map(|v| v.map(|x| x.clamp(0.0, 1.0)))
+            .ok_or_else(|| {
+                ctx.err(
+                    FailKind::SingularCuboid,
+                    format!("cuboid {} has a zero dimension", c.name),
+                )
+            })
     }
 
     /// Makes a copy of cuboid `gen` and re-attaches it through `place` (which maps each of the
@@ -918,7 +960,12 @@ impl LocalRun {
 
     #[allow(clippy::too_many_arguments)]
     fn squeeze(&mut self, ctx: &Ctx, a: &str, b: &str, c: &str, face: &str, u: f64, v: f64) -> Res<()> {
-        let bad = || ctx.err(FailKind::BadFace, format!("face {face} is not one of right, left, top, bot, front, back"));
+        let bad = || {
+            ctx.err(
+                FailKind::BadFace,
+                format!("face {face} is not one of right, left, top, bot, front, back"),
+            )
+        };
         let f = Face::parse(face).ok_or_else(bad)?;
         let (at1, ato1) = squeeze_points(f, u, v, b == "bbox");
         let (at2, ato2) = squeeze_points(f.opposite(), u, v, c == "bbox");
@@ -1051,43 +1098,27 @@ fn find_min_rotation(cur: &Vec3, target: &Vec3) -> Matrix3<f64> {
     rot_matrix(angle, &(normal / normal.norm()))
 }
 
-/// The reference's 10 x 10 x 10 sample grid of a cuboid, index `n = i*100 + j*10 + k` at unit
-/// coordinates `(k, j, i) / 9`.
+/// Points per axis of the reference's sample grid of a cuboid (10 x 10 x 10 points at unit
+/// coordinates (k, j, i) / 9; point `n = i*100 + j*10 + k`).
 const GRID: usize = 10;
 
-fn grid_point(g: &CubeGeom, n: usize) -> Vec3 {
-    let t = |i: usize| i as f64 / (GRID - 1) as f64;
-    g.point(&Vec3::new(t(n % GRID), t(n / GRID % GRID), t(n / (GRID * GRID))))
+fn grid_t(i: usize) -> f64 {
+    i as f64 / (GRID - 1) as f64
 }
 
-/// Nearest grid point of `g` to `q` (per-axis rounding in the cuboid frame; the grid is a
-/// product set, so this equals the exhaustive search, ties going to the lower index).
-fn nearest_grid_point(g: &CubeGeom, q: &Vec3) -> Vec3 {
-    let l = g.rotation().transpose() * (q - g.pos);
-    let idx = |k: usize| {
-        if g.dims[k] == 0.0 {
-            return 0;
-        }
-        let u = (l[k] / g.dims[k] + 0.5) * (GRID - 1) as f64;
-        let lo = u.floor().clamp(0.0, (GRID - 1) as f64) as usize;
-        let hi = (lo + 1).min(GRID - 1);
-        let coord = |i: usize| (i as f64 / (GRID - 1) as f64 - 0.5) * g.dims[k];
-        if (coord(hi) - l[k]).abs() < (coord(lo) - l[k]).abs() {
-            hi
-        } else {
-            lo
-        }
-    };
-    g.point(&Vec3::new(
-        idx(0) as f64 / (GRID - 1) as f64,
-        idx(1) as f64 / (GRID - 1) as f64,
-        idx(2) as f64 / (GRID - 1) as f64,
-    ))
-}
+/// Squared distances closer than this count as ties, which go to the lower point index (the
+/// reference's nearest-neighbour search leaves ties to float noise).
+const TIE: f64 = 1e-12;
 
-/// The reference's closest pair of sample points of two cuboids: `Ok(None)` when a corner of
-/// one lies inside the other; `Err` when a cuboid has a zero dimension.
-fn closest_points(a: &CubeGeom, b: &CubeGeom) -> std::result::Result<Option<(Vec3, Vec3)>, ()> {
+/// The reference's closest pair of sample points of two cuboids (`getClosestPoints`): `Ok(None)`
+/// when a corner of one lies inside the other, or as soon as a pair closer than `near` shows
+/// that the closest one is (the caller does nothing then); `Err` when a cuboid has a zero
+/// dimension.
+///
+/// Each point of `a`'s grid is matched to its nearest point of `b`'s grid; the pair with the
+/// smallest distance wins. `b`'s grid is a product set in `b`'s frame, so the nearest point is
+/// found per axis by rounding, which equals the exhaustive search.
+fn closest_points(a: &CubeGeom, b: &CubeGeom, near: f64) -> std::result::Result<Option<(Vec3, Vec3)>, ()> {
     let inside = |g: &CubeGeom, p: &Vec3| -> std::result::Result<bool, ()> {
         let r = g.rel_pos(p).ok_or(())?;
         Ok(r.min() >= 0.0 && r.max() <= 1.0)
@@ -1102,16 +1133,46 @@ fn closest_points(a: &CubeGeom, b: &CubeGeom) -> std::result::Result<Option<(Vec
             return Ok(None);
         }
     }
-    let mut best = (f64::INFINITY, Vec3::zeros(), Vec3::zeros());
-    for n in 0..GRID * GRID * GRID {
-        let pa = grid_point(a, n);
-        let pb = nearest_grid_point(b, &pa);
-        let d = (pa - pb).norm_squared();
-        if d < best.0 {
-            best = (d, pa, pb);
+    // Work in b's frame: a's grid point (k, j, i) is `base + ux[k] + uy[j] + uz[i]`.
+    let rt = b.rotation().transpose();
+    let base = rt * (a.pos - b.pos);
+    let offsets = |axis: usize| -> [Vec3; GRID] {
+        std::array::from_fn(|i| rt * (a.axes[axis] * ((grid_t(i) - 0.5) * a.dims[axis])))
+    };
+    let (ux, uy, uz) = (offsets(0), offsets(1), offsets(2));
+    let coords: [[f64; GRID]; 3] =
+        std::array::from_fn(|k| std::array::from_fn(|i| (grid_t(i) - 0.5) * b.dims[k]));
+    let scale = b.dims.map(|d| if d == 0.0 { 0.0 } else { (GRID - 1) as f64 / d });
+    let last = (GRID - 1) as f64;
+    let nearest = |k: usize, l: f64| -> usize {
+        // Grid units from the first point; the lower neighbour, then whichever is closer.
+        let lo = (l * scale[k] + last / 2.0).clamp(0.0, last) as usize;
+        let hi = (lo + 1).min(GRID - 1);
+        if (coords[k][hi] - l).abs() < (coords[k][lo] - l).abs() {
+            hi
+        } else {
+            lo
+        }
+    };
+    let mut best = (f64::INFINITY, [0usize; 3], [0usize; 3]);
+    for (i, oz) in uz.iter().enumerate() {
+        for (j, oy) in uy.iter().enumerate() {
+            let row = base + oz + oy;
+            for (k, ox) in ux.iter().enumerate() {
+                let l = row + ox;
+                let idx = [nearest(0, l.x), nearest(1, l.y), nearest(2, l.z)];
+                let d: f64 = (0..3).map(|m| (l[m] - coords[m][idx[m]]).powi(2)).sum();
+                if d + TIE < best.0 {
+                    if d < near * near {
+                        return Ok(None);
+                    }
+                    best = (d, [k, j, i], idx);
+                }
+            }
         }
     }
-    Ok(Some((best.1, best.2)))
+    let unit = |g: [usize; 3]| Vec3::new(grid_t(g[0]), grid_t(g[1]), grid_t(g[2]));
+    Ok(Some((a.point(&unit(best.1)), b.point(&unit(best.2)))))
 }
 
 #[cfg(test)]
@@ -1120,10 +1181,17 @@ mod tests {
     use crate::io::shapeassembly::parse::parse_program;
     use std::path::Path;
 
-    fn run(body: &str) -> Res<LocalRun> {
+    fn stmts(body: &str) -> Vec<Stmt> {
         let text = format!("Assembly Program_0 {{\n{body}\n}}\n");
-        let prog = parse_program(&text, Path::new("t")).unwrap();
-        LocalRun::run("Program_0", &prog.blocks[0].stmts)
+        parse_program(&text, Path::new("t"))
+            .unwrap()
+            .blocks
+            .remove(0)
+            .stmts
+    }
+
+    fn run(body: &str) -> Res<LocalRun> {
+        LocalRun::run("Program_0", &stmts(body))
     }
 
     fn cube<'a>(r: &'a LocalRun, name: &str) -> &'a CubeGeom {
@@ -1136,8 +1204,10 @@ mod tests {
 
     #[test]
     fn first_attach_translates_points_together() {
-        let r = run("bbox = Cuboid(1.0, 2.0, 1.0, True)\ncube0 = Cuboid(0.2, 0.4, 0.2, True)\n\
-             attach(cube0, bbox, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5)")
+        let r = run(
+            "bbox = Cuboid(1.0, 2.0, 1.0, True)\ncube0 = Cuboid(0.2, 0.4, 0.2, True)\n\
+             attach(cube0, bbox, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5)",
+        )
         .unwrap();
         let c = cube(&r, "cube0");
         assert!(close(c.pos, Vec3::new(0.0, -0.8, 0.0)), "{}", c.pos);
@@ -1150,8 +1220,10 @@ mod tests {
 
     #[test]
     fn squeeze_spans_bbox_and_reflect_mirrors() {
-        let r = run("bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.1, 0.5, 0.1, True)\n\
-             squeeze(cube0, bbox, bbox, top, 0.1, 0.2)\nreflect(cube0, X)")
+        let r = run(
+            "bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.1, 0.5, 0.1, True)\n\
+             squeeze(cube0, bbox, bbox, top, 0.1, 0.2)\nreflect(cube0, X)",
+        )
         .unwrap();
         let c = cube(&r, "cube0");
         // Top face on the bbox top at (u, v) = (0.1, 0.2); an aligned cuboid is not stretched.
@@ -1163,16 +1235,21 @@ mod tests {
         assert_eq!(r.cubes[2].parent, Some(1));
         assert_eq!(r.cubes[2].parent_axis, Some(Axis::X));
         // Expansion: 2 cuboids + bbox, 2 squeeze attaches and 2 copy attaches.
-        assert_eq!(r.expanded.len(), 7);
+        let text = "Assembly P {\nbbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.1, 0.5, 0.1, True)\n\
+             squeeze(cube0, bbox, bbox, top, 0.1, 0.2)\nreflect(cube0, X)\n}";
+        let prog = parse_program(text, Path::new("t")).unwrap();
+        assert_eq!(LocalRun::expand("P", &prog.blocks[0].stmts).unwrap().len(), 7);
     }
 
     #[test]
     fn unaligned_second_attach_stretches_and_rotates() {
         // A bar from the bbox bottom centre to a point at the top: it keeps its first point,
         // grows to the distance and turns onto the second.
-        let r = run("bbox = Cuboid(2.0, 2.0, 2.0, True)\ncube0 = Cuboid(0.1, 1.0, 0.1, False)\n\
+        let r = run(
+            "bbox = Cuboid(2.0, 2.0, 2.0, True)\ncube0 = Cuboid(0.1, 1.0, 0.1, False)\n\
              attach(cube0, bbox, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5)\n\
-             attach(cube0, bbox, 0.5, 1.0, 0.5, 1.0, 1.0, 0.5)")
+             attach(cube0, bbox, 0.5, 1.0, 0.5, 1.0, 1.0, 0.5)",
+        )
         .unwrap();
         let c = cube(&r, "cube0");
         let bottom = c.point(&Vec3::new(0.5, 0.0, 0.5));
@@ -1189,8 +1266,10 @@ mod tests {
 
     #[test]
     fn translate_spaces_copies_over_the_bbox() {
-        let r = run("bbox = Cuboid(1.0, 1.0, 2.0, True)\ncube0 = Cuboid(0.1, 0.1, 0.1, True)\n\
-             attach(cube0, bbox, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0)\ntranslate(cube0, Z, 3, 0.9)")
+        let r = run(
+            "bbox = Cuboid(1.0, 1.0, 2.0, True)\ncube0 = Cuboid(0.1, 0.1, 0.1, True)\n\
+             attach(cube0, bbox, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0)\ntranslate(cube0, Z, 3, 0.9)",
+        )
         .unwrap();
         let z: Vec<f64> = (1..5).map(|i| r.cubes[i].geom.pos.z).collect();
         for (k, z) in z.iter().enumerate() {
@@ -1210,11 +1289,13 @@ mod tests {
     #[test]
     fn aligned_cuboid_grows_to_reach_a_detached_target() {
         // cube1 sits above cube0 with a gap; attaching it again to cube0 makes it grow down.
-        let r = run("bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.4, 0.2, 0.4, True)\n\
+        let r = run(
+            "bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.4, 0.2, 0.4, True)\n\
              cube1 = Cuboid(0.4, 0.2, 0.4, True)\n\
              attach(cube0, bbox, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5)\n\
              attach(cube1, bbox, 0.5, 1.0, 0.5, 0.5, 1.0, 0.5)\n\
-             attach(cube1, cube0, 0.5, 0.0, 0.5, 0.5, 1.0, 0.5)")
+             attach(cube1, cube0, 0.5, 0.0, 0.5, 0.5, 1.0, 0.5)",
+        )
         .unwrap();
         let c = cube(&r, "cube1");
         // Top stays on the bbox top; the bottom comes down to the top of cube0 (y = -0.3),
@@ -1226,11 +1307,11 @@ mod tests {
 
     #[test]
     fn flipped_expansion_mirrors_the_block() {
-        let r = run("bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.2, 0.2, 0.2, True)\n\
-             attach(cube0, bbox, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5)\nreflect(cube0, Z)")
-        .unwrap();
-        let flat: Vec<FlatStmt> = r
-            .expanded
+        let body = "bbox = Cuboid(1.0, 1.0, 1.0, True)\ncube0 = Cuboid(0.2, 0.2, 0.2, True)\n\
+             attach(cube0, bbox, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5)\nreflect(cube0, Z)";
+        let r = run(body).unwrap();
+        let flat: Vec<FlatStmt> = LocalRun::expand("Program_0", &stmts(body))
+            .unwrap()
             .iter()
             .map(|s| FlatStmt {
                 line: s.line,
@@ -1264,18 +1345,35 @@ mod tests {
     }
 
     #[test]
-    fn nearest_grid_point_matches_exhaustive_search() {
-        let mut g = CubeGeom::unit();
-        g.dims = Vec3::new(0.3, -0.7, 1.1);
-        g.pos = Vec3::new(0.1, 0.2, -0.3);
-        g.rotate(&rot_matrix(0.7, &Vec3::new(1.0, 2.0, 2.0).normalize()));
-        for q in [Vec3::new(0.5, 0.5, 0.5), Vec3::new(-0.2, 0.1, 0.0), Vec3::new(2.0, -1.0, 0.3)] {
-            let fast = nearest_grid_point(&g, &q);
-            let slow = (0..1000)
-                .map(|n| grid_point(&g, n))
-                .min_by(|a, b| (a - q).norm().total_cmp(&(b - q).norm()))
-                .unwrap();
-            assert!(((fast - q).norm() - (slow - q).norm()).abs() < 1e-12);
+    fn closest_points_match_exhaustive_search() {
+        let grid = |g: &CubeGeom| -> Vec<Vec3> {
+            (0..1000)
+                .map(|n| g.point(&Vec3::new(grid_t(n % 10), grid_t(n / 10 % 10), grid_t(n / 100))))
+                .collect()
+        };
+        let mut a = CubeGeom::unit();
+        a.dims = Vec3::new(0.3, 0.2, 0.5);
+        a.pos = Vec3::new(-0.6, 0.1, 0.0);
+        let mut b = CubeGeom::unit();
+        b.dims = Vec3::new(0.3, -0.7, 1.1);
+        b.pos = Vec3::new(0.4, 0.2, -0.3);
+        b.rotate(&rot_matrix(0.7, &Vec3::new(1.0, 2.0, 2.0).normalize()));
+        for (a, b) in [(a, b), (b, a)] {
+            let (pa, pb) = closest_points(&a, &b, 0.0).unwrap().unwrap();
+            let (ga, gb) = (grid(&a), grid(&b));
+            let mut best = (f64::INFINITY, 0, 0);
+            for (i, p) in ga.iter().enumerate() {
+                for (j, q) in gb.iter().enumerate() {
+                    let d = (p - q).norm_squared();
+                    if d + TIE < best.0 {
+                        best = (d, i, j);
+                    }
+                }
+            }
+            assert!((pa - ga[best.1]).norm() < 1e-12 && (pb - gb[best.2]).norm() < 1e-12);
         }
+        // Overlapping cuboids: no pair.
+        assert_eq!(closest_points(&a, &a, 0.0), Ok(None));
+        assert_eq!(closest_points(&a, &b, 10.0), Ok(None));
     }
 }

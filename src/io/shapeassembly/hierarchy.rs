@@ -97,7 +97,9 @@ fn block_tree(
     let mut used = vec![false; b.items.len()];
     let mut units: Vec<Unit> = Vec::new();
     for g in &b.groups {
-        let members: Vec<usize> = std::iter::once(g.generator).chain(g.copies.iter().copied()).collect();
+        let members: Vec<usize> = std::iter::once(g.generator)
+            .chain(g.copies.iter().copied())
+            .collect();
         if members.iter().any(|&m| used[m]) {
             stats.overlapping += 1;
             continue;
@@ -106,8 +108,10 @@ fn block_tree(
             Content::Leaf(p) => Some(p),
             Content::Block(_) => None,
         };
-        let (Some(gen), Some(copies)) = (leaf(g.generator), g.copies.iter().map(|&c| leaf(c)).collect::<Option<Vec<_>>>())
-        else {
+        let (Some(gen), Some(copies)) = (
+            leaf(g.generator),
+            g.copies.iter().map(|&c| leaf(c)).collect::<Option<Vec<_>>>(),
+        ) else {
             stats.subprogram_groups += 1;
             continue;
         };
@@ -122,7 +126,10 @@ fn block_tree(
         for (k, &c) in copies.iter().enumerate() {
             boxes[c] = symmetry.apply(&boxes[gen], k as u32 + 1);
         }
-        let instances: Vec<Obb> = std::iter::once(gen).chain(copies.iter().copied()).map(|p| boxes[p]).collect();
+        let instances: Vec<Obb> = std::iter::once(gen)
+            .chain(copies.iter().copied())
+            .map(|p| boxes[p])
+            .collect();
         match symmetry {
             Symmetry::Translate { .. } => stats.translate_nodes += 1,
             _ => stats.reflect_nodes += 1,

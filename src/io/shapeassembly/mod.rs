@@ -63,7 +63,11 @@ pub fn exec_error(path: &Path, e: &ExecError) -> Error {
     } else {
         format!(" {}:", parse::quote(&e.stmt))
     };
-    Error::parse(path, format!("line {}", e.line), format!("{}:{stmt} {}", e.block, e.message))
+    Error::parse(
+        path,
+        format!("line {}", e.line),
+        format!("{}:{stmt} {}", e.block, e.message),
+    )
 }
 
 /// Reads and parses a program file.
@@ -142,7 +146,10 @@ fn read_split(input: &Path, category: &str) -> Result<(HashMap<String, Split>, u
             continue;
         }
         for id in read_text(&path)?.lines().map(str::trim).filter(|l| !l.is_empty()) {
-            if map.insert(id.to_string(), split).is_some_and(|prev| prev != split) {
+            if map
+                .insert(id.to_string(), split)
+                .is_some_and(|prev| prev != split)
+            {
                 map.insert(id.to_string(), Split::Train);
                 both += 1;
             }
@@ -208,7 +215,10 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
             .collect();
         counts[ci].split_without_file = split.keys().filter(|k| !stems.contains(*k)).count();
         for path in files {
-            let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
             jobs.push(Job {
                 category: ci,
                 path,
@@ -240,7 +250,13 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
                 },
                 message: e.to_string(),
             })?;
-            convert_text(&text, &job.path, &format!("{cat}-{}", job.stem), Some(cat), &build)
+            convert_text(
+                &text,
+                &job.path,
+                &format!("{cat}-{}", job.stem),
+                Some(cat),
+                &build,
+            )
         })
         .collect();
     let mut summary = CheckSummary::default();
@@ -268,7 +284,11 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
             Err(f) => {
                 c.skipped += 1;
                 *c.reasons.entry(f.kind).or_insert(0) += 1;
-                let file = job.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+                let file = job
+                    .path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 writer.skip(format!("{cat}/{file}"), f.message);
             }
         }
@@ -296,10 +316,16 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
             ));
         }
         if c.split_conflicts > 0 {
-            notes.push(format!("  {} ids are in both split lists: taken as train", c.split_conflicts));
+            notes.push(format!(
+                "  {} ids are in both split lists: taken as train",
+                c.split_conflicts
+            ));
         }
         if c.split_without_file > 0 {
-            notes.push(format!("  {} ids of the split lists have no program file", c.split_without_file));
+            notes.push(format!(
+                "  {} ids of the split lists have no program file",
+                c.split_without_file
+            ));
         }
     }
     notes.push(format!(

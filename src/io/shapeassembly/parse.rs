@@ -35,12 +35,28 @@ pub struct Stmt {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Op {
     /// `name = Cuboid(l, h, w, aligned)`: a cuboid of lengths (x, y, z) = (l, h, w).
-    Cuboid { name: String, dims: [f64; 3], aligned: bool },
+    Cuboid {
+        name: String,
+        dims: [f64; 3],
+        aligned: bool,
+    },
     /// `attach(a, b, x1, y1, z1, x2, y2, z2)`: point `pa` of `a` (in its unit cube) meets point
     /// `pb` of `b`.
-    Attach { a: String, b: String, pa: [f64; 3], pb: [f64; 3] },
+    Attach {
+        a: String,
+        b: String,
+        pa: [f64; 3],
+        pb: [f64; 3],
+    },
     /// `squeeze(a, b, c, face, u, v)`: `a` between `b` and `c`, at (u, v) on `face`.
-    Squeeze { a: String, b: String, c: String, face: String, u: f64, v: f64 },
+    Squeeze {
+        a: String,
+        b: String,
+        c: String,
+        face: String,
+        u: f64,
+        v: f64,
+    },
     /// `reflect(a, axis)`: a mirrored copy of `a` across the block's mid-plane.
     Reflect { a: String, axis: String },
     /// `translate(a, axis, n, d)`: `n` copies of `a` spread over `d` times the block's extent.
@@ -130,7 +146,10 @@ pub fn parse_program(text: &str, path: &Path) -> Result<Program> {
                 return Err(err(
                     line,
                     s,
-                    format!("a block starts inside block {} (opened on line {}; missing `}}`?)", b.name, b.line),
+                    format!(
+                        "a block starts inside block {} (opened on line {}; missing `}}`?)",
+                        b.name, b.line
+                    ),
                 ));
             }
             let name = rest
@@ -210,17 +229,30 @@ pub fn parse_op(s: &str) -> std::result::Result<Op, String> {
         if is_ident(args[k]) {
             Ok(args[k].to_string())
         } else {
-            Err(format!("argument {} of {func}: `{}` is not a name", k + 1, args[k]))
+            Err(format!(
+                "argument {} of {func}: `{}` is not a name",
+                k + 1,
+                args[k]
+            ))
         }
     };
     let num = |k: usize| -> std::result::Result<f64, String> {
         match args[k].parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
-            Ok(_) => Err(format!("argument {} of {func}: `{}` is not a finite number", k + 1, args[k])),
-            Err(_) => Err(format!("argument {} of {func}: `{}` is not a number", k + 1, args[k])),
+            Ok(_) => Err(format!(
+                "argument {} of {func}: `{}` is not a finite number",
+                k + 1,
+                args[k]
+            )),
+            Err(_) => Err(format!(
+                "argument {} of {func}: `{}` is not a number",
+                k + 1,
+                args[k]
+            )),
         }
     };
-    let nums3 = |k: usize| -> std::result::Result<[f64; 3], String> { Ok([num(k)?, num(k + 1)?, num(k + 2)?]) };
+    let nums3 =
+        |k: usize| -> std::result::Result<[f64; 3], String> { Ok([num(k)?, num(k + 1)?, num(k + 2)?]) };
     match (func, target) {
         ("Cuboid", Some(name)) => {
             if !is_ident(name) {
@@ -347,7 +379,10 @@ mod tests {
         for (text, needle) in [
             (SAMPLE.replace("}\n", ""), "not closed"),
             (SAMPLE.replace("True)", "Yes)"), "not True or False"),
-            (SAMPLE.replace("reflect(cube0, X)", "reflect(cube0)"), "takes 2 arguments"),
+            (
+                SAMPLE.replace("reflect(cube0, X)", "reflect(cube0)"),
+                "takes 2 arguments",
+            ),
             (SAMPLE.replace("reflect", "rotate"), "unknown statement"),
             (SAMPLE.replace("4, 0.757", "4.5, 0.757"), "whole number"),
             (SAMPLE.replace("0.757", "nan"), "finite"),

@@ -192,7 +192,7 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
             None => LocalRun::run(&src.name, &src.stmts)?,
             Some(axis) => {
                 if expansions[p.block].is_none() {
-                    expansions[p.block] = Some(LocalRun::run(&src.name, &src.stmts)?.expanded);
+                    expansions[p.block] = Some(LocalRun::expand(&src.name, &src.stmts)?);
                 }
                 let flat: Vec<FlatStmt> = expansions[p.block]
                     .iter()
@@ -244,7 +244,11 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
                 block: src.name.clone(),
                 line: cube.line,
                 stmt: String::new(),
-                message: format!("cuboid {}: {}", cube.name, e.to_string().trim_start_matches("box: ")),
+                message: format!(
+                    "cuboid {}: {}",
+                    cube.name,
+                    e.to_string().trim_start_matches("box: ")
+                ),
             })?;
             let content = match child {
                 Some((b, flip)) => {
@@ -253,7 +257,10 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
                             &src.name,
                             cube.line,
                             String::new(),
-                            format!("{} is refined by {}, which contains it", cube.name, program.blocks[b].name),
+                            format!(
+                                "{} is refined by {}, which contains it",
+                                cube.name, program.blocks[b].name
+                            ),
                         ));
                     }
                     if queued >= MAX_BLOCKS {
@@ -301,7 +308,12 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
                     copies
                         .iter()
                         .enumerate()
-                        .map(|(k, &c)| corner_distance(&symmetry.apply(&items[generator].obb, k as u32 + 1), &items[c].obb))
+                        .map(|(k, &c)| {
+                            corner_distance(
+                                &symmetry.apply(&items[generator].obb, k as u32 + 1),
+                                &items[c].obb,
+                            )
+                        })
                         .fold(0.0, f64::max)
                 } else {
                     f64::INFINITY
@@ -331,8 +343,17 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
         });
     }
     if parts.is_empty() {
-        return Err(structure(&root.name, root.line, String::new(), "the program makes no cuboids"));
+        return Err(structure(
+            &root.name,
+            root.line,
+            String::new(),
+            "the program makes no cuboids",
+        ));
     }
     checks::record_world(&mut checks, &blocks);
-    Ok(Executed { blocks, parts, checks })
+    Ok(Executed {
+        blocks,
+        parts,
+        checks,
+    })
 }
