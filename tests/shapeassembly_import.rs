@@ -633,3 +633,16 @@ proptest! {
         let _ = convert_text(&text, Path::new("num.txt"), "x", None, &BuildOptions::default());
     }
 }
+
+#[test]
+fn wide_groups_stay_plain_parts() {
+    // 900 copies: more instances than a symmetry node may have, so they stay separate parts.
+    let text = "Assembly Program_0 {\n\tbbox = Cuboid(1.0, 1.0, 1.0, True)\n\tcube0 = Cuboid(0.001, 0.1, 0.1, True)\n\
+        \tattach(cube0, bbox, 0.0, 0.5, 0.5, 0.0, 0.5, 0.5)\n\ttranslate(cube0, X, 900, 0.99)\n}\n";
+    let c = convert_text(text, Path::new("w.txt"), "w", None, &BuildOptions::default()).unwrap();
+    assert_eq!(c.shape.parts.len(), 901);
+    assert_eq!((c.stats.invalid, c.stats.translate_nodes), (1, 0));
+    assert_eq!(c.shape.hierarchy.as_ref().unwrap().type_counts(), (901, 900, 0));
+    let last = c.shape.parts[900].obb.center.x;
+    assert!((last - (-0.4995 + 0.99)).abs() < 1e-9, "{last}");
+}

@@ -215,7 +215,45 @@ pub fn substitute(h: &Hierarchy, units: &[Hierarchy]) -> Hierarchy {
         root: 0,
         nodes: Vec::new(),
     };
-    out.root = graft_node(h, h.root, units, &mut out);
+    // Children before parents, so every child is already placed (no recursion: trees over
+    // many units are deep).
+    let mut placed = vec![0; h.nodes.len()];
+    for id in h.post_order() {
+        placed[id] = match &h.nodes[id] {
+            Node::Leaf { part } => graft(&mut out, &units[*part]),
+            Node::Adj { left, right } => out.push(Node::Adj {
+                left: placed[*left],
+                right: placed[*right],
+            }),
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let gen = match h.nodes[*child] {
+                    Node::Leaf { part } => single_leaf(&units[part]),
+                    _ => None,
+                };
+                let copy_parts: Option<Vec<usize>> = copies.iter().map(|&c| single_leaf(&units[c])).collect();
+                match (gen, copy_parts) {
+                    (Some(_), Some(copy_parts)) if !copies.is_empty() => out.push(Node::Sym {
+                        child: placed[*child],
+                        symmetry: *symmetry,
+                        copies: copy_parts,
+                    }),
+                    _ => {
+                        let mut node = placed[*child];
+                        for &c in copies {
+                            let right = graft(&mut out, &units[c]);
+                            node = out.push(Node::Adj { left: node, right });
+                        }
+                        node
+                    }
+                }
+            }
+        };
+    }
+    out.root = placed[h.root];
     out
 }
 
@@ -244,42 +282,6 @@ fn single_leaf(t: &Hierarchy) -> Option<usize> {
     match t.nodes[t.root] {
         Node::Leaf { part } => Some(part),
         _ => None,
-    }
-}
-
-fn graft_node(h: &Hierarchy, id: NodeId, units: &[Hierarchy], out: &mut Hierarchy) -> NodeId {
-    match &h.nodes[id] {
-        Node::Leaf { part } => graft(out, &units[*part]),
-        Node::Adj { left, right } => {
-            let left = graft_node(h, *left, units, out);
-            let right = graft_node(h, *right, units, out);
-            out.push(Node::Adj { left, right })
-        }
-        Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } => {
-            let gen = match h.nodes[*child] {
-                Node::Leaf { part } => single_leaf(&units[part]),
-                _ => None,
-            };
-            let copy_parts: Option<Vec<usize>> = copies.iter().map(|&c| single_leaf(&units[c])).collect();
-            if let (Some(gen), Some(copy_parts), false) = (gen, copy_parts, copies.is_empty()) {
-                let child = out.push(Node::Leaf { part: gen });
-                return out.push(Node::Sym {
-                    child,
-                    symmetry: *symmetry,
-                    copies: copy_parts,
-                });
-            }
-            let mut node = graft_node(h, *child, units, out);
-            for &c in copies {
-                let right = graft(out, &units[c]);
-                node = out.push(Node::Adj { left: node, right });
-            }
-            node
-        }
     }
 }
 

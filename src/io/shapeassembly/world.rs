@@ -13,6 +13,10 @@ use std::collections::VecDeque;
 /// Most blocks one program may execute (sub-programs may be used several times, and copies of
 /// refined cuboids are refined again); more would be a corrupt program.
 pub const MAX_BLOCKS: usize = 4096;
+/// Deepest nesting of sub-programs (the data nests at most 8 deep).
+pub const MAX_DEPTH: usize = 64;
+/// Most leaf-level cuboids one program may make.
+pub const MAX_PARTS: usize = 20_000;
 
 /// A whole program executed into world space.
 #[derive(Debug, Clone)]
@@ -263,12 +267,12 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
                             ),
                         ));
                     }
-                    if queued >= MAX_BLOCKS {
+                    if queued >= MAX_BLOCKS || p.ancestors.len() >= MAX_DEPTH {
                         return Err(structure(
                             &src.name,
                             cube.line,
                             String::new(),
-                            format!("more than {MAX_BLOCKS} blocks to execute"),
+                            format!("more than {MAX_BLOCKS} blocks to execute or nested more than {MAX_DEPTH} deep"),
                         ));
                     }
                     let mut ancestors = p.ancestors.clone();
@@ -284,6 +288,14 @@ pub fn execute(program: &Program) -> Result<Executed, ExecError> {
                     Content::Block(queued - 1)
                 }
                 None => {
+                    if parts.len() >= MAX_PARTS {
+                        return Err(structure(
+                            &src.name,
+                            cube.line,
+                            String::new(),
+                            format!("more than {MAX_PARTS} cuboids"),
+                        ));
+                    }
                     parts.push(obb);
                     Content::Leaf(parts.len() - 1)
                 }
