@@ -86,15 +86,17 @@ fn obj_export_writes_mtl_and_part_meshes() {
     assert_eq!(report.vertices, 9 * 8 + 4);
     let (objects, faces, _) = parse_obj(&std::fs::read_to_string(&out).unwrap());
     let seat = objects.iter().find(|o| o.0 == "p0_seat").unwrap();
-    assert_eq!(
-        seat.1,
-        vec![
-            [0.2, 0.45, 0.2],
-            [-0.2, 0.45, 0.2],
-            [0.0, 0.45, -0.2],
-            [0.0, 0.5, 0.0]
-        ]
-    );
+    // The mesh reader numbers vertices in order of first use, so compare as sets.
+    let mut got = seat.1.clone();
+    got.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let mut want = vec![
+        [0.2, 0.45, 0.2],
+        [-0.2, 0.45, 0.2],
+        [0.0, 0.45, -0.2],
+        [0.0, 0.5, 0.0],
+    ];
+    want.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    assert_eq!(got, want);
     assert_eq!(faces.len(), 9 * 12 + 4);
     let mtl = std::fs::read_to_string(dir.path().join("out/chair.mtl")).unwrap();
     assert_eq!(mtl.matches("newmtl").count(), 5);

@@ -12,7 +12,7 @@ mod ply;
 pub use geometry::{box_mesh, instances, placed_parts, Instance, PlacedPart};
 pub use glb::to_glb;
 pub use obj::{to_mtl, to_obj};
-pub use part_mesh::{load_part_mesh, parse_obj};
+pub use part_mesh::load_part_mesh;
 pub use ply::to_ply;
 
 use crate::error::{write_file, Error, Result};
