@@ -219,7 +219,9 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(String, bool)> {
 enum Origin {
     File,
     /// The decompressed content of the `miCOMPRESSED` element whose tag is at this file offset.
-    Compressed { at: usize },
+    Compressed {
+        at: usize,
+    },
 }
 
 /// A data element tag: its type, and where its data starts and ends in the buffer.
@@ -320,13 +322,7 @@ impl Parser<'_> {
     }
 
     /// Parses the top-level elements of `buf` from `pos` to its end.
-    fn parse_elements(
-        &self,
-        buf: &[u8],
-        mut pos: usize,
-        origin: Origin,
-        out: &mut MatFile,
-    ) -> Result<()> {
+    fn parse_elements(&self, buf: &[u8], mut pos: usize, origin: Origin, out: &mut MatFile) -> Result<()> {
         while pos < buf.len() {
             let tag = self.tag(buf, pos, buf.len(), origin)?;
             match tag.ty {
@@ -354,13 +350,8 @@ impl Parser<'_> {
 
     /// Inflates a zlib stream, reading no more than its first tag says it holds.
     fn decompress(&self, data: &[u8], at: usize) -> Result<Vec<u8>> {
-        let corrupt = |e: std::io::Error| {
-            self.err(
-                Origin::File,
-                at,
-                format!("compressed element is corrupt: {e}"),
-            )
-        };
+        let corrupt =
+            |e: std::io::Error| self.err(Origin::File, at, format!("compressed element is corrupt: {e}"));
         let mut dec = ZlibDecoder::new(data);
         let mut head = [0u8; 8];
         dec.read_exact(&mut head).map_err(corrupt)?;
@@ -674,13 +665,7 @@ mod tests {
             &w.doubles(&[1.0, 2.0, 3.0, 4.0, 5.5, -6.0]),
         ));
         // A double matrix stored as int16 (as MATLAB does for whole numbers), compressed.
-        f.extend(w.compressed(&w.matrix(
-            "ops",
-            6,
-            &[1, 4],
-            MI_INT16,
-            &w.i16s(&[0, 1, -1, 2]),
-        )));
+        f.extend(w.compressed(&w.matrix("ops", 6, &[1, 4], MI_INT16, &w.i16s(&[0, 1, -1, 2]))));
         // Tiny int16 matrix whose data fits the small element format.
         f.extend(w.matrix("s", 10, &[1, 2], MI_INT16, &w.i16s(&[-7, 9])));
         // A char array, which is listed as skipped.
@@ -730,7 +715,13 @@ mod tests {
 
         // Dimensions whose product overflows.
         let mut f = w.header();
-        f.extend(w.matrix("a", 6, &[i32::MAX, i32::MAX, i32::MAX], MI_DOUBLE, &w.doubles(&[1.0])));
+        f.extend(w.matrix(
+            "a",
+            6,
+            &[i32::MAX, i32::MAX, i32::MAX],
+            MI_DOUBLE,
+            &w.doubles(&[1.0]),
+        ));
         assert!(MatFile::parse(&f, Path::new("x.mat")).is_err());
 
         // A tag claiming 4 GiB.
@@ -749,7 +740,9 @@ mod tests {
         let e = MatFile::parse(&f, Path::new("x.mat")).unwrap_err().to_string();
         assert!(e.contains("claims"), "{e}");
 
-        let e = MatFile::parse(b"MATLAB", Path::new("x.mat")).unwrap_err().to_string();
+        let e = MatFile::parse(b"MATLAB", Path::new("x.mat"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("too short"), "{e}");
         let mut v73 = w.header();
         v73[124] = 0;
