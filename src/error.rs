@@ -81,12 +81,40 @@ pub fn read_text(path: impl AsRef<Path>) -> Result<String> {
 }
 
 /// Writes a file, creating its parent folder, naming it in the error.
+///
+/// An existing file is overwritten in place and then cut to length, not truncated first or
+/// unlinked: both of those free its disk blocks, which on ext4 mounted with `discard` (this
+/// project's machines) costs milliseconds per file. Re-importing the 2459 GRASS chairs over
+/// an old import took 1-8 s that way and takes 0.03 s of file writing this way.
 pub fn write_file(path: impl AsRef<Path>, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
     let path = path.as_ref();
     if let Some(parent) = path.parent() {
         if !parent.as_os_str().is_empty() {
             std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
         }
     }
-    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    file.write_all(bytes)
+        .and_then(|()| file.set_len(bytes.len() as u64))
+        .map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn write_file_replaces_longer_content() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("a/b.txt");
+        write_file(&path, b"a much longer first version").unwrap();
+        write_file(&path, b"short").unwrap();
+        assert_eq!(read_text(&path).unwrap(), "short");
+    }
 }

@@ -19,7 +19,7 @@ use crate::geom::symmetry::GRASS_TRANSLATE;
 use crate::geom::{Obb, Symmetry, Vec3};
 use crate::structure::{Hierarchy, Node, Part, Provenance, Shape};
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 pub const BOX_FILE: &str = "box_data.mat";
@@ -138,7 +138,7 @@ impl GrassData {
             return Err(size_err(OP_FILE, &ops, "holds no shapes".into()));
         }
         let slots = |file: &str, m: &MatMatrix| -> Result<usize> {
-            if m.cols % shapes != 0 || m.cols == 0 {
+            if !m.cols.is_multiple_of(shapes) || m.cols == 0 {
                 return Err(size_err(
                     file,
                     m,
@@ -194,21 +194,27 @@ impl GrassData {
         p
     }
 
-    /// The bytes of everything stored for a shape (ops, boxes, symmetry vectors, padding
-    /// included). Equal keys are exact duplicates; the split hashes it so that it does not
-    /// depend on the order of shapes in the files.
+    /// The bytes of what a shape uses: its ops up to the padding, then as many boxes as it
+    /// has leaf ops and as many symmetry vectors as symmetry ops. For a shape that decodes
+    /// (so its padding is clean) equal keys mean exact duplicates; the split hashes it so that
+    /// it does not depend on the order of shapes in the files.
     pub fn content_key(&self, shape: usize) -> Vec<u8> {
-        let b = self.box_column(shape, 0);
-        let s = self.sym_column(shape, 0);
-        let cols = [
-            &self.ops_of(shape)[..],
-            &self.boxes.data[b * BOX_PARAMS..(b + self.box_slots) * BOX_PARAMS],
-            &self.syms.data[s * SYM_PARAMS..(s + self.sym_slots) * SYM_PARAMS],
+        let ops = self.ops_of(shape);
+        let ops = &ops[..ops.iter().position(|&o| o == OP_PAD).unwrap_or(ops.len())];
+        let leaves = ops.iter().filter(|&&o| o == OP_LEAF).count().min(self.box_slots);
+        let syms = ops.iter().filter(|&&o| o == OP_SYM).count().min(self.sym_slots);
+        let b = self.box_column(shape, 0) * BOX_PARAMS;
+        let s = self.sym_column(shape, 0) * SYM_PARAMS;
+        let parts = [
+            ops,
+            self.boxes.data.get(b..b + leaves * BOX_PARAMS).unwrap_or(&[]),
+            self.syms.data.get(s..s + syms * SYM_PARAMS).unwrap_or(&[]),
         ];
-        cols.iter()
-            .flat_map(|c| c.iter())
-            .flat_map(|v| v.to_bits().to_le_bytes())
-            .collect()
+        let mut key = Vec::with_capacity(parts.iter().map(|p| p.len() * 8).sum());
+        for v in parts.iter().flat_map(|p| p.iter()) {
+            key.extend_from_slice(&v.to_le_bytes());
+        }
+        key
     }
 
     fn op_err(&self, shape: usize, op: usize, message: impl Into<String>) -> Error {
@@ -528,6 +534,10 @@ pub struct SymmetryStats {
     pub renormalised_boxes: usize,
     /// Shapes that had zero-volume boxes left out.
     pub with_dropped_boxes: Vec<usize>,
+    /// Rotations by instance count.
+    pub rotate_counts: BTreeMap<u32, usize>,
+    /// Kept translations by instance count.
+    pub translate_counts: BTreeMap<u32, usize>,
 }
 
 /// How far from a whole number a translation's step count may be before it is reported.
@@ -544,8 +554,15 @@ impl SymmetryStats {
             for info in &d.symmetries {
                 match info.symmetry {
                     Some(Symmetry::Reflect { .. }) => s.reflect += 1,
-                    Some(Symmetry::Rotate { .. }) => s.rotate += 1,
-                    Some(Symmetry::Translate { .. }) | None => s.translate += 1,
+                    Some(Symmetry::Rotate { count, .. }) => {
+                        s.rotate += 1;
+                        *s.rotate_counts.entry(count).or_default() += 1;
+                    }
+                    Some(Symmetry::Translate { count, .. }) => {
+                        s.translate += 1;
+                        *s.translate_counts.entry(count).or_default() += 1;
+                    }
+                    None => s.translate += 1,
                 }
                 if let Some(r) = info.raw_steps {
                     if info.symmetry.is_none() {
@@ -579,17 +596,17 @@ pub struct Decoded {
 /// Decodes every shape, drops exact duplicates (keeping the first) and assigns splits by
 /// content. Fails only when no shape decodes.
 pub fn decode_all(data: &GrassData, opts: &ImportOptions) -> Result<Decoded> {
-    let results: Vec<(Result<DecodedShape>, Vec<u8>)> = (0..data.shapes)
+    let results: Vec<Result<(DecodedShape, Vec<u8>)>> = (0..data.shapes)
         .into_par_iter()
-        .map(|i| (data.decode(i), data.content_key(i)))
+        .map(|i| data.decode(i).map(|d| (d, data.content_key(i))))
         .collect();
     let mut first_with_key: HashMap<Vec<u8>, usize> = HashMap::with_capacity(results.len());
     let mut kept = Vec::with_capacity(results.len());
     let mut skipped = Vec::new();
     let mut duplicates = Vec::new();
-    for (i, (res, key)) in results.into_iter().enumerate() {
-        let d = match res {
-            Ok(d) => d,
+    for (i, res) in results.into_iter().enumerate() {
+        let (d, key) = match res {
+            Ok(ok) => ok,
             Err(e) => {
                 skipped.push((i, e.to_string()));
                 continue;
@@ -676,9 +693,19 @@ fn notes(d: &Decoded) -> Vec<String> {
         notes.push(format!("skipped shape {i}: {reason}"));
     }
     let s = &d.stats;
+    let by_count = |m: &BTreeMap<u32, usize>| {
+        m.iter()
+            .map(|(c, n)| format!("{n} x{c}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     notes.push(format!(
-        "symmetries: {} reflect, {} rotate, {} translate",
-        s.reflect, s.rotate, s.translate
+        "symmetries: {} reflect, {} rotate ({}), {} translate (kept: {})",
+        s.reflect,
+        s.rotate,
+        by_count(&s.rotate_counts),
+        s.translate,
+        by_count(&s.translate_counts)
     ));
     if s.renormalised_boxes > 0 {
         notes.push(format!(

@@ -36,7 +36,7 @@ const MI_COMPRESSED: u32 = 15;
 const MI_UTF8: u32 = 16;
 
 /// Deflate cannot expand data by more than about 1032:1; a compressed element whose inner tag
-/// claims more is corrupt. This bounds what a corrupt tag can make us allocate.
+/// claims more is corrupt and is refused before any inflating.
 const MAX_DEFLATE_RATIO: usize = 1032;
 
 /// One real numeric matrix, converted to `f64`.
@@ -372,7 +372,9 @@ impl Parser<'_> {
                 ),
             ));
         }
-        let mut out = Vec::with_capacity(total);
+        // Reserve what typical data needs (GRASS boxes inflate 5x), not what a corrupt tag
+        // claims: the buffer only grows as far as the stream really inflates.
+        let mut out = Vec::with_capacity(total.min(data.len().saturating_mul(8) + 4096));
         out.extend_from_slice(&head);
         // One byte more than expected tells a stream that is too long from one that fits.
         dec.take((total - 8 + 1) as u64)
@@ -780,7 +782,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
+        #![proptest_config(ProptestConfig::with_cases(256))]
 
         #[test]
         fn truncated_or_flipped_files_never_panic(
