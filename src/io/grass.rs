@@ -8,7 +8,14 @@
 //! Policy: the three files disagreeing in size is fatal (nothing can be trusted); a single
 //! malformed shape is skipped and listed in `index.skipped` with the error naming the file, the
 //! shape and the op/box/symmetry slot; exact duplicates (same ops, boxes and symmetry vectors)
-//! keep the first and list the others as skipped.
+//! keep the first and list the others as skipped. The split hashes each shape's content, so it
+//! does not depend on file order.
+//!
+//! Three things in the published data are read the way GRASS's own code reads them, and each
+//! is counted in the import notes: box axes far from unit length are normalised; translations
+//! whose end point is not a whole number of steps away are rounded, and one that rounds to zero
+//! steps leaves its generator alone (no symmetry node); a box of zero volume (a zero length,
+//! which GRASS could not draw) is left out of the shape.
 
 use super::dataset::{split_for, DatasetWriter, Split};
 use super::mat::{MatFile, MatMatrix};
