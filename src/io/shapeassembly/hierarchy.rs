@@ -177,7 +177,16 @@ fn block_tree(
         1 => units.pop().map(|u| u.tree),
         _ => {
             let reps: Vec<Obb> = units.iter().map(|u| u.rep).collect();
-            let h = build_hierarchy(&reps, opts);
+            // The program states its own symmetry (reflect / translate); units are grouped by
+            // contact only, so the builder's symmetry detection stays off here.
+            let contact_only = BuildOptions {
+                reflections: false,
+                rotations: false,
+                translations: false,
+                translation_pairs: false,
+                ..opts.clone()
+            };
+            let h = build_hierarchy(&reps, &contact_only);
             let trees: Vec<Hierarchy> = units.into_iter().map(|u| u.tree).collect();
             Some(substitute(&h, &trees))
         }
