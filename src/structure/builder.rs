@@ -674,7 +674,8 @@ impl Forest<'_> {
     /// Forms a symmetry node for every group among the active nodes (only groups containing
     /// position `with`, if given), repeating while new groups appear. Returns whether any did.
     fn group_substructures(&mut self, mut with: Option<usize>) -> bool {
-        if !self.ctx.opts.nested {
+        let o = self.ctx.opts;
+        if !o.nested || !(o.reflections || o.translations || o.translation_pairs) {
             return false;
         }
         let mut any = false;

@@ -10,7 +10,8 @@ pub struct SymmetrySummary {
     pub kind: &'static str,
     /// Instances including the generator.
     pub count: u32,
-    /// Leaf parts of the generator.
+    /// Parts of the generator in [`super::Hierarchy::all_parts`] order (nested copies included), the
+    /// order `copies` is indexed by.
     pub generator_parts: Vec<usize>,
     /// Parts realising the other instances, when explicit.
     pub copies: Vec<usize>,
@@ -71,7 +72,7 @@ impl Summary {
                         node: id,
                         kind: symmetry.kind_name(),
                         count: symmetry.count(),
-                        generator_parts: h.leaf_parts(*child),
+                        generator_parts: h.all_parts(*child),
                         copies: copies.clone(),
                     });
                 }
