@@ -1,1 +1,100 @@
-//! Training stages (to be written).
+//! Training of SCORES (paper, Algorithm 1): a VQ-VAE on clean hierarchies, denoising
+//! fine-tuning with the codebook frozen, and the synthesis decoder on substructures with a
+//! missing or redundant part. Runs are checkpointed after every epoch and resume exactly:
+//! every epoch draws from its own RNG stream derived from the seed.
+
+pub mod adam;
+pub mod data;
+pub mod eval;
+pub mod losses;
+pub mod noise;
+mod plot;
+mod run;
+pub mod synthetic;
+
+pub use data::Tree;
+pub use eval::{evaluate, EvalReport};
+pub use noise::NoiseConfig;
+pub use run::{bench, fit_normalizer, train, BenchReport, LogRow, TrainOptions, TrainOutcome};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::io::dataset::stable_hash;
+
+/// The three training stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    Vqvae,
+    Denoise,
+    Synth,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 3] = [Stage::Vqvae, Stage::Denoise, Stage::Synth];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Vqvae => "vqvae",
+            Stage::Denoise => "denoise",
+            Stage::Synth => "synth",
+        }
+    }
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Everything a training run depends on besides the data (saved with the checkpoint).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub seed: u64,
+    /// Epochs of the VQ-VAE, denoising and synthesis stages.
+    pub epochs: [usize; 3],
+    /// Trees per optimisation step.
+    pub batch: usize,
+    /// Adam learning rate of each stage.
+    pub lr: [f64; 3],
+    pub w_box: f64,
+    pub w_sym: f64,
+    pub w_type: f64,
+    /// Stage 1: standalone subtrees added per shape and epoch (besides the whole shape).
+    pub subtrees_per_shape: usize,
+    /// Stage 2: share of samples left clean (identity targets that keep the prior sharp).
+    pub clean_fraction: f64,
+    /// Stage 2 and 3: samples per shape and epoch.
+    pub samples_per_shape: usize,
+    /// Stage 3: largest substructure (in leaves) to re-synthesise.
+    pub synth_max_leaves: usize,
+    pub noise: NoiseConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            seed: 1,
+            epochs: [40, 20, 20],
+            batch: 64,
+            lr: [1e-3, 5e-4, 1e-3],
+            w_box: 1.0,
+            w_sym: 0.5,
+            w_type: 0.1,
+            subtrees_per_shape: 1,
+            clean_fraction: 0.25,
+            samples_per_shape: 1,
+            synth_max_leaves: 12,
+            noise: NoiseConfig::default(),
+        }
+    }
+}
+
+/// The RNG of one epoch of one stage: a pure function of the seed, so a resumed run draws
+/// exactly what an uninterrupted one would.
+pub fn epoch_rng(seed: u64, stage: Stage, epoch: usize) -> ChaCha8Rng {
+    let key = format!("scores-train/{}/{epoch}", stage.name());
+    ChaCha8Rng::seed_from_u64(stable_hash(key.as_bytes(), seed))
+}

@@ -1,0 +1,180 @@
+//! Model configuration: layer sizes, codebook settings, ablation switches and the input
+//! normalisation statistics. Everything here is plain data saved as JSON beside the weights,
+//! so a checkpoint says exactly which network it holds.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Number of GRASS box parameters (center, lengths, axis 1, axis 2).
+pub const BOX_SIZE: usize = 12;
+/// Number of GRASS symmetry parameters.
+pub const SYM_SIZE: usize = 8;
+
+/// Switches for the paper's ablations ("Exact composition", Figure 13). All off = full SCORES.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ablations {
+    /// Outer codes come from the parent's outer code alone (no sibling inner code).
+    pub no_sibling_inner: bool,
+    /// Outer codes are decoded from the parent's inner and outer codes concatenated.
+    pub concat_parent_inner: bool,
+    /// Leaf boxes are decoded from the leaf's outer code only.
+    pub no_leaf_inner: bool,
+    /// No substructure prior: no snapping and no commitment loss (the codebook is still fitted,
+    /// by its moving averages, so VQ errors stay defined).
+    pub no_vq: bool,
+}
+
+/// Per-parameter mean and standard deviation of the network inputs. Boxes and symmetry
+/// parameters of GRASS shapes mix scales (centers ~0.5, thin lengths ~0.02, unit axes), so the
+/// networks see standardised values and decode standardised values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalizer {
+    pub box_mean: [f32; BOX_SIZE],
+    pub box_std: [f32; BOX_SIZE],
+    pub sym_mean: [f32; SYM_SIZE],
+    pub sym_std: [f32; SYM_SIZE],
+}
+
+impl Default for Normalizer {
+    fn default() -> Self {
+        Normalizer {
+            box_mean: [0.0; BOX_SIZE],
+            box_std: [1.0; BOX_SIZE],
+            sym_mean: [0.0; SYM_SIZE],
+            sym_std: [1.0; SYM_SIZE],
+        }
+    }
+}
+
+impl Normalizer {
+    /// Statistics of the given rows; a deviation below `1e-3` is raised to it so that constant
+    /// parameters (e.g. the unused eighth symmetry number) do not blow up.
+    pub fn fit(boxes: &[[f32; BOX_SIZE]], syms: &[[f32; SYM_SIZE]]) -> Self {
+        fn stats<const N: usize>(rows: &[[f32; N]]) -> ([f32; N], [f32; N]) {
+            let mut mean = [0.0f64; N];
+            let mut var = [0.0f64; N];
+            if rows.is_empty() {
+                return ([0.0; N], [1.0; N]);
+            }
+            for r in rows {
+                for k in 0..N {
+                    mean[k] += r[k] as f64;
+                }
+            }
+            mean.iter_mut().for_each(|m| *m /= rows.len() as f64);
+            for r in rows {
+                for k in 0..N {
+                    var[k] += (r[k] as f64 - mean[k]).powi(2);
+                }
+            }
+            let std = var.map(|v| ((v / rows.len() as f64).sqrt()).max(1e-3) as f32);
+            (mean.map(|m| m as f32), std)
+        }
+        let (box_mean, box_std) = stats(boxes);
+        let (sym_mean, sym_std) = stats(syms);
+        Normalizer {
+            box_mean,
+            box_std,
+            sym_mean,
+            sym_std,
+        }
+    }
+
+    pub fn norm_box(&self, p: &[f32; BOX_SIZE]) -> [f32; BOX_SIZE] {
+        std::array::from_fn(|k| (p[k] - self.box_mean[k]) / self.box_std[k])
+    }
+
+    pub fn denorm_box(&self, p: &[f32]) -> [f32; BOX_SIZE] {
+        std::array::from_fn(|k| p[k] * self.box_std[k] + self.box_mean[k])
+    }
+
+    pub fn norm_sym(&self, p: &[f32; SYM_SIZE]) -> [f32; SYM_SIZE] {
+        std::array::from_fn(|k| (p[k] - self.sym_mean[k]) / self.sym_std[k])
+    }
+
+    pub fn denorm_sym(&self, p: &[f32]) -> [f32; SYM_SIZE] {
+        std::array::from_fn(|k| p[k] * self.sym_std[k] + self.sym_mean[k])
+    }
+
+    fn validate(&self) -> Result<()> {
+        let all = self
+            .box_mean
+            .iter()
+            .chain(&self.box_std)
+            .chain(&self.sym_mean)
+            .chain(&self.sym_std);
+        if all.clone().any(|v| !v.is_finite()) {
+            return Err(Error::invalid("model config", "normaliser has a NaN or infinite value"));
+        }
+        if self.box_std.iter().chain(&self.sym_std).any(|&s| s <= 0.0) {
+            return Err(Error::invalid("model config", "normaliser has a non-positive deviation"));
+        }
+        Ok(())
+    }
+}
+
+/// Sizes and switches of the SCORES networks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Length of inner and outer codes (GRASS: 80).
+    pub feature: usize,
+    /// Width of hidden layers (GRASS: 200).
+    pub hidden: usize,
+    /// Codebook entries K.
+    pub codebook: usize,
+    /// Commitment weight beta of the VQ-VAE loss.
+    pub commitment: f32,
+    /// Decay of the codebook's exponential moving averages.
+    pub ema_decay: f32,
+    /// Synthesis: most levels a decoded substructure may have.
+    pub max_depth: usize,
+    /// Synthesis: most nodes a decoded substructure may have.
+    pub max_nodes: usize,
+    pub ablations: Ablations,
+    pub normalizer: Normalizer,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            feature: 64,
+            hidden: 128,
+            codebook: 128,
+            commitment: 0.25,
+            ema_decay: 0.99,
+            max_depth: 10,
+            max_nodes: 64,
+            ablations: Ablations::default(),
+            normalizer: Normalizer::default(),
+        }
+    }
+}
+
+impl ModelConfig {
+    /// Checks the numbers a model can be built from.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::invalid("model config", m));
+        if !(1..=4096).contains(&self.feature) {
+            return bad(format!("feature size {} must be 1..=4096", self.feature));
+        }
+        if !(1..=8192).contains(&self.hidden) {
+            return bad(format!("hidden size {} must be 1..=8192", self.hidden));
+        }
+        if !(1..=65536).contains(&self.codebook) {
+            return bad(format!("codebook size {} must be 1..=65536", self.codebook));
+        }
+        if !(self.commitment.is_finite() && self.commitment >= 0.0) {
+            return bad(format!("commitment {} must be >= 0", self.commitment));
+        }
+        if !(self.ema_decay > 0.0 && self.ema_decay < 1.0) {
+            return bad(format!("ema decay {} must be in (0, 1)", self.ema_decay));
+        }
+        if self.max_depth == 0 || self.max_nodes == 0 {
+            return bad("synthesis guards must be positive".into());
+        }
+        self.normalizer.validate()
+    }
+}

@@ -1,0 +1,238 @@
+//! Held-out evaluation: box reconstruction, codebook usage, whether the VQ error separates
+//! clean from noisy substructures (ROC AUC), denoising gain and synthesis part counts.
+
+use rand::Rng;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::data::Tree;
+use super::noise::{self, NoiseConfig};
+use crate::error::Result;
+use crate::model::{Model, Snap, TreeRef};
+use crate::structure::NodeId;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub shapes: usize,
+    /// Mean squared L2 distance of the 12 box numbers, whole test shapes, outer codes snapped.
+    pub box_error_snapped: f64,
+    /// The same without snapping.
+    pub box_error_raw: f64,
+    /// Mean distance between true and decoded box centers, snapped (shape units).
+    pub center_error_snapped: f64,
+    /// Codebook entries used by the test shapes' internal nodes, and their perplexity.
+    pub codes_used: usize,
+    pub codebook_size: usize,
+    pub perplexity: f64,
+    /// Substructures scored, clean and noisy each.
+    pub substructures: usize,
+    /// ROC AUC of E_VQ at the substructure root separating noisy (positive) from clean.
+    pub auc_root: f64,
+    /// ROC AUC of the mean E_VQ over the substructure's internal nodes.
+    pub auc_mean: f64,
+    pub mean_vq_clean: f64,
+    pub mean_vq_noisy: f64,
+    /// Box error of the noisy substructures before and after adjustment (snapped).
+    pub denoise_error_before: f64,
+    pub denoise_error_after: f64,
+    /// Share of corrupted substructures whose re-synthesis has the clean part count.
+    pub synth_count_accuracy: f64,
+    pub synth_cases: usize,
+}
+
+/// Mann-Whitney ROC AUC of `pos` scoring above `neg` (ties count half).
+pub fn roc_auc(neg: &[f64], pos: &[f64]) -> f64 {
+    if neg.is_empty() || pos.is_empty() {
+        return f64::NAN;
+    }
+    let mut all: Vec<(f64, bool)> = neg
+        .iter()
+        .map(|&v| (v, false))
+        .chain(pos.iter().map(|&v| (v, true)))
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < all.len() {
+        let mut j = i;
+        while j + 1 < all.len() && all[j + 1].0 == all[i].0 {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for k in &all[i..=j] {
+            if k.1 {
+                rank_sum += avg;
+            }
+        }
+        i = j + 1;
+    }
+    let np = pos.len() as f64;
+    let nn = neg.len() as f64;
+    (rank_sum - np * (np + 1.0) / 2.0) / (np * nn)
+}
+
+fn box_error(a: &[crate::geom::Obb], b: &[crate::geom::Obb]) -> (f64, f64) {
+    let mut e = 0.0;
+    let mut c = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        let (p, q) = (x.to_params(), y.to_params());
+        e += p.iter().zip(&q).map(|(u, v)| (u - v).powi(2)).sum::<f64>();
+        c += (x.center - y.center).norm();
+    }
+    let n = a.len().max(1) as f64;
+    (e / n, c / n)
+}
+
+fn chunks<T>(v: &[T], n: usize) -> impl Iterator<Item = &[T]> {
+    v.chunks(n.max(1))
+}
+
+/// Evaluates `model` on held-out trees. `per_shape` substructures are drawn per shape with
+/// the evaluation seed; noise is `noise` at full level.
+pub fn evaluate(
+    model: &Model,
+    tests: &[Tree],
+    noise_cfg: &NoiseConfig,
+    per_shape: usize,
+    seed: u64,
+) -> Result<EvalReport> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e7a1);
+    let batch = 64;
+    // Whole-shape reconstruction and codebook usage.
+    let (mut es, mut er, mut cs, mut n) = (0.0, 0.0, 0.0, 0usize);
+    let mut assigned = Vec::new();
+    for c in chunks(tests, batch) {
+        let refs: Vec<TreeRef> = c.iter().map(Tree::as_ref).collect();
+        let snapped = model.adjust(&refs, true)?;
+        let raw = model.adjust(&refs, false)?;
+        for ((t, s), r) in c.iter().zip(&snapped).zip(&raw) {
+            let leaves = t.hierarchy.leaf_parts(t.hierarchy.root);
+            let pick = |bs: &[crate::geom::Obb]| leaves.iter().map(|&p| bs[p]).collect::<Vec<_>>();
+            let truth = pick(&t.boxes);
+            let (a, ca) = box_error(&truth, &pick(&s.boxes));
+            let (b, _) = box_error(&truth, &pick(&r.boxes));
+            let w = leaves.len();
+            es += a * w as f64;
+            er += b * w as f64;
+            cs += ca * w as f64;
+            n += w;
+        }
+        let plan = model.plan(&refs)?;
+        let f = model.forward(&plan, Snap::Hard, false, true)?;
+        if let Some((idx, _)) = &f.snapped {
+            let v: Vec<u32> = idx.to_vec1().map_err(crate::model::params::ce("eval"))?;
+            assigned.extend(v);
+        }
+    }
+    let usage = model.codebook().usage(&assigned);
+
+    // Clean vs noisy substructures.
+    let mut clean = Vec::new();
+    let mut noisy = Vec::new();
+    for t in tests {
+        let counts = t.leaf_counts();
+        let cands: Vec<NodeId> = t
+            .internal_nodes()
+            .into_iter()
+            .filter(|&i| counts[i] >= 2)
+            .collect();
+        if cands.is_empty() {
+            continue;
+        }
+        let scale = noise::scale_of(&t.boxes);
+        for _ in 0..per_shape {
+            let s = t.subtree(cands[rng.random_range(0..cands.len())]);
+            let z = noise::noisy(&s, noise_cfg, 1.0, scale, &mut rng);
+            clean.push(s);
+            noisy.push(z);
+        }
+    }
+    let score = |trees: &[Tree]| -> Result<(Vec<f64>, Vec<f64>)> {
+        let (mut root, mut mean) = (Vec::new(), Vec::new());
+        for c in chunks(trees, batch) {
+            let refs: Vec<TreeRef> = c.iter().map(Tree::as_ref).collect();
+            root.extend(model.root_vq_errors(&refs)?);
+            let all = model.vq_errors_forest(&refs)?;
+            for (t, e) in c.iter().zip(all) {
+                let ids = t.internal_nodes();
+                mean.push(ids.iter().map(|&i| e[i]).sum::<f64>() / ids.len().max(1) as f64);
+            }
+        }
+        Ok((root, mean))
+    };
+    let (cr, cm) = score(&clean)?;
+    let (nr, nm) = score(&noisy)?;
+    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+
+    // Denoising gain.
+    let (mut before, mut after, mut m) = (0.0, 0.0, 0usize);
+    for (cc, nc) in chunks(&clean, batch).zip(chunks(&noisy, batch)) {
+        let refs: Vec<TreeRef> = nc.iter().map(Tree::as_ref).collect();
+        let adj = model.adjust(&refs, true)?;
+        for ((c, z), a) in cc.iter().zip(nc).zip(&adj) {
+            let (b0, _) = box_error(&c.boxes, &z.boxes);
+            let (b1, _) = box_error(&c.boxes, &a.boxes);
+            before += b0 * c.boxes.len() as f64;
+            after += b1 * c.boxes.len() as f64;
+            m += c.boxes.len();
+        }
+    }
+
+    // Synthesis: part counts of re-synthesised corrupted substructures.
+    let (mut right, mut cases) = (0usize, 0usize);
+    let mut inputs = Vec::new();
+    let mut nodes = Vec::new();
+    let mut want = Vec::new();
+    for t in tests {
+        let counts = t.leaf_counts();
+        let cands: Vec<NodeId> = t
+            .internal_nodes()
+            .into_iter()
+            .filter(|&i| (2..=12).contains(&counts[i]))
+            .collect();
+        if cands.is_empty() {
+            continue;
+        }
+        let top = cands[rng.random_range(0..cands.len())];
+        let c = if rng.random_bool(0.5) {
+            noise::remove_part(t, top, &mut rng)
+        } else {
+            noise::duplicate_part(t, top, &mut rng)
+        };
+        if let Some((inp, node)) = c {
+            inputs.push(inp);
+            nodes.push(node);
+            want.push(counts[top]);
+        }
+    }
+    for ((ic, nc), wc) in chunks(&inputs, batch).zip(chunks(&nodes, batch)).zip(chunks(&want, batch)) {
+        let refs: Vec<TreeRef> = ic.iter().map(Tree::as_ref).collect();
+        let codes = model.synthesis_codes(&refs, nc)?;
+        for (s, &w) in model.synthesize(&codes)?.iter().zip(wc) {
+            cases += 1;
+            if s.hierarchy.leaf_parts(s.hierarchy.root).len() == w {
+                right += 1;
+            }
+        }
+    }
+
+    Ok(EvalReport {
+        shapes: tests.len(),
+        box_error_snapped: es / n.max(1) as f64,
+        box_error_raw: er / n.max(1) as f64,
+        center_error_snapped: cs / n.max(1) as f64,
+        codes_used: usage.used,
+        codebook_size: model.config.codebook,
+        perplexity: usage.perplexity,
+        substructures: clean.len(),
+        auc_root: roc_auc(&cr, &nr),
+        auc_mean: roc_auc(&cm, &nm),
+        mean_vq_clean: avg(&cr),
+        mean_vq_noisy: avg(&nr),
+        denoise_error_before: before / m.max(1) as f64,
+        denoise_error_after: after / m.max(1) as f64,
+        synth_count_accuracy: right as f64 / cases.max(1) as f64,
+        synth_cases: cases,
+    })
+}

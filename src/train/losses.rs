@@ -1,0 +1,193 @@
+//! One optimisation step of each stage: the losses over a batch.
+
+use candle_core::Tensor;
+use rand::Rng;
+
+use super::data::Tree;
+use super::TrainConfig;
+use crate::error::Result;
+use crate::model::fold::{rows, synth_forward};
+use crate::model::params::ce;
+use crate::model::{Codebook, Model, Plan, Snap, TreeRef, BOX_SIZE, SYM_SIZE};
+use crate::structure::NodeId;
+
+/// Loss terms of one batch (plain numbers for the log).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Terms {
+    pub total: f64,
+    pub boxes: f64,
+    pub syms: f64,
+    pub types: f64,
+    pub commit: f64,
+    /// Mean E_VQ over the batch's internal nodes.
+    pub vq: f64,
+    pub nodes: usize,
+}
+
+impl Terms {
+    pub fn add(&mut self, o: &Terms) {
+        self.total += o.total;
+        self.boxes += o.boxes;
+        self.syms += o.syms;
+        self.types += o.types;
+        self.commit += o.commit;
+        self.vq += o.vq;
+        self.nodes += o.nodes;
+    }
+
+    pub fn scaled(&self, s: f64) -> Terms {
+        Terms {
+            total: self.total * s,
+            boxes: self.boxes * s,
+            syms: self.syms * s,
+            types: self.types * s,
+            commit: self.commit * s,
+            vq: self.vq * s,
+            nodes: self.nodes,
+        }
+    }
+}
+
+fn scalar(t: &Tensor) -> Result<f64> {
+    t.to_dtype(candle_core::DType::F64)
+        .and_then(|t| t.to_scalar::<f64>())
+        .map_err(ce("loss"))
+}
+
+fn mse(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    (a - b)
+        .and_then(|d| d.sqr())
+        .and_then(|d| d.mean_all())
+        .map_err(ce("mse"))
+}
+
+fn types_target(plan: &Plan, dev: &candle_core::Device) -> Result<Tensor> {
+    Tensor::from_slice(&plan.types_down, plan.types_down.len(), dev).map_err(ce("types"))
+}
+
+/// The built losses of a batch (tensors, for backprop) with their values.
+pub struct BatchLoss {
+    pub loss: Tensor,
+    pub terms: Terms,
+    /// Raw internal outer codes and their assignments (for the codebook's moving averages).
+    pub assignments: Option<(Tensor, Tensor)>,
+}
+
+/// Stage 1 and 2: reconstruct `targets` (same structure) from `inputs`, snapping internal
+/// outer codes straight-through. The commitment term covers the trees flagged in `commit`.
+pub fn reconstruction(
+    model: &Model,
+    inputs: &[TreeRef],
+    targets: &[TreeRef],
+    commit: &[bool],
+    cfg: &TrainConfig,
+) -> Result<BatchLoss> {
+    let plan = model.plan(inputs)?;
+    let norm = &model.config.normalizer;
+    let (tb, ts) = plan.targets(targets, norm)?;
+    let dev = model.device();
+    let f = model.forward(&plan, Snap::StraightThrough, true, true)?;
+    let fe = ce("reconstruction loss");
+    let boxes_t = rows(&tb, BOX_SIZE, dev, &model.proto)?;
+    let l_box = mse(f.boxes.as_ref().expect("heads"), &boxes_t)?;
+    let mut loss = (&l_box * cfg.w_box).map_err(&fe)?;
+    let mut terms = Terms {
+        boxes: scalar(&l_box)?,
+        nodes: plan.num_nodes(),
+        ..Terms::default()
+    };
+    if let Some(s) = &f.syms {
+        let l = mse(s, &rows(&ts, SYM_SIZE, dev, &model.proto)?)?;
+        terms.syms = scalar(&l)?;
+        loss = (loss + (l * cfg.w_sym).map_err(&fe)?).map_err(&fe)?;
+    }
+    let logits = f.logits.as_ref().expect("heads");
+    let l_cls = candle_nn::loss::cross_entropy(logits, &types_target(&plan, dev)?).map_err(&fe)?;
+    terms.types = scalar(&l_cls)?;
+    loss = (loss + (l_cls * cfg.w_type).map_err(&fe)?).map_err(&fe)?;
+    let mut assignments = None;
+    if let (Some(z), Some((idx, q))) = (&f.internal, &f.snapped) {
+        let err = Codebook::errors(z, q)?;
+        terms.vq = scalar(&err.mean_all().map_err(&fe)?)?;
+        let rows_c: Vec<u32> = plan
+            .internal_keys
+            .iter()
+            .enumerate()
+            .filter(|(_, (t, _))| commit[*t])
+            .map(|(i, _)| i as u32)
+            .collect();
+        let beta = model.config.commitment as f64;
+        if !rows_c.is_empty() && !model.config.ablations.no_vq && beta > 0.0 {
+            let sel = Tensor::from_slice(&rows_c, rows_c.len(), dev).map_err(&fe)?;
+            let zc = z.index_select(&sel, 0).map_err(&fe)?;
+            let qc = q.index_select(&sel, 0).map_err(&fe)?;
+            let l = mse(&zc, &qc)?;
+            terms.commit = scalar(&l)?;
+            loss = (loss + (l * beta).map_err(&fe)?).map_err(&fe)?;
+        }
+        assignments = Some((z.detach(), idx.clone()));
+    }
+    terms.total = scalar(&loss)?;
+    Ok(BatchLoss {
+        loss,
+        terms,
+        assignments,
+    })
+}
+
+/// Stage 3: synthesise the clean substructures `targets` from the codes of nodes `nodes`
+/// of the corrupted trees `inputs` (encoder and decoder frozen).
+pub fn synthesis(
+    model: &Model,
+    inputs: &[TreeRef],
+    nodes: &[NodeId],
+    targets: &[TreeRef],
+    cfg: &TrainConfig,
+) -> Result<BatchLoss> {
+    let in_plan = model.plan(inputs)?;
+    let codes = model.synthesis_code_tensor(&in_plan, nodes)?.detach();
+    let plan = model.plan(targets)?;
+    let dev = model.device();
+    let fe = ce("synthesis loss");
+    let sf = synth_forward(&model.nets.gen, &plan, &codes)?;
+    let boxes_t = rows(&plan.leaf_boxes, BOX_SIZE, dev, &model.proto)?;
+    let l_box = mse(&sf.boxes, &boxes_t)?;
+    let mut terms = Terms {
+        boxes: scalar(&l_box)?,
+        nodes: plan.num_nodes(),
+        ..Terms::default()
+    };
+    let mut loss = (&l_box * cfg.w_box).map_err(&fe)?;
+    if let Some(s) = &sf.syms {
+        let l = mse(s, &rows(&plan.sym_params, SYM_SIZE, dev, &model.proto)?)?;
+        terms.syms = scalar(&l)?;
+        loss = (loss + (l * cfg.w_sym).map_err(&fe)?).map_err(&fe)?;
+    }
+    let l_cls = candle_nn::loss::cross_entropy(&sf.logits, &types_target(&plan, dev)?).map_err(&fe)?;
+    terms.types = scalar(&l_cls)?;
+    // Structure is what synthesis is for: the type loss weighs more than in reconstruction.
+    loss = (loss + (l_cls * (4.0 * cfg.w_type)).map_err(&fe)?).map_err(&fe)?;
+    terms.total = scalar(&loss)?;
+    Ok(BatchLoss {
+        loss,
+        terms,
+        assignments: None,
+    })
+}
+
+/// Moves the codebook toward the batch's assignments (stage 1 only).
+pub fn update_codebook(model: &Model, a: &(Tensor, Tensor), rng: &mut impl Rng) -> Result<()> {
+    let c = &model.config;
+    model.codebook().ema_update(&a.0, &a.1, c.ema_decay, 0.05, rng)
+}
+
+/// Makes the codebook start from real codes: one unsnapped pass over `trees`.
+pub fn init_codebook(model: &Model, trees: &[Tree], rng: &mut impl Rng) -> Result<()> {
+    let refs: Vec<TreeRef> = trees.iter().map(Tree::as_ref).collect();
+    let plan = model.plan(&refs)?;
+    let f = model.forward(&plan, Snap::Off, false, true)?;
+    if let Some(z) = &f.internal {
+        model.codebook().init_from(z, rng)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,302 @@
+//! Synthetic corruption of training trees, mimicking creative assembly: Gaussian noise on the
+//! box parameters, a displaced sub-group of parts, perturbed symmetry groups (denoising), and
+//! a missing or duplicated part (synthesis).
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::data::Tree;
+use crate::geom::{Obb, Symmetry, Vec3};
+use crate::model::box_from_params;
+use crate::structure::{Hierarchy, Node, NodeId};
+
+/// Noise levels as fractions of the tree's scale (the diagonal of its boxes' bounds).
+/// The defaults correspond to the SCORES demo's noise on GRASS chairs (whose diagonal is
+/// about 2): 0.08 on centers and first axis, 0.03 on lengths and second axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NoiseConfig {
+    pub center: f64,
+    pub length: f64,
+    pub axis1: f64,
+    pub axis2: f64,
+    /// Deviation of the displacement of one random sub-group of parts.
+    pub group: f64,
+    /// Deviation added to symmetry directions and points.
+    pub symmetry: f64,
+    /// Each sample's level is `uniform(min_scale, 1)` times the above.
+    pub min_scale: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        NoiseConfig {
+            center: 0.04,
+            length: 0.015,
+            axis1: 0.08,
+            axis2: 0.03,
+            group: 0.06,
+            symmetry: 0.025,
+            min_scale: 0.3,
+        }
+    }
+}
+
+/// The scale noise is relative to: the diagonal of the boxes' bounds (at least 1e-6).
+pub fn scale_of(boxes: &[Obb]) -> f64 {
+    crate::geom::obb::bounds_of(boxes)
+        .map(|(lo, hi)| (hi - lo).norm())
+        .unwrap_or(1.0)
+        .max(1e-6)
+}
+
+fn gauss(rng: &mut impl Rng, sd: f64) -> f64 {
+    if sd <= 0.0 {
+        return 0.0;
+    }
+    Normal::new(0.0, sd).expect("positive deviation").sample(rng)
+}
+
+fn gvec(rng: &mut impl Rng, sd: f64) -> Vec3 {
+    Vec3::new(gauss(rng, sd), gauss(rng, sd), gauss(rng, sd))
+}
+
+/// A noisy copy of a tree (same hierarchy, same part numbering) at `level` (1 = the
+/// configured deviations). `scale` is the length the deviations are relative to.
+pub fn noisy(tree: &Tree, cfg: &NoiseConfig, level: f64, scale: f64, rng: &mut impl Rng) -> Tree {
+    let s = level * scale;
+    let mut boxes: Vec<Obb> = tree
+        .boxes
+        .iter()
+        .map(|b| {
+            let mut p = b.to_params();
+            let sd = [cfg.center, cfg.length, cfg.axis1, cfg.axis2];
+            for (k, v) in p.iter_mut().enumerate() {
+                // Axes are unit vectors: their noise is not relative to the shape's scale.
+                let d = if k >= 6 { sd[k / 3] * level } else { sd[k / 3] * s };
+                *v += gauss(rng, d);
+            }
+            box_from_params(&p.map(|v| v as f32))
+        })
+        .collect();
+    // Displace one random sub-group (a child subtree of an internal node).
+    let h = &tree.hierarchy;
+    let internal: Vec<NodeId> = tree.internal_nodes();
+    if !internal.is_empty() && cfg.group > 0.0 {
+        let n = internal[rng.random_range(0..internal.len())];
+        let kids: Vec<NodeId> = h.nodes[n].children().collect();
+        let g = kids[rng.random_range(0..kids.len())];
+        let d = gvec(rng, cfg.group * s);
+        for p in h.all_parts(g) {
+            boxes[p].center += d;
+        }
+    }
+    let mut hierarchy = h.clone();
+    for node in &mut hierarchy.nodes {
+        if let Node::Sym { symmetry, .. } = node {
+            *symmetry = perturb_symmetry(symmetry, cfg.symmetry * level, cfg.symmetry * s, rng);
+        }
+    }
+    Tree { boxes, hierarchy }
+}
+
+fn perturb_symmetry(sym: &Symmetry, dir_sd: f64, point_sd: f64, rng: &mut impl Rng) -> Symmetry {
+    let unit = |v: Vec3, rng: &mut _| {
+        let w = v + gvec(rng, dir_sd);
+        if w.norm() < 1e-6 {
+            v
+        } else {
+            w.normalize()
+        }
+    };
+    match *sym {
+        Symmetry::Reflect { normal, point } => Symmetry::Reflect {
+            normal: unit(normal, rng),
+            point: point + gvec(rng, point_sd),
+        },
+        Symmetry::Rotate { axis, point, count } => Symmetry::Rotate {
+            axis: unit(axis, rng),
+            point: point + gvec(rng, point_sd),
+            count,
+        },
+        Symmetry::Translate {
+            displacement,
+            count,
+        } => {
+            let d = displacement + gvec(rng, point_sd * 0.5);
+            Symmetry::Translate {
+                displacement: if d.norm() < 1e-6 { displacement } else { d },
+                count,
+            }
+        }
+    }
+}
+
+/// Parent of every node.
+fn parents(h: &Hierarchy) -> Vec<Option<NodeId>> {
+    h.parents()
+}
+
+/// Is `id` in the subtree of `top`?
+fn under(parents: &[Option<NodeId>], mut id: NodeId, top: NodeId) -> bool {
+    loop {
+        if id == top {
+            return true;
+        }
+        match parents[id] {
+            Some(p) => id = p,
+            None => return false,
+        }
+    }
+}
+
+/// Rebuilds a tree after editing its arena: drops unreachable nodes and unused boxes,
+/// renumbering both; returns the new id of `keep`.
+fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
+    let order = h.post_order();
+    let new_keep = order.iter().position(|&x| x == keep).expect("kept node is reachable");
+    let c = h.compacted();
+    let mut map = vec![usize::MAX; boxes.len()];
+    let mut nb = Vec::new();
+    for p in c.all_parts(c.root) {
+        map[p] = nb.len();
+        nb.push(boxes[p]);
+    }
+    let mut c2 = c;
+    c2.remap_parts(|p| map[p]);
+    (
+        Tree {
+            boxes: nb,
+            hierarchy: c2,
+        },
+        new_keep,
+    )
+}
+
+/// Removes one part (a leaf, or the symmetry group over it) from the substructure under
+/// `top`; its adjacency parent is replaced by the sibling. Returns the corrupted tree and the
+/// new id of the substructure's root, or `None` when nothing under `top` can be removed.
+pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree, NodeId)> {
+    let h = &tree.hierarchy;
+    let par = parents(h);
+    // Removable units: a leaf climbed through symmetry parents, whose parent is an adjacency
+    // node inside the substructure.
+    let mut units = Vec::new();
+    for id in h.post_order() {
+        if !matches!(h.nodes[id], Node::Leaf { .. }) || !under(&par, id, top) {
+            continue;
+        }
+        let mut u = id;
+        while let Some(p) = par[u] {
+            if matches!(h.nodes[p], Node::Sym { .. }) && p != top {
+                u = p;
+            } else {
+                break;
+            }
+        }
+        if u == top {
+            continue;
+        }
+        if let Some(p) = par[u] {
+            if matches!(h.nodes[p], Node::Adj { .. }) && under(&par, p, top) {
+                units.push((u, p));
+            }
+        }
+    }
+    if units.is_empty() {
+        return None;
+    }
+    let (u, p) = units[rng.random_range(0..units.len())];
+    let Node::Adj { left, right } = h.nodes[p] else {
+        unreachable!()
+    };
+    let sibling = if left == u { right } else { left };
+    let mut e = h.clone();
+    // Point whoever referenced p at the sibling.
+    match par[p] {
+        None => e.root = sibling,
+        Some(g) => match &mut e.nodes[g] {
+            Node::Adj { left, right } => {
+                if *left == p {
+                    *left = sibling
+                } else {
+                    *right = sibling
+                }
+            }
+            Node::Sym { child, .. } => *child = sibling,
+            Node::Leaf { .. } => unreachable!(),
+        },
+    }
+    let keep = if p == top { sibling } else { top };
+    // A symmetry group with copies must stay over a leaf.
+    if let Some(g) = par[p] {
+        if let Node::Sym { copies, .. } = &e.nodes[g] {
+            if !copies.is_empty() && !matches!(e.nodes[sibling], Node::Leaf { .. }) {
+                return None;
+            }
+        }
+    }
+    Some(rebuild(&e, &tree.boxes, keep))
+}
+
+/// Duplicates one leaf box of the substructure under `top` (slightly moved and jittered,
+/// overlapping the original), grouped with it by a new adjacency node.
+pub fn duplicate_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree, NodeId)> {
+    let h = &tree.hierarchy;
+    let par = parents(h);
+    let leaves: Vec<NodeId> = h
+        .post_order()
+        .into_iter()
+        .filter(|&id| {
+            matches!(h.nodes[id], Node::Leaf { .. })
+                && under(&par, id, top)
+                && !matches!(par[id].map(|p| &h.nodes[p]), Some(Node::Sym { copies, .. }) if !copies.is_empty())
+        })
+        .collect();
+    if leaves.is_empty() {
+        return None;
+    }
+    let l = leaves[rng.random_range(0..leaves.len())];
+    let Node::Leaf { part } = h.nodes[l] else {
+        unreachable!()
+    };
+    let src = tree.boxes[part];
+    let shift = Vec3::new(
+        gauss(rng, 0.3 * src.lengths.x),
+        gauss(rng, 0.3 * src.lengths.y),
+        gauss(rng, 0.3 * src.lengths.z),
+    );
+    let world = src.rotation() * shift;
+    let mut p = src.to_params();
+    for k in 0..3 {
+        p[k] += world[k];
+    }
+    for v in p.iter_mut().skip(3).take(3) {
+        *v *= 1.0 + gauss(rng, 0.1);
+    }
+    let dup = box_from_params(&p.map(|v| v as f32));
+    let mut boxes = tree.boxes.clone();
+    boxes.push(dup);
+    let mut e = h.clone();
+    let nl = e.push(Node::Leaf {
+        part: boxes.len() - 1,
+    });
+    let (a, b) = if rng.random_bool(0.5) { (l, nl) } else { (nl, l) };
+    let adj = e.push(Node::Adj { left: a, right: b });
+    match par[l] {
+        None => e.root = adj,
+        Some(g) => match &mut e.nodes[g] {
+            Node::Adj { left, right } => {
+                if *left == l {
+                    *left = adj
+                } else {
+                    *right = adj
+                }
+            }
+            Node::Sym { child, .. } => *child = adj,
+            Node::Leaf { .. } => unreachable!(),
+        },
+    }
+    Some(rebuild(&e, &boxes, top))
+}

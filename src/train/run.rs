@@ -1,0 +1,501 @@
+//! The training loop: stages, epochs, batches, checkpoints and exact resume.
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::adam::Adam;
+use super::data::{shuffle, Tree};
+use super::losses::{self, BatchLoss, Terms};
+use super::noise;
+use super::{epoch_rng, plot, Stage, TrainConfig};
+use crate::error::{read_text, write_file, Error, Result};
+use crate::model::{symparams, Model, ModelConfig, Normalizer, TreeRef, BOX_SIZE, SYM_SIZE};
+use crate::structure::{Node, NodeId};
+
+const STATE_FORMAT: &str = "scores-train-state";
+const STATE_VERSION: u32 = 1;
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+
+/// One line of the training log (one epoch).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogRow {
+    pub stage: Stage,
+    pub epoch: usize,
+    pub step: u64,
+    pub loss: f64,
+    pub boxes: f64,
+    pub syms: f64,
+    pub types: f64,
+    pub commit: f64,
+    pub vq: f64,
+    pub codes_used: usize,
+    pub perplexity: f64,
+    pub seconds: f64,
+    pub nodes_per_second: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct State {
+    format: String,
+    version: u32,
+    train: TrainConfig,
+    finished: Vec<Stage>,
+    /// The stage in progress and how many of its epochs are done.
+    stage: Stage,
+    epoch: usize,
+    step: u64,
+    log: Vec<LogRow>,
+}
+
+/// How to run training.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub out: PathBuf,
+    /// Network settings for a fresh run (the normaliser is fitted to the data).
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+    /// Stages to run, in order.
+    pub stages: Vec<Stage>,
+    /// Continue the run checkpointed in `out`.
+    pub resume: bool,
+    pub progress: bool,
+    /// Stop after this many epochs (all stages together) of this call: an interruption.
+    pub stop_after: Option<usize>,
+}
+
+pub struct TrainOutcome {
+    pub model: Model,
+    pub log: Vec<LogRow>,
+    /// Whether every requested stage is finished.
+    pub complete: bool,
+}
+
+fn ckpt(out: &Path) -> PathBuf {
+    out.join(CHECKPOINT_DIR)
+}
+
+fn save_state(out: &Path, s: &State) -> Result<()> {
+    let dir = ckpt(out);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let text = serde_json::to_string_pretty(s).expect("state serialises");
+    write_file(dir.join("state.json"), text.as_bytes())
+}
+
+fn load_state(out: &Path) -> Result<State> {
+    let path = ckpt(out).join("state.json");
+    let text = read_text(&path)?;
+    let s: State = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
+        .map_err(|e| Error::parse(&path, e.path().to_string(), e.into_inner().to_string()))?;
+    if s.format != STATE_FORMAT || s.version != STATE_VERSION {
+        return Err(Error::parse(&path, "format", "not a scores training state"));
+    }
+    Ok(s)
+}
+
+/// Normaliser fitted to the leaf boxes and symmetry nodes of the training trees.
+pub fn fit_normalizer(trees: &[Tree]) -> Normalizer {
+    let mut b = Vec::new();
+    let mut s = Vec::new();
+    for t in trees {
+        let h = &t.hierarchy;
+        for id in h.post_order() {
+            match h.nodes[id] {
+                Node::Leaf { part } => {
+                    let p: [f32; BOX_SIZE] = t.boxes[part].to_params().map(|v| v as f32);
+                    b.push(p);
+                }
+                Node::Sym { .. } => {
+                    let p: [f32; SYM_SIZE] = symparams::encode(h, &t.boxes, id).unwrap();
+                    s.push(p);
+                }
+                Node::Adj { .. } => {}
+            }
+        }
+    }
+    Normalizer::fit(&b, &s)
+}
+
+fn params_of(model: &Model, stage: Stage) -> Vec<(String, candle_core::Var)> {
+    match stage {
+        Stage::Vqvae | Stage::Denoise => model.params().vars_with(&["enc.", "dec."]),
+        Stage::Synth => model.params().vars_with(&["gen."]),
+    }
+}
+
+/// Runs (or resumes) training on `trees`, writing the model, checkpoint, log and plots to
+/// `opts.out` after every epoch.
+pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
+    if trees.is_empty() {
+        return Err(Error::invalid("training data", "has no trees"));
+    }
+    let out = &opts.out;
+    let state_path = ckpt(out).join("state.json");
+    let (mut model, mut state) = if state_path.exists() {
+        if !opts.resume {
+            return Err(Error::invalid(
+                out.display().to_string(),
+                "already holds a training run; pass --resume to continue it or choose another --out",
+            ));
+        }
+        let s = load_state(out)?;
+        if s.train != opts.train {
+            return Err(Error::invalid(
+                state_path.display().to_string(),
+                "the run was started with other training settings (seed, epochs, batch...); \
+                 resume with the same ones",
+            ));
+        }
+        (Model::load(out)?, s)
+    } else {
+        let first = *opts.stages.first().ok_or_else(|| Error::invalid("train", "no stage"))?;
+        let has_model = out.join(crate::model::CONFIG_FILE).exists();
+        let model = if first == Stage::Vqvae {
+            if has_model {
+                return Err(Error::invalid(
+                    out.display().to_string(),
+                    "already holds a model; choose another --out (nothing is overwritten)",
+                ));
+            }
+            let mut cfg = opts.model.clone();
+            cfg.normalizer = fit_normalizer(trees);
+            Model::new(cfg, opts.train.seed)?
+        } else {
+            if !has_model {
+                return Err(Error::invalid(
+                    out.display().to_string(),
+                    format!("has no model to run stage {} on; run the earlier stages first", first.name()),
+                ));
+            }
+            Model::load(out)?
+        };
+        let finished = Stage::ALL.iter().copied().filter(|s| *s < first).collect();
+        (
+            model,
+            State {
+                format: STATE_FORMAT.into(),
+                version: STATE_VERSION,
+                train: opts.train.clone(),
+                finished,
+                stage: first,
+                epoch: 0,
+                step: 0,
+                log: Vec::new(),
+            },
+        )
+    };
+    let mut epochs_run = 0usize;
+    for &stage in &opts.stages {
+        if state.finished.contains(&stage) {
+            continue;
+        }
+        let total = opts.train.epochs[stage.index()];
+        let start = if state.stage == stage { state.epoch } else { 0 };
+        let mut adam = Adam::new(params_of(&model, stage), opts.train.lr[stage.index()])?;
+        if state.stage == stage && start > 0 {
+            adam.load(&ckpt(out).join("adam.safetensors"), state.step)?;
+        }
+        state.stage = stage;
+        for epoch in start..total {
+            if opts.stop_after.is_some_and(|n| epochs_run >= n) {
+                return Ok(TrainOutcome {
+                    model,
+                    log: state.log,
+                    complete: false,
+                });
+            }
+            let row = run_epoch(&mut model, &mut adam, stage, epoch, trees, opts)?;
+            tracing::info!(
+                "{} epoch {}/{}: loss {:.4} box {:.4} vq {:.4} codes {} ({:.0} nodes/s)",
+                stage.name(),
+                epoch + 1,
+                total,
+                row.loss,
+                row.boxes,
+                row.vq,
+                row.codes_used,
+                row.nodes_per_second
+            );
+            state.log.push(row);
+            state.epoch = epoch + 1;
+            state.step = adam.step;
+            model.save(out)?;
+            adam.save(&ckpt(out).join("adam.safetensors"))?;
+            save_state(out, &state)?;
+            write_log(out, &state.log)?;
+            epochs_run += 1;
+        }
+        state.finished.push(stage);
+        state.epoch = 0;
+        state.step = 0;
+        save_state(out, &state)?;
+    }
+    model.save(out)?;
+    write_log(out, &state.log)?;
+    Ok(TrainOutcome {
+        model,
+        log: state.log,
+        complete: true,
+    })
+}
+
+fn write_log(out: &Path, log: &[LogRow]) -> Result<()> {
+    let mut csv = String::from(
+        "stage,epoch,step,loss,boxes,syms,types,commit,vq,codes_used,perplexity,seconds,nodes_per_second\n",
+    );
+    for r in log {
+        csv.push_str(&format!(
+            "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3},{:.2},{:.0}\n",
+            r.stage.name(),
+            r.epoch + 1,
+            r.step,
+            r.loss,
+            r.boxes,
+            r.syms,
+            r.types,
+            r.commit,
+            r.vq,
+            r.codes_used,
+            r.perplexity,
+            r.seconds,
+            r.nodes_per_second
+        ));
+    }
+    write_file(out.join("log.csv"), csv.as_bytes())?;
+    for stage in Stage::ALL {
+        let rows: Vec<&LogRow> = log.iter().filter(|r| r.stage == stage).collect();
+        if rows.len() >= 2 {
+            plot::loss_curves(&out.join(format!("loss_{}.png", stage.name())), &rows)?;
+        }
+    }
+    Ok(())
+}
+
+/// A training item: the input tree, the target tree and stage-specific extras.
+struct Item {
+    input: Tree,
+    target: Tree,
+    /// Stage 2: clean item (commitment applies). Stage 3: the node to re-synthesise.
+    clean: bool,
+    node: NodeId,
+}
+
+fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng) -> Vec<Item> {
+    let mut order: Vec<usize> = (0..trees.len()).collect();
+    shuffle(&mut order, rng);
+    let mut items = Vec::new();
+    match stage {
+        Stage::Vqvae => {
+            for &i in &order {
+                let t = &trees[i];
+                items.push(Item {
+                    input: t.clone(),
+                    target: t.clone(),
+                    clean: true,
+                    node: 0,
+                });
+                for _ in 0..cfg.subtrees_per_shape {
+                    if let Some(n) = t.random_internal(2, rng) {
+                        if n != t.hierarchy.root {
+                            let s = t.subtree(n);
+                            items.push(Item {
+                                input: s.clone(),
+                                target: s,
+                                clean: true,
+                                node: 0,
+                            });
+                        }
+                    }
+                }
+            }
+            // Mix whole shapes and substructures within batches.
+            shuffle(&mut items, rng);
+        }
+        Stage::Denoise => {
+            for &i in &order {
+                let t = &trees[i];
+                let scale = noise::scale_of(&t.boxes);
+                for _ in 0..cfg.samples_per_shape {
+                    let Some(n) = t.random_internal(2, rng) else { continue };
+                    let s = if rng.random_bool(0.25) { t.clone() } else { t.subtree(n) };
+                    let clean = rng.random_bool(cfg.clean_fraction);
+                    let input = if clean {
+                        s.clone()
+                    } else {
+                        let level = rng.random_range(cfg.noise.min_scale..=1.0);
+                        noise::noisy(&s, &cfg.noise, level, scale, rng)
+                    };
+                    items.push(Item {
+                        input,
+                        target: s,
+                        clean,
+                        node: 0,
+                    });
+                }
+            }
+        }
+        Stage::Synth => {
+            for &i in &order {
+                let t = &trees[i];
+                let counts = t.leaf_counts();
+                let cands: Vec<NodeId> = t
+                    .internal_nodes()
+                    .into_iter()
+                    .filter(|&n| (2..=cfg.synth_max_leaves).contains(&counts[n]))
+                    .collect();
+                if cands.is_empty() {
+                    continue;
+                }
+                for _ in 0..cfg.samples_per_shape {
+                    let n = cands[rng.random_range(0..cands.len())];
+                    let missing = rng.random_bool(0.5);
+                    let corrupted = if missing {
+                        noise::remove_part(t, n, rng).or_else(|| noise::duplicate_part(t, n, rng))
+                    } else {
+                        noise::duplicate_part(t, n, rng).or_else(|| noise::remove_part(t, n, rng))
+                    };
+                    let Some((input, node)) = corrupted else { continue };
+                    items.push(Item {
+                        input,
+                        target: t.subtree(n),
+                        clean: false,
+                        node,
+                    });
+                }
+            }
+        }
+    }
+    items
+}
+
+fn run_epoch(
+    model: &mut Model,
+    adam: &mut Adam,
+    stage: Stage,
+    epoch: usize,
+    trees: &[Tree],
+    opts: &TrainOptions,
+) -> Result<LogRow> {
+    let cfg = &opts.train;
+    let mut rng = epoch_rng(cfg.seed, stage, epoch);
+    let start = Instant::now();
+    let items = items_for(stage, trees, cfg, &mut rng);
+    if stage == Stage::Vqvae && !model.codebook().initialised()? {
+        let sample: Vec<Tree> = items.iter().take(4 * cfg.batch).map(|i| i.input.clone()).collect();
+        losses::init_codebook(model, &sample, &mut rng)?;
+    }
+    let batches: Vec<&[Item]> = items.chunks(cfg.batch.max(1)).collect();
+    let bar = if opts.progress {
+        let b = ProgressBar::new(batches.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        b.set_prefix(format!("{} {}/{}", stage.name(), epoch + 1, cfg.epochs[stage.index()]));
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut sum = Terms::default();
+    let mut assigned: Vec<u32> = Vec::new();
+    for batch in &batches {
+        let inputs: Vec<TreeRef> = batch.iter().map(|i| i.input.as_ref()).collect();
+        let targets: Vec<TreeRef> = batch.iter().map(|i| i.target.as_ref()).collect();
+        let bl: BatchLoss = match stage {
+            Stage::Vqvae | Stage::Denoise => {
+                let commit: Vec<bool> = batch.iter().map(|i| i.clean).collect();
+                losses::reconstruction(model, &inputs, &targets, &commit, cfg)?
+            }
+            Stage::Synth => {
+                let nodes: Vec<NodeId> = batch.iter().map(|i| i.node).collect();
+                losses::synthesis(model, &inputs, &nodes, &targets, cfg)?
+            }
+        };
+        let grads = bl
+            .loss
+            .backward()
+            .map_err(|e| Error::invalid("backprop", e.to_string()))?;
+        adam.step(&grads)?;
+        if let Some(a) = &bl.assignments {
+            if stage == Stage::Vqvae {
+                losses::update_codebook(model, a, &mut rng)?;
+            }
+            let idx: Vec<u32> = a
+                .1
+                .to_vec1()
+                .map_err(|e| Error::invalid("codebook", e.to_string()))?;
+            assigned.extend(idx);
+        }
+        if !bl.terms.total.is_finite() {
+            return Err(Error::invalid(
+                format!("{} epoch {}", stage.name(), epoch + 1),
+                "the loss is not finite (try a lower learning rate)",
+            ));
+        }
+        sum.add(&bl.terms);
+        bar.set_message(format!("loss {:.4}", bl.terms.total));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = batches.len().max(1) as f64;
+    let mean = sum.scaled(1.0 / n);
+    let usage = model.codebook().usage(&assigned);
+    let secs = start.elapsed().as_secs_f64();
+    Ok(LogRow {
+        stage,
+        epoch,
+        step: adam.step,
+        loss: mean.total,
+        boxes: mean.boxes,
+        syms: mean.syms,
+        types: mean.types,
+        commit: mean.commit,
+        vq: mean.vq,
+        codes_used: usage.used,
+        perplexity: usage.perplexity,
+        seconds: secs,
+        nodes_per_second: sum.nodes as f64 / secs.max(1e-9),
+    })
+}
+
+/// Throughput of the batched networks on `trees`: forward passes and training steps.
+#[derive(Debug, Clone, Copy)]
+pub struct BenchReport {
+    pub forward_nodes_per_second: f64,
+    pub train_nodes_per_second: f64,
+    pub batch_nodes: usize,
+}
+
+pub fn bench(model: &Model, trees: &[Tree], batch: usize, reps: usize) -> Result<BenchReport> {
+    let b: Vec<TreeRef> = trees.iter().take(batch).map(Tree::as_ref).collect();
+    let plan = model.plan(&b)?;
+    let nodes = plan.num_nodes();
+    let t = Instant::now();
+    for _ in 0..reps {
+        let plan = model.plan(&b)?;
+        model.forward(&plan, crate::model::Snap::Hard, true, true)?;
+    }
+    let fwd = (nodes * reps) as f64 / t.elapsed().as_secs_f64();
+    let cfg = TrainConfig::default();
+    let mut adam = Adam::new(params_of(model, Stage::Vqvae), 1e-4)?;
+    let commit = vec![true; b.len()];
+    let t = Instant::now();
+    for _ in 0..reps {
+        let bl = losses::reconstruction(model, &b, &b, &commit, &cfg)?;
+        let g = bl
+            .loss
+            .backward()
+            .map_err(|e| Error::invalid("backprop", e.to_string()))?;
+        adam.step(&g)?;
+    }
+    let tr = (nodes * reps) as f64 / t.elapsed().as_secs_f64();
+    Ok(BenchReport {
+        forward_nodes_per_second: fwd,
+        train_nodes_per_second: tr,
+        batch_nodes: nodes,
+    })
+}
