@@ -54,8 +54,10 @@ pub fn synthesize(model: &Model, codes: &[Vec<f32>]) -> Result<Vec<Synthesized>>
         let logits = to_f32(&gen.classify.forward(&cur)?)?;
         let kind: Vec<u32> = logits.argmax(1).and_then(|t| t.to_vec1()).map_err(&f)?;
         let (mut leaf_rows, mut adj_rows, mut sym_rows) = (Vec::new(), Vec::new(), Vec::new());
+        // Nodes each tree will have once this level's accepted expansions are made.
+        let mut sizes: Vec<usize> = arenas.iter().map(Vec::len).collect();
         for (r, &(t, _, depth)) in open.iter().enumerate() {
-            let size = arenas[t].len();
+            let size = sizes[t];
             let mut k = kind[r];
             let grow = match k {
                 1 => 2,
@@ -66,6 +68,11 @@ pub fn synthesize(model: &Model, codes: &[Vec<f32>]) -> Result<Vec<Synthesized>>
                 truncated[t] = true;
                 k = 0;
             }
+            sizes[t] += match k {
+                1 => 2,
+                2 => 1,
+                _ => 0,
+            };
             match k {
                 1 => adj_rows.push(r as u32),
                 2 => sym_rows.push(r as u32),

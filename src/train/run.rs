@@ -223,6 +223,7 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
             state.epoch = epoch + 1;
             state.step = adam.step;
             model.save(out)?;
+            std::fs::create_dir_all(ckpt(out)).map_err(|e| Error::io(ckpt(out), e))?;
             adam.save(&ckpt(out).join("adam.safetensors"))?;
             save_state(out, &state)?;
             write_log(out, &state.log)?;
