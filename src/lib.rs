@@ -13,6 +13,7 @@ pub mod model;
 pub mod render;
 pub mod structure;
 pub mod train;
+pub mod transfer;
 
 pub use error::{Error, Result};
 

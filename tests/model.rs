@@ -56,10 +56,20 @@ fn plan_covers_every_node_once_and_batching_matches_single_trees() {
         let b = model.decode_outer(&one, true).unwrap();
         let c = model.adjust(&one, true).unwrap();
         for id in 0..tree.hierarchy.nodes.len() {
-            for (x, y) in all_in[t][id].as_ref().unwrap().iter().zip(a[0][id].as_ref().unwrap()) {
+            for (x, y) in all_in[t][id]
+                .as_ref()
+                .unwrap()
+                .iter()
+                .zip(a[0][id].as_ref().unwrap())
+            {
                 assert!((x - y).abs() < 1e-5, "inner code of tree {t} node {id}");
             }
-            for (x, y) in all_out[t][id].as_ref().unwrap().iter().zip(b[0][id].as_ref().unwrap()) {
+            for (x, y) in all_out[t][id]
+                .as_ref()
+                .unwrap()
+                .iter()
+                .zip(b[0][id].as_ref().unwrap())
+            {
                 assert!((x - y).abs() < 1e-5, "outer code of tree {t} node {id}");
             }
         }
@@ -74,7 +84,8 @@ fn nudge(var: &candle_core::Var, i: usize, delta: f64) {
     let shape = var.dims().to_vec();
     let mut v: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
     v[i] += delta;
-    var.set(&Tensor::from_vec(v, shape, &Device::Cpu).unwrap()).unwrap();
+    var.set(&Tensor::from_vec(v, shape, &Device::Cpu).unwrap())
+        .unwrap();
 }
 
 fn check_grads(model: &Model, prefixes: &[&str], loss: &dyn Fn() -> Tensor) {
@@ -182,7 +193,12 @@ fn training_lowers_the_loss_and_the_model_reloads_identically() {
         vq[0],
         vq[11]
     );
-    let synth: Vec<f64> = outcome.log.iter().filter(|r| r.stage == Stage::Synth).map(|r| r.loss).collect();
+    let synth: Vec<f64> = outcome
+        .log
+        .iter()
+        .filter(|r| r.stage == Stage::Synth)
+        .map(|r| r.loss)
+        .collect();
     assert!(synth[2] < synth[0], "synthesis loss should fall: {synth:?}");
     assert!(out.join("log.csv").exists());
     assert!(out.join("loss_vqvae.png").exists());
@@ -258,7 +274,10 @@ fn mismatched_config_and_weights_are_named() {
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, text.replace("\"feature\": 16", "\"feature\": 17")).unwrap();
     let err = Model::load(dir.path()).err().unwrap().to_string();
-    assert!(err.contains("model.safetensors") && err.contains("shape"), "{err}");
+    assert!(
+        err.contains("model.safetensors") && err.contains("shape"),
+        "{err}"
+    );
     std::fs::write(&path, text.replace("\"feature\": 16", "\"feature\": \"x\"")).unwrap();
     let err = Model::load(dir.path()).err().unwrap().to_string();
     assert!(err.contains("config.json") && err.contains("feature"), "{err}");
@@ -280,7 +299,11 @@ fn synthesis_respects_its_guards_and_gives_valid_trees() {
     // Random codes too, to reach every branch of the decoder.
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for _ in 0..20 {
-        codes.push((0..32).map(|_| rand::Rng::random_range(&mut rng, -1.0..1.0)).collect());
+        codes.push(
+            (0..32)
+                .map(|_| rand::Rng::random_range(&mut rng, -1.0..1.0))
+                .collect(),
+        );
     }
     for s in model.synthesize(&codes).unwrap() {
         s.hierarchy.validate(s.boxes.len()).unwrap();

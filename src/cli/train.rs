@@ -182,6 +182,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         r.synth_cases
     );
     let text = serde_json::to_string_pretty(&r)?;
-    std::fs::write(out.join("eval.json"), text).with_context(|| format!("writing {}", out.join("eval.json").display()))?;
+    std::fs::write(out.join("eval.json"), text)
+        .with_context(|| format!("writing {}", out.join("eval.json").display()))?;
     Ok(())
 }

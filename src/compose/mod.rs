@@ -2,6 +2,7 @@
 //! inference and substructure adjustment under the learned substructure prior.
 
 pub mod init;
+pub mod network;
 pub mod optimize;
 pub mod resample;
 pub mod spec;

@@ -254,6 +254,38 @@ impl Obb {
         one_way(&a, &b).max(one_way(&b, &a))
     }
 
+    /// The same box written with the axis order and signs closest to `reference`'s axes (one
+    /// of the 24 right-handed labelings). Mapping a part's mesh from `reference` to a box
+    /// must go through this, or a relabelled output box would rotate and stretch the mesh.
+    pub fn relabeled_like(&self, reference: &Obb) -> Obb {
+        let mut best = *self;
+        let mut best_score = f64::NEG_INFINITY;
+        for perm in [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]] {
+            for signs in 0..4u8 {
+                let s1 = if signs & 1 == 1 { -1.0 } else { 1.0 };
+                let s2 = if signs & 2 == 2 { -1.0 } else { 1.0 };
+                let a1 = self.axes[perm[0]] * s1;
+                let a2 = self.axes[perm[1]] * s2;
+                let a3 = a1.cross(&a2);
+                let score =
+                    a1.dot(&reference.axes[0]) + a2.dot(&reference.axes[1]) + a3.dot(&reference.axes[2]);
+                if score > best_score {
+                    best_score = score;
+                    best = Obb {
+                        center: self.center,
+                        lengths: Vec3::new(
+                            self.lengths[perm[0]],
+                            self.lengths[perm[1]],
+                            self.lengths[perm[2]],
+                        ),
+                        axes: [a1, a2, a3],
+                    };
+                }
+            }
+        }
+        best
+    }
+
     /// Point in `nalgebra::Point3` form, for APIs that want points.
     pub fn center_point(&self) -> Point3<f64> {
         Point3::from(self.center)
@@ -357,6 +389,16 @@ mod tests {
             let q = mirror * p;
             assert!(m.corners().iter().any(|c| (c - q).norm() < 1e-9));
         }
+    }
+
+    #[test]
+    fn relabeling_keeps_the_box_and_matches_axes() {
+        let o = tilted();
+        let r = Obb::from_frame(o.center, Vec3::new(1.2, 0.1, 0.4), -o.axes[1], o.axes[2]);
+        assert!(r.corner_distance(&o) < 1e-12);
+        let back = r.relabeled_like(&o);
+        assert!(back.max_param_diff(&o) < 1e-12, "{back:?}");
+        assert!(back.corner_distance(&o) < 1e-12);
     }
 
     #[test]

@@ -151,13 +151,13 @@ impl Codebook {
         let f = ce("codebook update");
         let dev = self.entries.device();
         let dt = self.entries.dtype();
-        let mk = |v: &[f32], shape: &[usize]| {
-            Tensor::from_slice(v, shape, dev).and_then(|t| t.to_dtype(dt))
-        };
+        let mk = |v: &[f32], shape: &[usize]| Tensor::from_slice(v, shape, dev).and_then(|t| t.to_dtype(dt));
         self.entries
             .set(&mk(entries, &[self.size, self.dim]).map_err(&f)?)
             .map_err(&f)?;
-        self.ema_count.set(&mk(count, &[self.size]).map_err(&f)?).map_err(&f)?;
+        self.ema_count
+            .set(&mk(count, &[self.size]).map_err(&f)?)
+            .map_err(&f)?;
         self.ema_sum
             .set(&mk(sum, &[self.size, self.dim]).map_err(&f)?)
             .map_err(&f)?;

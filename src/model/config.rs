@@ -106,10 +106,16 @@ impl Normalizer {
             .chain(&self.sym_mean)
             .chain(&self.sym_std);
         if all.clone().any(|v| !v.is_finite()) {
-            return Err(Error::invalid("model config", "normaliser has a NaN or infinite value"));
+            return Err(Error::invalid(
+                "model config",
+                "normaliser has a NaN or infinite value",
+            ));
         }
         if self.box_std.iter().chain(&self.sym_std).any(|&s| s <= 0.0) {
-            return Err(Error::invalid("model config", "normaliser has a non-positive deviation"));
+            return Err(Error::invalid(
+                "model config",
+                "normaliser has a non-positive deviation",
+            ));
         }
         Ok(())
     }

@@ -246,17 +246,10 @@ pub fn synth_forward(gen: &Synth, plan: &Plan, codes: &Tensor) -> Result<SynthFo
     } else {
         // Reorder from level order to the plan's symmetry order.
         let level = cat_rows(&sym_preds)?;
-        let pos: std::collections::HashMap<u32, u32> = sym_rows
-            .iter()
-            .enumerate()
-            .map(|(i, &r)| (r, i as u32))
-            .collect();
+        let pos: std::collections::HashMap<u32, u32> =
+            sym_rows.iter().enumerate().map(|(i, &r)| (r, i as u32)).collect();
         let order: Vec<u32> = plan.sym_down.iter().map(|r| pos[r]).collect();
         Some(select(&level, &order)?)
     };
-    Ok(SynthForward {
-        logits,
-        boxes,
-        syms,
-    })
+    Ok(SynthForward { logits, boxes, syms })
 }

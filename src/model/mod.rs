@@ -136,9 +136,8 @@ impl Model {
 
     fn read_config(path: &Path) -> Result<ConfigFile> {
         let text = read_text(path)?;
-        let cf: ConfigFile =
-            serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
-                .map_err(|e| Error::parse(path, e.path().to_string(), e.into_inner().to_string()))?;
+        let cf: ConfigFile = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
+            .map_err(|e| Error::parse(path, e.path().to_string(), e.into_inner().to_string()))?;
         if cf.format != FORMAT || cf.version != VERSION {
             return Err(Error::parse(
                 path,
@@ -289,15 +288,22 @@ impl Model {
         let mut up = Vec::with_capacity(nodes.len());
         let mut down = Vec::with_capacity(nodes.len());
         for (t, &n) in nodes.iter().enumerate() {
-            let s = plan.slots[t].get(n).copied().flatten().ok_or_else(|| {
-                Error::invalid(format!("tree {t}"), format!("node {n} is not in the tree"))
-            })?;
+            let s =
+                plan.slots[t].get(n).copied().flatten().ok_or_else(|| {
+                    Error::invalid(format!("tree {t}"), format!("node {n} is not in the tree"))
+                })?;
             up.push(s.up);
             down.push(s.down);
         }
         let dev = self.device();
-        let xi = f.inner.index_select(&fold::idx(&up, dev)?, 0).map_err(ce("codes"))?;
-        let mut xo = f.outer.index_select(&fold::idx(&down, dev)?, 0).map_err(ce("codes"))?;
+        let xi = f
+            .inner
+            .index_select(&fold::idx(&up, dev)?, 0)
+            .map_err(ce("codes"))?;
+        let mut xo = f
+            .outer
+            .index_select(&fold::idx(&down, dev)?, 0)
+            .map_err(ce("codes"))?;
         if !self.config.ablations.no_vq {
             xo = self.book.nearest(&xo)?.1;
         }

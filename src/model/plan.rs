@@ -127,8 +127,10 @@ impl Plan {
         }
 
         // Bottom-up layout.
-        let mut slots: Vec<Vec<Option<Slot>>> =
-            trees.iter().map(|t| vec![None; t.hierarchy.nodes.len()]).collect();
+        let mut slots: Vec<Vec<Option<Slot>>> = trees
+            .iter()
+            .map(|t| vec![None; t.hierarchy.nodes.len()])
+            .collect();
         let mut up_row: Vec<Vec<u32>> = trees
             .iter()
             .map(|t| vec![u32::MAX; t.hierarchy.nodes.len()])
@@ -296,22 +298,28 @@ impl Plan {
         }
         let mut boxes = Vec::with_capacity(self.leaf_keys.len() * BOX_SIZE);
         for &(t, id) in &self.leaf_keys {
-            let Node::Leaf { part } = targets[t].hierarchy.nodes.get(id).cloned().ok_or_else(
-                || Error::invalid(format!("target tree {t}"), "has another structure"),
-            )?
+            let Node::Leaf { part } = targets[t]
+                .hierarchy
+                .nodes
+                .get(id)
+                .cloned()
+                .ok_or_else(|| Error::invalid(format!("target tree {t}"), "has another structure"))?
             else {
-                return Err(Error::invalid(format!("target tree {t}"), "has another structure"));
+                return Err(Error::invalid(
+                    format!("target tree {t}"),
+                    "has another structure",
+                ));
             };
-            let b = targets[t].boxes.get(part).ok_or_else(|| {
-                Error::invalid(format!("target tree {t}"), format!("has no box {part}"))
-            })?;
+            let b = targets[t]
+                .boxes
+                .get(part)
+                .ok_or_else(|| Error::invalid(format!("target tree {t}"), format!("has no box {part}")))?;
             boxes.extend_from_slice(&norm.norm_box(&b.to_params().map(|v| v as f32)));
         }
         let mut syms = Vec::with_capacity(self.sym_keys.len() * SYM_SIZE);
         for &(t, id) in &self.sym_keys {
-            let p = symparams::encode(targets[t].hierarchy, targets[t].boxes, id).ok_or_else(
-                || Error::invalid(format!("target tree {t}"), "has another structure"),
-            )?;
+            let p = symparams::encode(targets[t].hierarchy, targets[t].boxes, id)
+                .ok_or_else(|| Error::invalid(format!("target tree {t}"), "has another structure"))?;
             syms.extend_from_slice(&norm.norm_sym(&p));
         }
         Ok((boxes, syms))

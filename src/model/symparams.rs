@@ -20,9 +20,7 @@ pub fn generator_center(h: &Hierarchy, boxes: &[Obb], child: NodeId) -> Vec3 {
 /// The 8 GRASS numbers of a symmetry node.
 pub fn encode(h: &Hierarchy, boxes: &[Obb], id: NodeId) -> Option<[f32; SYM_SIZE]> {
     match &h.nodes[id] {
-        Node::Sym {
-            child, symmetry, ..
-        } => {
+        Node::Sym { child, symmetry, .. } => {
             let c = generator_center(h, boxes, *child);
             Some(symmetry.to_grass(&c).map(|v| v as f32))
         }
@@ -78,6 +76,5 @@ pub fn decode_free(p: &[f32; SYM_SIZE], generator_center: &Vec3) -> Result<Symme
     if q[0] == -1.0 {
         q[7] = q[7].clamp(1.0 / 64.0, 0.5);
     }
-    Symmetry::from_grass(&q, generator_center)
-        .map_err(|e| Error::invalid("decoded symmetry", e.to_string()))
+    Symmetry::from_grass(&q, generator_center).map_err(|e| Error::invalid("decoded symmetry", e.to_string()))
 }

@@ -164,8 +164,7 @@ fn build(arena: &[Pending], truncated: bool) -> Synthesized {
                 let first = boxes.len();
                 let c = go(arena, *c, h, boxes, dropped);
                 let parts = &boxes[first..];
-                let center =
-                    parts.iter().map(|b| b.center).sum::<crate::geom::Vec3>() / parts.len() as f64;
+                let center = parts.iter().map(|b| b.center).sum::<crate::geom::Vec3>() / parts.len() as f64;
                 match symparams::decode_free(p, &center) {
                     Ok(symmetry) => h.push(Node::Sym {
                         child: c,

@@ -109,7 +109,10 @@ impl Adam {
         let map = candle_core::safetensors::load(path, &dev)
             .map_err(|e| Error::parse(path, "safetensors", e.to_string()))?;
         for (i, (n, p)) in self.params.iter().enumerate() {
-            for (key, slot) in [(format!("m.{n}"), &mut self.m[i]), (format!("v.{n}"), &mut self.v[i])] {
+            for (key, slot) in [
+                (format!("m.{n}"), &mut self.m[i]),
+                (format!("v.{n}"), &mut self.v[i]),
+            ] {
                 let t = map.get(&key).ok_or_else(|| {
                     Error::parse(path, &key, "missing (the optimiser state is for another model)")
                 })?;

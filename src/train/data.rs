@@ -24,9 +24,10 @@ impl Tree {
 
     /// The shape's boxes and hierarchy (checked).
     pub fn from_shape(shape: &Shape) -> Result<Tree> {
-        let h = shape.hierarchy.as_ref().ok_or_else(|| {
-            Error::invalid(format!("shape {}", shape.id), "has no hierarchy to train on")
-        })?;
+        let h = shape
+            .hierarchy
+            .as_ref()
+            .ok_or_else(|| Error::invalid(format!("shape {}", shape.id), "has no hierarchy to train on"))?;
         h.validate(shape.parts.len())
             .map_err(|e| Error::invalid(format!("shape {}", shape.id), e.to_string()))?;
         Ok(Tree {

@@ -206,7 +206,10 @@ pub fn evaluate(
             want.push(counts[top]);
         }
     }
-    for ((ic, nc), wc) in chunks(&inputs, batch).zip(chunks(&nodes, batch)).zip(chunks(&want, batch)) {
+    for ((ic, nc), wc) in chunks(&inputs, batch)
+        .zip(chunks(&nodes, batch))
+        .zip(chunks(&want, batch))
+    {
         let refs: Vec<TreeRef> = ic.iter().map(Tree::as_ref).collect();
         let codes = model.synthesis_codes(&refs, nc)?;
         for (s, &w) in model.synthesize(&codes)?.iter().zip(wc) {

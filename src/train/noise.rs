@@ -120,10 +120,7 @@ fn perturb_symmetry(sym: &Symmetry, dir_sd: f64, point_sd: f64, rng: &mut impl R
             point: point + gvec(rng, point_sd),
             count,
         },
-        Symmetry::Translate {
-            displacement,
-            count,
-        } => {
+        Symmetry::Translate { displacement, count } => {
             let d = displacement + gvec(rng, point_sd * 0.5);
             Symmetry::Translate {
                 displacement: if d.norm() < 1e-6 { displacement } else { d },
@@ -155,7 +152,10 @@ fn under(parents: &[Option<NodeId>], mut id: NodeId, top: NodeId) -> bool {
 /// renumbering both; returns the new id of `keep`.
 fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
     let order = h.post_order();
-    let new_keep = order.iter().position(|&x| x == keep).expect("kept node is reachable");
+    let new_keep = order
+        .iter()
+        .position(|&x| x == keep)
+        .expect("kept node is reachable");
     let c = h.compacted();
     let mut map = vec![usize::MAX; boxes.len()];
     let mut nb = Vec::new();

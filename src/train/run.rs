@@ -151,7 +151,10 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
         }
         (Model::load(out)?, s)
     } else {
-        let first = *opts.stages.first().ok_or_else(|| Error::invalid("train", "no stage"))?;
+        let first = *opts
+            .stages
+            .first()
+            .ok_or_else(|| Error::invalid("train", "no stage"))?;
         let has_model = out.join(crate::model::CONFIG_FILE).exists();
         let model = if first == Stage::Vqvae {
             if has_model {
@@ -167,7 +170,10 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
             if !has_model {
                 return Err(Error::invalid(
                     out.display().to_string(),
-                    format!("has no model to run stage {} on; run the earlier stages first", first.name()),
+                    format!(
+                        "has no model to run stage {} on; run the earlier stages first",
+                        first.name()
+                    ),
                 ));
             }
             Model::load(out)?
@@ -320,8 +326,14 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
                 let t = &trees[i];
                 let scale = noise::scale_of(&t.boxes);
                 for _ in 0..cfg.samples_per_shape {
-                    let Some(n) = t.random_internal(2, rng) else { continue };
-                    let s = if rng.random_bool(0.25) { t.clone() } else { t.subtree(n) };
+                    let Some(n) = t.random_internal(2, rng) else {
+                        continue;
+                    };
+                    let s = if rng.random_bool(0.25) {
+                        t.clone()
+                    } else {
+                        t.subtree(n)
+                    };
                     let clean = rng.random_bool(cfg.clean_fraction);
                     let input = if clean {
                         s.clone()
@@ -385,7 +397,11 @@ fn run_epoch(
     let start = Instant::now();
     let items = items_for(stage, trees, cfg, &mut rng);
     if stage == Stage::Vqvae && !model.codebook().initialised()? {
-        let sample: Vec<Tree> = items.iter().take(4 * cfg.batch).map(|i| i.input.clone()).collect();
+        let sample: Vec<Tree> = items
+            .iter()
+            .take(4 * cfg.batch)
+            .map(|i| i.input.clone())
+            .collect();
         losses::init_codebook(model, &sample, &mut rng)?;
     }
     let batches: Vec<&[Item]> = items.chunks(cfg.batch.max(1)).collect();
@@ -396,7 +412,12 @@ fn run_epoch(
                 .expect("template")
                 .progress_chars("=> "),
         );
-        b.set_prefix(format!("{} {}/{}", stage.name(), epoch + 1, cfg.epochs[stage.index()]));
+        b.set_prefix(format!(
+            "{} {}/{}",
+            stage.name(),
+            epoch + 1,
+            cfg.epochs[stage.index()]
+        ));
         b
     } else {
         ProgressBar::hidden()
@@ -425,10 +446,9 @@ fn run_epoch(
             if stage == Stage::Vqvae {
                 losses::update_codebook(model, a, &mut rng)?;
             }
-            let idx: Vec<u32> = a
-                .1
-                .to_vec1()
-                .map_err(|e| Error::invalid("codebook", e.to_string()))?;
+            let idx: Vec<u32> =
+                a.1.to_vec1()
+                    .map_err(|e| Error::invalid("codebook", e.to_string()))?;
             assigned.extend(idx);
         }
         if !bl.terms.total.is_finite() {

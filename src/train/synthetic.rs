@@ -25,8 +25,16 @@ pub fn random_tree(leaves: usize, rng: &mut impl Rng) -> Tree {
             1 => (Vec3::new(j(rng), 0.5 + j(rng), -0.4), Vec3::new(0.8, 0.9, 0.1)),
             2 => (Vec3::new(0.35, -0.4 + j(rng), 0.35), Vec3::new(0.08, 0.8, 0.08)),
             _ => (
-                Vec3::new(rng_range(rng, -0.5, 0.5), rng_range(rng, -0.5, 0.8), rng_range(rng, -0.5, 0.5)),
-                Vec3::new(rng_range(rng, 0.05, 0.4), rng_range(rng, 0.05, 0.4), rng_range(rng, 0.05, 0.4)),
+                Vec3::new(
+                    rng_range(rng, -0.5, 0.5),
+                    rng_range(rng, -0.5, 0.8),
+                    rng_range(rng, -0.5, 0.5),
+                ),
+                Vec3::new(
+                    rng_range(rng, 0.05, 0.4),
+                    rng_range(rng, 0.05, 0.4),
+                    rng_range(rng, 0.05, 0.4),
+                ),
             ),
         };
         let angle = rng_range(rng, -0.2, 0.2);
