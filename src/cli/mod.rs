@@ -1,5 +1,6 @@
 //! The `scores` command line: a thin layer of argument parsing over library calls.
 
+mod compose;
 mod export;
 mod import;
 mod info;
@@ -32,6 +33,8 @@ enum Command {
     Render(render::Args),
     /// Export a shape's geometry to OBJ, PLY or binary glTF (.glb).
     Export(export::Args),
+    /// Compose a shape from parts of several source shapes.
+    Compose(compose::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
     Train(train::Args),
 }
@@ -61,6 +64,7 @@ pub fn run() -> i32 {
         Command::Render(a) => render::run(a),
         Command::Export(a) => export::run(a),
         Command::Train(a) => train::run(a),
+        Command::Compose(a) => compose::run(a),
     };
     match result {
         Ok(()) => 0,

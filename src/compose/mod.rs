@@ -4,6 +4,7 @@
 pub mod init;
 pub mod network;
 pub mod optimize;
+pub mod pipeline;
 pub mod resample;
 pub mod spec;
 

@@ -141,6 +141,8 @@ pub struct ModelConfig {
     pub max_nodes: usize,
     pub ablations: Ablations,
     pub normalizer: Normalizer,
+    /// Category of the shapes the model was trained on (`chair`, `table`...), when known.
+    pub category: Option<String>,
 }
 
 impl Default for ModelConfig {
@@ -155,6 +157,7 @@ impl Default for ModelConfig {
             max_nodes: 64,
             ablations: Ablations::default(),
             normalizer: Normalizer::default(),
+            category: None,
         }
     }
 }

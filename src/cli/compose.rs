@@ -1,0 +1,100 @@
+use scores::compose::optimize::ComposeOptions;
+use scores::compose::pipeline::{run as run_job, ComposeJob};
+use scores::compose::spec::{parse_offset, parse_source};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Trained model folder (from `scores train`).
+    #[arg(long, default_value = "models/chair")]
+    model: PathBuf,
+    /// A source: SHAPE.json[:i,j,k] (part indices; all parts when omitted). Repeat for each source.
+    #[arg(long = "source", required = true)]
+    sources: Vec<String>,
+    /// Extra offset of a source after centroid alignment: NAME=dx,dy,dz (sources are a, b, c...).
+    #[arg(long = "offset")]
+    offsets: Vec<String>,
+    /// Re-synthesis threshold (1 = exact composition: never add or remove parts).
+    #[arg(long, default_value_t = 0.7)]
+    eta: f64,
+    /// Most iterations.
+    #[arg(long, default_value_t = 20)]
+    iterations: usize,
+    /// Candidate regroupings per hierarchy-inference round (M).
+    #[arg(long, default_value_t = 10)]
+    candidates: usize,
+    /// Hierarchy-inference rounds per iteration (N).
+    #[arg(long, default_value_t = 10)]
+    rounds: usize,
+    /// Keep the initial hierarchy (no hierarchy inference).
+    #[arg(long)]
+    no_resample: bool,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Replace the results of an earlier run in the output folder.
+    #[arg(long)]
+    force: bool,
+    /// Allow sources none of which is of the model's category.
+    #[arg(long)]
+    any_category: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.eta.is_finite() && args.eta >= 0.0) {
+        anyhow::bail!("--eta must be a number >= 0, got {}", args.eta);
+    }
+    let sources = args
+        .sources
+        .iter()
+        .map(|s| parse_source(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let offsets = args
+        .offsets
+        .iter()
+        .map(|s| parse_offset(s, sources.len()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut options = ComposeOptions {
+        iterations: args.iterations,
+        eta_threshold: args.eta,
+        resample: !args.no_resample,
+        seed: args.seed,
+        ..Default::default()
+    };
+    options.resample_options.candidates = args.candidates;
+    options.resample_options.rounds = args.rounds;
+    let job = ComposeJob {
+        model_dir: args.model,
+        sources,
+        offsets,
+        options,
+        out_dir: args.out.clone(),
+        overwrite: args.force,
+        any_category: args.any_category,
+    };
+    let (_, report) = run_job(&job)?;
+    println!(
+        "composed {} parts from {} into {} parts in {} iterations ({:.2} s; energy {:.4} -> {:.4})",
+        report.input_parts,
+        report.sources.join(" + "),
+        report.output_parts,
+        report.iterations,
+        report.seconds,
+        report.initial_energy,
+        report.final_energy
+    );
+    for a in &report.added {
+        println!("  added part {} (synthesized)", a.index);
+    }
+    for r in &report.removed {
+        println!(
+            "  removed part {} of {}",
+            r.source_part.map(|p| p.to_string()).unwrap_or("?".into()),
+            r.source.as_deref().unwrap_or("?")
+        );
+    }
+    println!("wrote {}", args.out.display());
+    Ok(())
+}

@@ -1,0 +1,261 @@
+//! The whole composition job as one call: load sources and model, assemble, optimise, move the
+//! real part geometry, and write every result file (what `scores compose` runs).
+
+use super::init::{assemble, Source};
+use super::optimize::{compose, ComposeOptions, Composition};
+use super::spec::SourceSpec;
+use crate::error::{write_file, Error, Result};
+use crate::geom::Vec3;
+use crate::io::export::{export_shape, ExportOptions};
+use crate::io::{load_shape, save_shape};
+use crate::model::Model;
+use crate::render::{part_colors, render_items, save_png, ColorBy, RenderItem, RenderOptions, View};
+use crate::structure::Shape;
+use crate::transfer::{transfer_meshes, SourceGeometry, TransferReport};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Files a composition writes into its output folder.
+pub const OUTPUT_FILES: &[&str] = &[
+    "input.json",
+    "composed.json",
+    "composed.glb",
+    "composed.obj",
+    "composed.mtl",
+    "before_after.png",
+    "log.csv",
+    "report.json",
+];
+
+#[derive(Debug, Clone)]
+pub struct ComposeJob {
+    pub model_dir: PathBuf,
+    pub sources: Vec<SourceSpec>,
+    /// Extra offset per source (index into `sources`).
+    pub offsets: Vec<(usize, Vec3)>,
+    pub options: ComposeOptions,
+    pub out_dir: PathBuf,
+    /// Replace results of an earlier run in `out_dir`.
+    pub overwrite: bool,
+    /// Allow sources none of which is of the model's category.
+    pub any_category: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PartReport {
+    pub index: usize,
+    pub source: Option<String>,
+    pub source_part: Option<usize>,
+}
+
+/// `report.json`: what happened, for people and scripts.
+#[derive(Debug, Clone, Serialize)]
+pub struct ComposeReport {
+    pub sources: Vec<String>,
+    pub input_parts: usize,
+    pub output_parts: usize,
+    pub added: Vec<PartReport>,
+    pub removed: Vec<PartReport>,
+    pub initial_energy: f64,
+    pub final_energy: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+    pub seconds_hierarchy_inference: f64,
+    pub seconds_adjustment: f64,
+    pub meshes: TransferReport,
+    pub log: Vec<super::optimize::IterationLog>,
+}
+
+fn check_output_folder(job: &ComposeJob) -> Result<()> {
+    let dir = &job.out_dir;
+    for s in &job.sources {
+        let input = std::fs::canonicalize(&s.path).ok();
+        let clash = OUTPUT_FILES.iter().any(|f| {
+            let p = dir.join(f);
+            std::fs::canonicalize(&p).ok().is_some_and(|p| Some(p) == input)
+        });
+        if clash {
+            return Err(Error::invalid(
+                dir.display().to_string(),
+                format!("writing here would overwrite the input {}", s.path.display()),
+            ));
+        }
+    }
+    if !job.overwrite && OUTPUT_FILES.iter().any(|f| dir.join(f).exists()) {
+        return Err(Error::invalid(
+            dir.display().to_string(),
+            "holds results of an earlier composition; choose another folder or pass --force",
+        ));
+    }
+    Ok(())
+}
+
+/// Loads, composes and writes everything; returns the composition and its report.
+pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
+    let start = std::time::Instant::now();
+    if job.sources.is_empty() {
+        return Err(Error::invalid("composition", "give at least one --source"));
+    }
+    check_output_folder(job)?;
+    let model = Model::load(&job.model_dir)?;
+    let shapes: Vec<Shape> = job
+        .sources
+        .iter()
+        .map(|s| load_shape(&s.path))
+        .collect::<Result<_>>()?;
+    // Two sources may be the same file: give each its own id so provenance stays unambiguous.
+    let mut shapes = shapes;
+    for i in 0..shapes.len() {
+        if shapes[..i].iter().any(|s| s.id == shapes[i].id) {
+            shapes[i].id = format!("{}#{}", shapes[i].id, i + 1);
+        }
+    }
+    if let Some(cat) = &model.config.category {
+        let matching = shapes.iter().any(|s| s.category.as_deref() == Some(cat.as_str()));
+        if !matching && !job.any_category {
+            let cats: Vec<String> = shapes
+                .iter()
+                .map(|s| s.category.clone().unwrap_or_else(|| "unknown".into()))
+                .collect();
+            return Err(Error::invalid(
+                job.model_dir.display().to_string(),
+                format!(
+                    "the model was trained on {cat} shapes but the sources are {}; \
+                     use a {} model or pass --any-category",
+                    cats.join(", "),
+                    cats[0]
+                ),
+            ));
+        }
+    }
+    let sources: Vec<Source> = shapes
+        .iter()
+        .zip(&job.sources)
+        .enumerate()
+        .map(|(i, (shape, spec))| Source {
+            shape,
+            parts: spec.parts.clone(),
+            offset: job.offsets.iter().filter(|(k, _)| *k == i).map(|(_, v)| *v).sum(),
+        })
+        .collect();
+    let assembly = assemble(&sources).map_err(|e| match e {
+        Error::Invalid { context, message } => Error::invalid(
+            context,
+            format!("{message} (see {})", job.sources[0].path.display()),
+        ),
+        other => other,
+    })?;
+    let composition = compose(&model, &assembly.shape, &job.options)?;
+
+    let dir = &job.out_dir;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let folders: Vec<Option<PathBuf>> = job
+        .sources
+        .iter()
+        .map(|s| s.path.parent().map(Path::to_path_buf))
+        .collect();
+    let geometry: Vec<SourceGeometry> = shapes
+        .iter()
+        .zip(&folders)
+        .map(|(shape, folder)| SourceGeometry {
+            shape,
+            folder: folder.as_deref(),
+        })
+        .collect();
+    let mut result = composition.shape.clone();
+    let meshes = transfer_meshes(&mut result, &geometry, dir)?;
+    let mut input = assembly.shape.clone();
+    transfer_meshes(&mut input, &geometry, &dir.join("input"))?;
+    for p in input.parts.iter_mut() {
+        if let Some(m) = &mut p.mesh {
+            *m = format!("input/{m}");
+        }
+    }
+    save_shape(&input, dir.join("input.json"))?;
+    save_shape(&result, dir.join("composed.json"))?;
+
+    let source_ids: Vec<String> = shapes.iter().map(|s| s.id.clone()).collect();
+    let by = ColorBy::Provenance {
+        sources: source_ids.clone(),
+    };
+    let colors = part_colors(&result, &by);
+    for ext in ["glb", "obj"] {
+        let opts = ExportOptions {
+            colors: colors.clone(),
+            ..Default::default()
+        };
+        export_shape(&result, Some(dir), &dir.join(format!("composed.{ext}")), &opts)?;
+    }
+    let mut before = RenderItem::new(&input, Some(dir));
+    before.colors = Some(part_colors(&input, &by));
+    before.caption = Some("input".into());
+    let mut after = RenderItem::new(&result, Some(dir));
+    after.colors = Some(colors);
+    after.caption = Some("composed".into());
+    let ropts = RenderOptions {
+        panel_width: 560,
+        panel_height: 420,
+        views: vec![View::ThreeQuarter, View::Front],
+        captions: true,
+        ..Default::default()
+    };
+    save_png(
+        &render_items(&[before, after], &ropts)?,
+        &dir.join("before_after.png"),
+    )?;
+
+    let mut csv = String::from("iteration,energy_after_hierarchy,energy,candidates_scored,resynthesized,seconds_inference,seconds_adjustment\n");
+    csv.push_str(&format!("-1,{e},{e},0,0,0,0\n", e = composition.initial_energy));
+    for l in &composition.log {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{:.6},{:.6}\n",
+            l.iteration,
+            l.energy_hierarchy,
+            l.energy,
+            l.candidates_scored,
+            l.resynthesized_nodes,
+            l.seconds_inference,
+            l.seconds_adjustment
+        ));
+    }
+    write_file(dir.join("log.csv"), csv.as_bytes())?;
+
+    let part_report = |s: &Shape, i: usize| PartReport {
+        index: i,
+        source: s.parts[i].provenance.as_ref().map(|p| p.shape.clone()),
+        source_part: s.parts[i].provenance.as_ref().map(|p| p.part),
+    };
+    let removed_shape = Shape::new("removed", composition.removed.clone(), None);
+    let report = ComposeReport {
+        sources: source_ids,
+        input_parts: assembly.shape.parts.len(),
+        output_parts: result.parts.len(),
+        added: composition
+            .added
+            .iter()
+            .map(|&i| part_report(&result, i))
+            .collect(),
+        removed: (0..removed_shape.parts.len())
+            .map(|i| part_report(&removed_shape, i))
+            .collect(),
+        initial_energy: composition.initial_energy,
+        final_energy: composition
+            .log
+            .last()
+            .map(|l| l.energy)
+            .unwrap_or(composition.initial_energy),
+        iterations: composition.log.len(),
+        seconds: start.elapsed().as_secs_f64(),
+        seconds_hierarchy_inference: composition.log.iter().map(|l| l.seconds_inference).sum(),
+        seconds_adjustment: composition.log.iter().map(|l| l.seconds_adjustment).sum(),
+        meshes,
+        log: composition.log.clone(),
+    };
+    write_file(
+        dir.join("report.json"),
+        serde_json::to_string_pretty(&report)
+            .expect("report serialises")
+            .as_bytes(),
+    )?;
+    Ok((composition, report))
+}
