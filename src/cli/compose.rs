@@ -40,9 +40,18 @@ pub struct Args {
     /// Allow sources none of which is of the model's category.
     #[arg(long)]
     any_category: bool,
+    /// Scale every source so its bounding diagonal has this length (e.g. 1.5 for PSB parts
+    /// with the GRASS-trained chair model).
+    #[arg(long)]
+    scale_to: Option<f64>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(d) = args.scale_to {
+        if !(d.is_finite() && d > 0.0) {
+            anyhow::bail!("--scale-to must be a positive number, got {d}");
+        }
+    }
     if !(args.eta.is_finite() && args.eta >= 0.0) {
         anyhow::bail!("--eta must be a number >= 0, got {}", args.eta);
     }
@@ -73,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
         overwrite: args.force,
         any_category: args.any_category,
+        scale_to: args.scale_to,
     };
     let (_, report) = run_job(&job)?;
     println!(

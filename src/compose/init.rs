@@ -2,17 +2,30 @@
 //! and an initial hierarchy made of each source's induced subtree joined under a common parent.
 
 use crate::error::{Error, Result};
-use crate::geom::Vec3;
+use crate::geom::{Obb, Vec3};
 use crate::structure::builder::{build_hierarchy, BuildOptions};
 use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
 
-/// One source of a composition: a shape, the parts taken from it (all when `None`) and an
-/// extra offset applied after centroid alignment.
+/// One source of a composition: a shape, the parts taken from it (all when `None`), a uniform
+/// scale about its centroid and an extra offset applied after centroid alignment.
 #[derive(Debug, Clone)]
 pub struct Source<'a> {
     pub shape: &'a Shape,
     pub parts: Option<Vec<usize>>,
     pub offset: Vec3,
+    pub scale: f64,
+}
+
+impl<'a> Source<'a> {
+    /// All parts, no offset, no scaling.
+    pub fn whole(shape: &'a Shape) -> Self {
+        Source {
+            shape,
+            parts: None,
+            offset: Vec3::zeros(),
+            scale: 1.0,
+        }
+    }
 }
 
 /// The assembled input: parts of all sources (in source order, then selection order), which
@@ -148,11 +161,24 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
                 ));
             }
         }
-        let shift = src.offset - centroid(shape);
+        if !(src.scale.is_finite() && src.scale > 0.0) {
+            return Err(Error::invalid(
+                format!("source {} ({})", si + 1, shape.id),
+                format!("scale {} must be positive", src.scale),
+            ));
+        }
+        // x -> scale * (x - centroid) + offset
+        let c = centroid(shape);
+        let linear = nalgebra::Matrix3::identity() * src.scale;
+        let shift = src.offset - c * src.scale;
         let base = parts.len();
         for &p in &chosen {
             let mut part: Part = shape.parts[p].clone();
-            part.obb = part.obb.translated(&shift);
+            part.obb = Obb {
+                center: part.obb.center * src.scale + shift,
+                lengths: part.obb.lengths * src.scale,
+                axes: part.obb.axes,
+            };
             part.provenance = Some(Provenance {
                 shape: shape.id.clone(),
                 part: p,
@@ -170,7 +196,7 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
         // Symmetry groups move with their source.
         for node in &mut sub.nodes {
             if let Node::Sym { symmetry, .. } = node {
-                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
+                *symmetry = symmetry.transformed(&linear, &shift);
             }
         }
         hierarchy = Some(match hierarchy {
@@ -256,11 +282,13 @@ mod tests {
                 shape: &a,
                 parts: Some(vec![0, 1]),
                 offset: Vec3::zeros(),
+                scale: 1.0,
             },
             Source {
                 shape: &b,
                 parts: Some(vec![2, 3]),
                 offset: Vec3::new(0.0, 1.0, 0.0),
+                scale: 2.0,
             },
         ])
         .unwrap();
@@ -268,7 +296,9 @@ mod tests {
         assert_eq!(asm.source_of, vec![0, 0, 1, 1]);
         // Source centroid is x = 1.5 (boxes 0..3): parts shift by -1.5, then the offset.
         assert!((asm.shape.parts[0].obb.center.x + 1.5).abs() < 1e-12);
-        assert!((asm.shape.parts[2].obb.center - Vec3::new(0.5, 1.0, 0.0)).norm() < 1e-12);
+        // Source b is also scaled by 2 about its centroid.
+        assert!((asm.shape.parts[2].obb.center - Vec3::new(1.0, 1.0, 0.0)).norm() < 1e-12);
+        assert!((asm.shape.parts[2].obb.lengths.x - 0.2).abs() < 1e-12);
         let h = asm.shape.hierarchy.as_ref().unwrap();
         assert_eq!(h.type_counts(), (3, 2, 1));
         // The moved symmetry still maps the generator onto its copy.
@@ -289,6 +319,7 @@ mod tests {
                 shape: &a,
                 parts: Some(parts),
                 offset: Vec3::zeros(),
+                scale: 1.0,
             }])
             .unwrap_err()
             .to_string()
@@ -296,5 +327,8 @@ mod tests {
         assert!(err(vec![7]).contains("part 7 does not exist"));
         assert!(err(vec![1, 1]).contains("chosen twice"));
         assert!(err(vec![]).contains("no parts"));
+        let mut s = Source::whole(&a);
+        s.scale = 0.0;
+        assert!(assemble(&[s]).unwrap_err().to_string().contains("scale"));
     }
 }

@@ -39,6 +39,9 @@ pub struct ComposeJob {
     pub overwrite: bool,
     /// Allow sources none of which is of the model's category.
     pub any_category: bool,
+    /// Scale each source uniformly so its bounding diagonal has this length (datasets differ
+    /// in units: GRASS chairs are about 1.5 across, PSB chairs about 2).
+    pub scale_to: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -136,6 +139,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             shape,
             parts: spec.parts.clone(),
             offset: job.offsets.iter().filter(|(k, _)| *k == i).map(|(_, v)| *v).sum(),
+            scale: job.scale_to.map_or(1.0, |d| d / shape.diagonal().max(1e-12)),
         })
         .collect();
     let assembly = assemble(&sources).map_err(|e| match e {
