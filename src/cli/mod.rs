@@ -1,6 +1,7 @@
 //! The `scores` command line: a thin layer of argument parsing over library calls.
 
 mod compose;
+mod demo;
 mod export;
 mod import;
 mod info;
@@ -33,6 +34,8 @@ enum Command {
     Render(render::Args),
     /// Export a shape's geometry to OBJ, PLY or binary glTF (.glb).
     Export(export::Args),
+    /// Run the main job on the bundled data: import, then compose GRASS and PSB chairs.
+    Demo(demo::Args),
     /// Compose a shape from parts of several source shapes.
     Compose(compose::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
@@ -65,6 +68,7 @@ pub fn run() -> i32 {
         Command::Export(a) => export::run(a),
         Command::Train(a) => train::run(a),
         Command::Compose(a) => compose::run(a),
+        Command::Demo(a) => demo::run(a),
     };
     match result {
         Ok(()) => 0,
