@@ -2,7 +2,9 @@
 //! inference and substructure adjustment under the learned substructure prior.
 
 pub mod init;
+pub mod network;
 pub mod optimize;
+pub mod pipeline;
 pub mod resample;
 pub mod spec;
 
