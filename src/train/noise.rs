@@ -148,6 +148,19 @@ fn under(parents: &[Option<NodeId>], mut id: NodeId, top: NodeId) -> bool {
     }
 }
 
+/// Whether some symmetry node with explicit copies lies strictly above `id`: adding or
+/// removing a part there would change that group's generator and break its copy count.
+fn under_explicit_copies(h: &Hierarchy, parents: &[Option<NodeId>], id: NodeId) -> bool {
+    let mut up = parents[id];
+    while let Some(p) = up {
+        if matches!(&h.nodes[p], Node::Sym { copies, .. } if !copies.is_empty()) {
+            return true;
+        }
+        up = parents[p];
+    }
+    false
+}
+
 /// Rebuilds a tree after editing its arena: drops unreachable nodes and unused boxes,
 /// renumbering both; returns the new id of `keep`.
 fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
@@ -175,7 +188,8 @@ fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
 }
 
 /// Removes one part (a leaf, or the symmetry group over it) from the substructure under
-/// `top`; its adjacency parent is replaced by the sibling. Returns the corrupted tree and the
+/// `top`; its adjacency parent is replaced by the sibling. Parts inside the generator of a
+/// group with explicit copies are never removed (the copies would no longer match). Returns the corrupted tree and the
 /// new id of the substructure's root, or `None` when nothing under `top` can be removed.
 pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree, NodeId)> {
     let h = &tree.hierarchy;
@@ -199,7 +213,10 @@ pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree
             continue;
         }
         if let Some(p) = par[u] {
-            if matches!(h.nodes[p], Node::Adj { .. }) && under(&par, p, top) {
+            if matches!(h.nodes[p], Node::Adj { .. })
+                && under(&par, p, top)
+                && !under_explicit_copies(h, &par, p)
+            {
                 units.push((u, p));
             }
         }
@@ -229,14 +246,6 @@ pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree
         },
     }
     let keep = if p == top { sibling } else { top };
-    // A symmetry group with copies must stay over a leaf.
-    if let Some(g) = par[p] {
-        if let Node::Sym { copies, .. } = &e.nodes[g] {
-            if !copies.is_empty() && !matches!(e.nodes[sibling], Node::Leaf { .. }) {
-                return None;
-            }
-        }
-    }
     Some(rebuild(&e, &tree.boxes, keep))
 }
 
@@ -251,7 +260,7 @@ pub fn duplicate_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(T
         .filter(|&id| {
             matches!(h.nodes[id], Node::Leaf { .. })
                 && under(&par, id, top)
-                && !matches!(par[id].map(|p| &h.nodes[p]), Some(Node::Sym { copies, .. }) if !copies.is_empty())
+                && !under_explicit_copies(h, &par, id)
         })
         .collect();
     if leaves.is_empty() {
@@ -299,4 +308,47 @@ pub fn duplicate_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(T
         },
     }
     Some(rebuild(&e, &boxes, top))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn edits_never_break_explicit_copies_over_a_subtree() {
+        // adj(sym(adj(leaf 0, leaf 1), copies [2, 3]), leaf 4): parts 0 and 1 are the generator
+        // of a mirrored assembly, so only leaf 4 or the whole group may go or be duplicated.
+        let b = |x: f64| Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::repeat(0.2));
+        let boxes = vec![b(0.5), b(0.8), b(-0.5), b(-0.8), b(0.0)];
+        let mut h = Hierarchy::leaf(0);
+        let l1 = h.push(Node::Leaf { part: 1 });
+        let a = h.push(Node::Adj { left: 0, right: l1 });
+        let s = h.push(Node::Sym {
+            child: a,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::x(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![2, 3],
+        });
+        let l4 = h.push(Node::Leaf { part: 4 });
+        h.root = h.push(Node::Adj { left: s, right: l4 });
+        h.validate(5).unwrap();
+        let tree = Tree { boxes, hierarchy: h };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut removed, mut duplicated) = (0, 0);
+        for _ in 0..50 {
+            if let Some((t, _)) = remove_part(&tree, tree.hierarchy.root, &mut rng) {
+                t.hierarchy.validate(t.boxes.len()).unwrap();
+                removed += 1;
+            }
+            let (t, _) = duplicate_part(&tree, tree.hierarchy.root, &mut rng).unwrap();
+            t.hierarchy.validate(t.boxes.len()).unwrap();
+            // Only leaf 4 can be duplicated: the group keeps its two generator parts.
+            assert_eq!(t.boxes.len(), 6);
+            duplicated += 1;
+        }
+        assert!(removed > 0 && duplicated == 50);
+    }
 }
