@@ -39,7 +39,7 @@ fn bench(c: &mut Criterion) {
     let mut adam = Adam::new(train_model.params().vars_with(&["enc.", "dec."]), 1e-5).unwrap();
     g.bench_function("train_step_64_trees", |b| {
         b.iter(|| {
-            let bl = losses::reconstruction(&train_model, &forest, &forest, &commit, &tc).unwrap();
+            let bl = losses::reconstruction(&train_model, &forest, &forest, &commit, false, &tc).unwrap();
             let grads = bl.loss.backward().unwrap();
             adam.step(&grads).unwrap()
         })

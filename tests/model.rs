@@ -122,7 +122,7 @@ fn gradients_match_finite_differences() {
     let r = refs(&trees);
     let commit = vec![true; r.len()];
     check_grads(&model, &["enc.", "dec."], &|| {
-        losses::reconstruction(&model, &r, &r, &commit, &tc).unwrap().loss
+        losses::reconstruction(&model, &r, &r, &commit, false, &tc).unwrap().loss
     });
     // Synthesis decoder on the subtree of each tree's root child.
     let nodes: Vec<usize> = trees.iter().map(|t| t.hierarchy.root).collect();

@@ -51,6 +51,21 @@ pub struct Args {
     /// Codebook entries.
     #[arg(long, default_value_t = 128)]
     codebook: usize,
+    /// Commitment weight of the VQ loss.
+    #[arg(long, default_value_t = 0.25)]
+    commitment: f32,
+    /// Weight of the denoising stage's clean-vs-noisy VQ error hinge (0 = off).
+    #[arg(long, default_value_t = 1.0)]
+    contrastive: f64,
+    /// Stage 2: the noisy root's E_VQ must exceed this many times the clean one's.
+    #[arg(long, default_value_t = 2.0)]
+    contrastive_ratio: f64,
+    /// Stage 2: and exceed this value (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    contrastive_margin: f64,
+    /// Stage 2 and 3: samples drawn per shape and epoch.
+    #[arg(long, default_value_t = 1)]
+    samples_per_shape: usize,
     /// Ablation: outer codes without the sibling's inner code.
     #[arg(long)]
     no_sibling_inner: bool,
@@ -88,6 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         feature: args.feature,
         hidden: args.hidden,
         codebook: args.codebook,
+        commitment: args.commitment,
         ablations: Ablations {
             no_sibling_inner: args.no_sibling_inner,
             concat_parent_inner: args.concat_parent_inner,
@@ -100,6 +116,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         epochs: [args.epochs_vqvae, args.epochs_denoise, args.epochs_synth],
         batch: args.batch,
+        contrastive: args.contrastive,
+        contrastive_ratio: args.contrastive_ratio,
+        contrastive_margin: args.contrastive_margin,
+        samples_per_shape: args.samples_per_shape,
         ..TrainConfig::default()
     };
     if args.bench {

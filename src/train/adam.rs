@@ -47,7 +47,7 @@ impl Adam {
         let gs: Vec<Option<Tensor>> = self
             .params
             .iter()
-            .map(|(_, p)| grads.get(p.as_tensor()).cloned())
+            .map(|(_, p)| grads.get(p.as_tensor()).map(|g| g.detach()))
             .collect();
         for g in gs.iter().flatten() {
             sq += g
@@ -85,8 +85,9 @@ impl Adam {
                 .map_err(&f)?;
             let p = &self.params[i].1;
             p.set(&(p.as_tensor() - upd).map_err(&f)?).map_err(&f)?;
-            self.m[i] = m;
-            self.v[i] = v;
+            // Detached, or every step's moments would keep the previous step's graph alive.
+            self.m[i] = m.detach();
+            self.v[i] = v.detach();
         }
         Ok(norm)
     }

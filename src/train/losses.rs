@@ -19,6 +19,8 @@ pub struct Terms {
     pub syms: f64,
     pub types: f64,
     pub commit: f64,
+    /// Clean-vs-noisy hinge (stage 2).
+    pub contrast: f64,
     /// Mean E_VQ over the batch's internal nodes.
     pub vq: f64,
     pub nodes: usize,
@@ -31,6 +33,7 @@ impl Terms {
         self.syms += o.syms;
         self.types += o.types;
         self.commit += o.commit;
+        self.contrast += o.contrast;
         self.vq += o.vq;
         self.nodes += o.nodes;
     }
@@ -42,6 +45,7 @@ impl Terms {
             syms: self.syms * s,
             types: self.types * s,
             commit: self.commit * s,
+            contrast: self.contrast * s,
             vq: self.vq * s,
             nodes: self.nodes,
         }
@@ -80,6 +84,7 @@ pub fn reconstruction(
     inputs: &[TreeRef],
     targets: &[TreeRef],
     commit: &[bool],
+    pairs: bool,
     cfg: &TrainConfig,
 ) -> Result<BatchLoss> {
     let plan = model.plan(inputs)?;
@@ -126,6 +131,29 @@ pub fn reconstruction(
             loss = (loss + (l * beta).map_err(&fe)?).map_err(&fe)?;
         }
         assignments = Some((z.detach(), idx.clone()));
+    }
+    if pairs && cfg.contrastive > 0.0 && plan.num_trees >= 2 {
+        // Trees come as (clean, noisy) pairs of one substructure: the noisy root's E_VQ
+        // must exceed `ratio` times the clean one's.
+        let n = plan.num_trees / 2 * 2;
+        let z = f.outer.narrow(0, 0, n).map_err(&fe)?;
+        let (_, q) = model.codebook().nearest(&z)?;
+        let e = Codebook::errors(&z, &q)?.reshape((n / 2, 2)).map_err(&fe)?;
+        let ec = e.narrow(1, 0, 1).map_err(&fe)?;
+        let en = e.narrow(1, 1, 1).map_err(&fe)?;
+        let mut hinge = ((ec * cfg.contrastive_ratio).map_err(&fe)? - &en)
+            .and_then(|d| d.relu())
+            .and_then(|d| d.mean_all())
+            .map_err(&fe)?;
+        if cfg.contrastive_margin > 0.0 {
+            let m = (en.neg().map_err(&fe)? + cfg.contrastive_margin)
+                .and_then(|d| d.relu())
+                .and_then(|d| d.mean_all())
+                .map_err(&fe)?;
+            hinge = (hinge + m).map_err(&fe)?;
+        }
+        terms.contrast = scalar(&hinge)?;
+        loss = (loss + (hinge * cfg.contrastive).map_err(&fe)?).map_err(&fe)?;
     }
     terms.total = scalar(&loss)?;
     Ok(BatchLoss {

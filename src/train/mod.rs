@@ -64,8 +64,12 @@ pub struct TrainConfig {
     pub w_type: f64,
     /// Stage 1: standalone subtrees added per shape and epoch (besides the whole shape).
     pub subtrees_per_shape: usize,
-    /// Stage 2: share of samples left clean (identity targets that keep the prior sharp).
-    pub clean_fraction: f64,
+    /// Stage 2: weight of the hinge relu(ratio * E_clean - E_noisy) on the root VQ errors
+    /// of each clean/noisy pair of a substructure (the SCORES demo's contrastive term).
+    pub contrastive: f64,
+    pub contrastive_ratio: f64,
+    /// Stage 2: also push every noisy root's E_VQ above this value (0 = off).
+    pub contrastive_margin: f64,
     /// Stage 2 and 3: samples per shape and epoch.
     pub samples_per_shape: usize,
     /// Stage 3: largest substructure (in leaves) to re-synthesise.
@@ -84,7 +88,9 @@ impl Default for TrainConfig {
             w_sym: 0.5,
             w_type: 0.1,
             subtrees_per_shape: 1,
-            clean_fraction: 0.25,
+            contrastive: 1.0,
+            contrastive_ratio: 2.0,
+            contrastive_margin: 0.0,
             samples_per_shape: 1,
             synth_max_leaves: 12,
             noise: NoiseConfig::default(),

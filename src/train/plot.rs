@@ -1,7 +1,7 @@
 //! Loss-curve pictures. Drawn without any text, so no font or system library is needed:
 //! log10 of each term against the epoch, with a light grid at every power of ten (the CSV
 //! log beside the picture has the numbers). Colours: total black, boxes red, symmetry
-//! parameters green, node types blue, commitment magenta, mean VQ error orange.
+//! parameters green, node types blue, commitment magenta, mean VQ error orange, clean-vs-noisy hinge cyan.
 
 use plotters::prelude::*;
 use std::path::Path;
@@ -18,6 +18,7 @@ pub fn loss_curves(path: &Path, rows: &[&LogRow]) -> Result<()> {
         (BLUE, rows.iter().map(|r| r.types).collect()),
         (MAGENTA, rows.iter().map(|r| r.commit).collect()),
         (RGBColor(230, 140, 0), rows.iter().map(|r| r.vq).collect()),
+        (CYAN, rows.iter().map(|r| r.contrast).collect()),
     ];
     let logs: Vec<(RGBColor, Vec<(f64, f64)>)> = series
         .into_iter()

@@ -30,6 +30,8 @@ pub struct LogRow {
     pub syms: f64,
     pub types: f64,
     pub commit: f64,
+    #[serde(default)]
+    pub contrast: f64,
     pub vq: f64,
     pub codes_used: usize,
     pub perplexity: f64,
@@ -245,11 +247,11 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
 
 fn write_log(out: &Path, log: &[LogRow]) -> Result<()> {
     let mut csv = String::from(
-        "stage,epoch,step,loss,boxes,syms,types,commit,vq,codes_used,perplexity,seconds,nodes_per_second\n",
+        "stage,epoch,step,loss,boxes,syms,types,commit,contrast,vq,codes_used,perplexity,seconds,nodes_per_second\n",
     );
     for r in log {
         csv.push_str(&format!(
-            "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3},{:.2},{:.0}\n",
+            "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3},{:.2},{:.0}\n",
             r.stage.name(),
             r.epoch + 1,
             r.step,
@@ -258,6 +260,7 @@ fn write_log(out: &Path, log: &[LogRow]) -> Result<()> {
             r.syms,
             r.types,
             r.commit,
+            r.contrast,
             r.vq,
             r.codes_used,
             r.perplexity,
@@ -316,23 +319,25 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
             shuffle(&mut items, rng);
         }
         Stage::Denoise => {
+            // (clean, noisy) pairs of the same substructure, kept together in batches.
             for &i in &order {
                 let t = &trees[i];
                 let scale = noise::scale_of(&t.boxes);
                 for _ in 0..cfg.samples_per_shape {
                     let Some(n) = t.random_internal(2, rng) else { continue };
                     let s = if rng.random_bool(0.25) { t.clone() } else { t.subtree(n) };
-                    let clean = rng.random_bool(cfg.clean_fraction);
-                    let input = if clean {
-                        s.clone()
-                    } else {
-                        let level = rng.random_range(cfg.noise.min_scale..=1.0);
-                        noise::noisy(&s, &cfg.noise, level, scale, rng)
-                    };
+                    let level = rng.random_range(cfg.noise.min_scale..=1.0);
+                    let input = noise::noisy(&s, &cfg.noise, level, scale, rng);
+                    items.push(Item {
+                        input: s.clone(),
+                        target: s.clone(),
+                        clean: true,
+                        node: 0,
+                    });
                     items.push(Item {
                         input,
                         target: s,
-                        clean,
+                        clean: false,
                         node: 0,
                     });
                 }
@@ -388,7 +393,8 @@ fn run_epoch(
         let sample: Vec<Tree> = items.iter().take(4 * cfg.batch).map(|i| i.input.clone()).collect();
         losses::init_codebook(model, &sample, &mut rng)?;
     }
-    let batches: Vec<&[Item]> = items.chunks(cfg.batch.max(1)).collect();
+    // Even batches keep stage 2's pairs together.
+    let batches: Vec<&[Item]> = items.chunks(cfg.batch.max(2) / 2 * 2).collect();
     let bar = if opts.progress {
         let b = ProgressBar::new(batches.len() as u64);
         b.set_style(
@@ -409,7 +415,7 @@ fn run_epoch(
         let bl: BatchLoss = match stage {
             Stage::Vqvae | Stage::Denoise => {
                 let commit: Vec<bool> = batch.iter().map(|i| i.clean).collect();
-                losses::reconstruction(model, &inputs, &targets, &commit, cfg)?
+                losses::reconstruction(model, &inputs, &targets, &commit, stage == Stage::Denoise, cfg)?
             }
             Stage::Synth => {
                 let nodes: Vec<NodeId> = batch.iter().map(|i| i.node).collect();
@@ -455,6 +461,7 @@ fn run_epoch(
         syms: mean.syms,
         types: mean.types,
         commit: mean.commit,
+        contrast: mean.contrast,
         vq: mean.vq,
         codes_used: usage.used,
         perplexity: usage.perplexity,
@@ -486,7 +493,7 @@ pub fn bench(model: &Model, trees: &[Tree], batch: usize, reps: usize) -> Result
     let commit = vec![true; b.len()];
     let t = Instant::now();
     for _ in 0..reps {
-        let bl = losses::reconstruction(model, &b, &b, &commit, &cfg)?;
+        let bl = losses::reconstruction(model, &b, &b, &commit, false, &cfg)?;
         let g = bl
             .loss
             .backward()
