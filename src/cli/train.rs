@@ -35,7 +35,7 @@ pub struct Args {
     resume: bool,
     #[arg(long, default_value_t = 40)]
     epochs_vqvae: usize,
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 40)]
     epochs_denoise: usize,
     #[arg(long, default_value_t = 20)]
     epochs_synth: usize,
@@ -61,10 +61,13 @@ pub struct Args {
     #[arg(long, default_value_t = 2.0)]
     contrastive_ratio: f64,
     /// Stage 2: and exceed this value (0 = off).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 1.0)]
     contrastive_margin: f64,
+    /// Stage 2: hinge on the root E_VQ only (not on the mean over internal nodes).
+    #[arg(long)]
+    contrastive_root_only: bool,
     /// Stage 2 and 3: samples drawn per shape and epoch.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 2)]
     samples_per_shape: usize,
     /// Ablation: outer codes without the sibling's inner code.
     #[arg(long)]
@@ -119,6 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         contrastive: args.contrastive,
         contrastive_ratio: args.contrastive_ratio,
         contrastive_margin: args.contrastive_margin,
+        contrastive_nodes: !args.contrastive_root_only,
         samples_per_shape: args.samples_per_shape,
         ..TrainConfig::default()
     };

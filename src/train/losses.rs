@@ -133,24 +133,35 @@ pub fn reconstruction(
         assignments = Some((z.detach(), idx.clone()));
     }
     if pairs && cfg.contrastive > 0.0 && plan.num_trees >= 2 {
-        // Trees come as (clean, noisy) pairs of one substructure: the noisy root's E_VQ
-        // must exceed `ratio` times the clean one's.
+        // Trees come as (clean, noisy) pairs of one substructure: the noisy E_VQ must exceed
+        // `ratio` times the clean one's (and the margin), at the root and on average over
+        // the internal nodes.
         let n = plan.num_trees / 2 * 2;
         let z = f.outer.narrow(0, 0, n).map_err(&fe)?;
         let (_, q) = model.codebook().nearest(&z)?;
-        let e = Codebook::errors(&z, &q)?.reshape((n / 2, 2)).map_err(&fe)?;
-        let ec = e.narrow(1, 0, 1).map_err(&fe)?;
-        let en = e.narrow(1, 1, 1).map_err(&fe)?;
-        let mut hinge = ((ec * cfg.contrastive_ratio).map_err(&fe)? - &en)
-            .and_then(|d| d.relu())
-            .and_then(|d| d.mean_all())
-            .map_err(&fe)?;
-        if cfg.contrastive_margin > 0.0 {
-            let m = (en.neg().map_err(&fe)? + cfg.contrastive_margin)
-                .and_then(|d| d.relu())
-                .and_then(|d| d.mean_all())
-                .map_err(&fe)?;
-            hinge = (hinge + m).map_err(&fe)?;
+        let root = Codebook::errors(&z, &q)?;
+        let mut hinge = pair_hinge(&root, n, cfg)?;
+        if cfg.contrastive_nodes {
+            if let (Some(z), Some((_, q))) = (&f.internal, &f.snapped) {
+                let e = Codebook::errors(z, q)?;
+                let m = plan.internal_keys.len();
+                let mut avg = vec![0f32; n * m];
+                let mut cnt = vec![0f32; n];
+                for (j, &(t, _)) in plan.internal_keys.iter().enumerate() {
+                    if t < n {
+                        cnt[t] += 1.0;
+                        avg[t * m + j] = 1.0;
+                    }
+                }
+                for t in 0..n {
+                    for j in 0..m {
+                        avg[t * m + j] /= cnt[t].max(1.0);
+                    }
+                }
+                let a = rows(&avg, m, dev, &model.proto)?;
+                let mean = a.matmul(&e.unsqueeze(1).map_err(&fe)?).and_then(|x| x.squeeze(1)).map_err(&fe)?;
+                hinge = (hinge + pair_hinge(&mean, n, cfg)?).map_err(&fe)?;
+            }
         }
         terms.contrast = scalar(&hinge)?;
         loss = (loss + (hinge * cfg.contrastive).map_err(&fe)?).map_err(&fe)?;
@@ -161,6 +172,26 @@ pub fn reconstruction(
         terms,
         assignments,
     })
+}
+
+/// relu(ratio * e_clean - e_noisy) (+ relu(margin - e_noisy)) over (clean, noisy) pairs.
+fn pair_hinge(e: &Tensor, n: usize, cfg: &TrainConfig) -> Result<Tensor> {
+    let fe = ce("contrastive loss");
+    let e = e.reshape((n / 2, 2)).map_err(&fe)?;
+    let ec = e.narrow(1, 0, 1).map_err(&fe)?;
+    let en = e.narrow(1, 1, 1).map_err(&fe)?;
+    let mut hinge = ((ec * cfg.contrastive_ratio).map_err(&fe)? - &en)
+        .and_then(|d| d.relu())
+        .and_then(|d| d.mean_all())
+        .map_err(&fe)?;
+    if cfg.contrastive_margin > 0.0 {
+        let m = (en.neg().map_err(&fe)? + cfg.contrastive_margin)
+            .and_then(|d| d.relu())
+            .and_then(|d| d.mean_all())
+            .map_err(&fe)?;
+        hinge = (hinge + m).map_err(&fe)?;
+    }
+    Ok(hinge)
 }
 
 /// Stage 3: synthesise the clean substructures `targets` from the codes of nodes `nodes`

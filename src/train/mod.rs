@@ -70,6 +70,8 @@ pub struct TrainConfig {
     pub contrastive_ratio: f64,
     /// Stage 2: also push every noisy root's E_VQ above this value (0 = off).
     pub contrastive_margin: f64,
+    /// Stage 2: apply the hinge to the mean E_VQ over internal nodes too.
+    pub contrastive_nodes: bool,
     /// Stage 2 and 3: samples per shape and epoch.
     pub samples_per_shape: usize,
     /// Stage 3: largest substructure (in leaves) to re-synthesise.
@@ -81,7 +83,7 @@ impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             seed: 1,
-            epochs: [40, 20, 20],
+            epochs: [40, 40, 20],
             batch: 64,
             lr: [1e-3, 5e-4, 1e-3],
             w_box: 1.0,
@@ -90,8 +92,9 @@ impl Default for TrainConfig {
             subtrees_per_shape: 1,
             contrastive: 1.0,
             contrastive_ratio: 2.0,
-            contrastive_margin: 0.0,
-            samples_per_shape: 1,
+            contrastive_margin: 1.0,
+            contrastive_nodes: true,
+            samples_per_shape: 2,
             synth_max_leaves: 12,
             noise: NoiseConfig::default(),
         }
