@@ -4,6 +4,8 @@
 //! [`model`] turns forests of hierarchies into batched tensors, [`train`] fits it, and later
 //! stages (compose, transfer, bench, apps) only know the stages above them.
 
+pub mod bench;
+pub mod compose;
 pub mod error;
 pub mod geom;
 pub mod io;
@@ -11,6 +13,7 @@ pub mod model;
 pub mod render;
 pub mod structure;
 pub mod train;
+pub mod transfer;
 
 pub use error::{Error, Result};
 

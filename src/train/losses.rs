@@ -159,7 +159,10 @@ pub fn reconstruction(
                     }
                 }
                 let a = rows(&avg, m, dev, &model.proto)?;
-                let mean = a.matmul(&e.unsqueeze(1).map_err(&fe)?).and_then(|x| x.squeeze(1)).map_err(&fe)?;
+                let mean = a
+                    .matmul(&e.unsqueeze(1).map_err(&fe)?)
+                    .and_then(|x| x.squeeze(1))
+                    .map_err(&fe)?;
                 hinge = (hinge + pair_hinge(&mean, n, cfg)?).map_err(&fe)?;
             }
         }

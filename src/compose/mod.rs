@@ -1,0 +1,10 @@
+//! Composition: parts of several shapes -> a plausible shape, by alternating hierarchy
+//! inference and substructure adjustment under the learned substructure prior.
+
+pub mod init;
+pub mod network;
+pub mod optimize;
+pub mod resample;
+pub mod spec;
+
+pub use init::{assemble, induced_hierarchy, Assembly, Source};
