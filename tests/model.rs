@@ -387,3 +387,37 @@ fn roc_auc_counts_pairs() {
     assert_eq!(roc_auc(&[1.0, 1.0], &[1.0, 1.0]), 0.5);
     assert!((roc_auc(&[1.0, 3.0], &[2.0, 4.0]) - 0.75).abs() < 1e-12);
 }
+
+/// Real GRASS chairs through the batched networks: plan sizes, a training step and VQ errors
+/// of many candidate hierarchies (skipped when the shared data is missing).
+#[test]
+fn grass_chairs_run_through_the_networks() {
+    use scores::io::grass::{self, GrassData};
+    let dir = scores::shared_data_dir().join("grass-chairs");
+    if !dir.join(grass::OP_FILE).exists() {
+        eprintln!("skipped: {} not found", dir.display());
+        return;
+    }
+    let data = GrassData::read(&dir).unwrap();
+    let shapes: Vec<_> = (0..48).map(|i| data.decode(i).unwrap().shape).collect();
+    let (trees, skipped) = scores::train::data::trees_of(&shapes).unwrap();
+    assert!(skipped.is_empty());
+    let model = Model::new(small_config(&trees), 1).unwrap();
+    let plan = model.plan(&refs(&trees)).unwrap();
+    let nodes: usize = trees.iter().map(|t| t.hierarchy.nodes.len()).sum();
+    assert_eq!(plan.num_nodes(), nodes);
+    assert!(!plan.sym_keys.is_empty(), "GRASS chairs have symmetry nodes");
+    let tc = TrainConfig::default();
+    let r = refs(&trees);
+    let bl = losses::reconstruction(&model, &r, &r, &vec![true; r.len()], false, &tc).unwrap();
+    assert!(bl.terms.total.is_finite() && bl.terms.total > 0.0);
+    let t = &trees[0];
+    let e = model
+        .vq_errors(&t.boxes, &vec![t.hierarchy.clone(); 100])
+        .unwrap();
+    assert_eq!(e.len(), 100);
+    let adj = model.adjust(&r, true).unwrap();
+    assert!(adj
+        .iter()
+        .all(|a| a.boxes.iter().all(|b| b.center.iter().all(|v| v.is_finite()))));
+}

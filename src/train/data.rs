@@ -107,8 +107,8 @@ impl Tree {
         n
     }
 
-    /// A random internal node with at least `min_leaves` leaves under it (the root when
-    /// none qualifies... or `None` for a single leaf).
+    /// A random internal node with at least `min_leaves` leaves under it; the root when none
+    /// qualifies, and `None` for a tree that is a single leaf.
     pub fn random_internal(&self, min_leaves: usize, rng: &mut impl Rng) -> Option<NodeId> {
         let counts = self.leaf_counts();
         let cands: Vec<NodeId> = self
