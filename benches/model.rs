@@ -14,8 +14,10 @@ fn bench(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     // GRASS chairs have about 8 leaves and 17 nodes per shape.
     let trees = random_forest(64, 14, &mut rng);
-    let mut cfg = ModelConfig::default();
-    cfg.normalizer = fit_normalizer(&trees);
+    let cfg = ModelConfig {
+        normalizer: fit_normalizer(&trees),
+        ..ModelConfig::default()
+    };
     let model = Model::new(cfg, 1).unwrap();
     let forest = refs(&trees);
     let plan = model.plan(&forest).unwrap();

@@ -156,17 +156,9 @@ pub fn decode_outer(
 
 /// Full pass. `heads` adds the box, symmetry and type decoders; `vq` the codebook search
 /// over internal nodes.
-pub fn forward(
-    nets: &Nets,
-    cfg: &ModelConfig,
-    book: &Codebook,
-    plan: &Plan,
-    dev: &Device,
-    proto: &Tensor,
-    mode: Snap,
-    heads: bool,
-    vq: bool,
-) -> Result<Forward> {
+pub fn forward(model: &super::Model, plan: &Plan, mode: Snap, heads: bool, vq: bool) -> Result<Forward> {
+    let (nets, cfg, book) = (&model.nets, &model.config, &model.book);
+    let (dev, proto) = (model.device(), &model.proto);
     let inner = encode(nets, plan, dev, proto)?;
     let outer = decode_outer(nets, cfg, book, plan, &inner, mode)?;
     let (mut internal, mut snapped) = (None, None);

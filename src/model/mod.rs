@@ -160,17 +160,7 @@ impl Model {
         } else {
             mode
         };
-        fold::forward(
-            &self.nets,
-            &self.config,
-            &self.book,
-            plan,
-            self.device(),
-            &self.proto,
-            mode,
-            heads,
-            vq,
-        )
+        fold::forward(self, plan, mode, heads, vq)
     }
 
     /// Inner codes of every node of every tree (`None` for unreachable nodes).
