@@ -421,3 +421,46 @@ fn grass_chairs_run_through_the_networks() {
         .iter()
         .all(|a| a.boxes.iter().all(|b| b.center.iter().all(|v| v.is_finite()))));
 }
+
+#[test]
+fn every_ablation_trains_a_step_and_round_trips() {
+    use scores::model::Ablations;
+    let trees = forest(8, 9);
+    let r = refs(&trees);
+    let tc = TrainConfig::default();
+    let variants = [
+        Ablations {
+            no_sibling_inner: true,
+            ..Ablations::default()
+        },
+        Ablations {
+            concat_parent_inner: true,
+            ..Ablations::default()
+        },
+        Ablations {
+            no_leaf_inner: true,
+            ..Ablations::default()
+        },
+        Ablations {
+            no_vq: true,
+            ..Ablations::default()
+        },
+    ];
+    for a in variants {
+        let mut cfg = small_config(&trees);
+        cfg.ablations = a;
+        let model = Model::new(cfg, 1).unwrap();
+        let commit = vec![true; r.len()];
+        let bl = losses::reconstruction(&model, &r, &r, &commit, true, &tc).unwrap();
+        let mut adam =
+            scores::train::adam::Adam::new(model.params().vars_with(&["enc.", "dec."]), 1e-3).unwrap();
+        adam.step(&bl.loss.backward().unwrap()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        model.save(dir.path()).unwrap();
+        let back = Model::load(dir.path()).unwrap();
+        assert_eq!(back.config.ablations, a);
+        let x = model.adjust(&r, true).unwrap();
+        let y = back.adjust(&r, true).unwrap();
+        assert_eq!(x[0].boxes, y[0].boxes);
+    }
+}
