@@ -113,6 +113,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             no_leaf_inner: args.no_leaf_inner,
             no_vq: args.no_vq,
         },
+        // The model remembers its category so composition can refuse foreign sources.
+        category: single_category(&index),
         ..ModelConfig::default()
     };
     let train_cfg = TrainConfig {
@@ -209,4 +211,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::write(out.join("eval.json"), text)
         .with_context(|| format!("writing {}", out.join("eval.json").display()))?;
     Ok(())
+}
+
+/// The category shared by every shape of a dataset, if there is one.
+fn single_category(index: &DatasetIndex) -> Option<String> {
+    let first = index.shapes.first()?.category.clone()?;
+    index
+        .shapes
+        .iter()
+        .all(|e| e.category.as_deref() == Some(first.as_str()))
+        .then_some(first)
 }
