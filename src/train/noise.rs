@@ -189,8 +189,9 @@ fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
 
 /// Removes one part (a leaf, or the symmetry group over it) from the substructure under
 /// `top`; its adjacency parent is replaced by the sibling. Parts inside the generator of a
-/// group with explicit copies are never removed (the copies would no longer match). Returns the corrupted tree and the
-/// new id of the substructure's root, or `None` when nothing under `top` can be removed.
+/// group with explicit copies are never removed (the copies would no longer match). Returns
+/// the corrupted tree and the new id of the substructure's root, or `None` when nothing under
+/// `top` can be removed.
 pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree, NodeId)> {
     let h = &tree.hierarchy;
     let par = parents(h);
