@@ -282,7 +282,7 @@ pub fn splice_substructure(
         out: &mut Hierarchy,
     ) -> NodeId {
         if id == target {
-            return copy_sub(sub, sub.root, sub_part, out);
+            return sub.graft_into(sub.root, out, &|p| sub_part[p]);
         }
         let n = match &h.nodes[id] {
             Node::Leaf { part } => Node::Leaf { part: map[*part] },
@@ -301,31 +301,6 @@ pub fn splice_substructure(
                     child: c,
                     symmetry: *symmetry,
                     copies: copies.iter().map(|&p| map[p]).collect(),
-                }
-            }
-        };
-        out.push(n)
-    }
-    fn copy_sub(sub: &Hierarchy, id: NodeId, sub_part: &[usize], out: &mut Hierarchy) -> NodeId {
-        let n = match &sub.nodes[id] {
-            Node::Leaf { part } => Node::Leaf {
-                part: sub_part[*part],
-            },
-            Node::Adj { left, right } => {
-                let l = copy_sub(sub, *left, sub_part, out);
-                let r = copy_sub(sub, *right, sub_part, out);
-                Node::Adj { left: l, right: r }
-            }
-            Node::Sym {
-                child,
-                symmetry,
-                copies,
-            } => {
-                let c = copy_sub(sub, *child, sub_part, out);
-                Node::Sym {
-                    child: c,
-                    symmetry: *symmetry,
-                    copies: copies.iter().map(|&p| sub_part[p]).collect(),
                 }
             }
         };

@@ -99,31 +99,6 @@ pub fn select_units(h: &Hierarchy, errors: &[f64], sigma: f64, rng: &mut impl Rn
     units
 }
 
-/// Copies the subtree of `src` under `id` into `out`, returning its new id.
-fn transplant(src: &Hierarchy, id: NodeId, out: &mut Hierarchy) -> NodeId {
-    let node = match &src.nodes[id] {
-        Node::Leaf { part } => Node::Leaf { part: *part },
-        Node::Adj { left, right } => {
-            let l = transplant(src, *left, out);
-            let r = transplant(src, *right, out);
-            Node::Adj { left: l, right: r }
-        }
-        Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } => {
-            let c = transplant(src, *child, out);
-            Node::Sym {
-                child: c,
-                symmetry: *symmetry,
-                copies: copies.clone(),
-            }
-        }
-    };
-    out.push(node)
-}
-
 /// A random binary grouping of `units` (subtrees of `h`): repeatedly merges a random pair,
 /// nearby pairs (by box-centre distance relative to `scale`) being more likely.
 pub fn random_regroup(
@@ -148,7 +123,7 @@ pub fn random_regroup(
                 .map(|&p| boxes[p].center)
                 .sum::<nalgebra::Vector3<f64>>()
                 / parts.len() as f64;
-            (transplant(h, u, &mut out), centre, parts.len() as f64)
+            (h.graft_into(u, &mut out, &|p| p), centre, parts.len() as f64)
         })
         .collect();
     while groups.len() > 1 {

@@ -387,6 +387,34 @@ impl Hierarchy {
         }
     }
 
+    /// Copies the subtree under `id` into `out` (children first), renaming parts through
+    /// `part_map`; returns the id of its root in `out`.
+    pub fn graft_into(&self, id: NodeId, out: &mut Hierarchy, part_map: &dyn Fn(usize) -> usize) -> NodeId {
+        let node = match &self.nodes[id] {
+            Node::Leaf { part } => Node::Leaf {
+                part: part_map(*part),
+            },
+            Node::Adj { left, right } => {
+                let l = self.graft_into(*left, out, part_map);
+                let r = self.graft_into(*right, out, part_map);
+                Node::Adj { left: l, right: r }
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let c = self.graft_into(*child, out, part_map);
+                Node::Sym {
+                    child: c,
+                    symmetry: *symmetry,
+                    copies: copies.iter().map(|&p| part_map(p)).collect(),
+                }
+            }
+        };
+        out.push(node)
+    }
+
     /// Joins two hierarchies under a new adjacency root; parts of `right` are offset by
     /// `right_part_offset`.
     pub fn join(left: &Hierarchy, right: &Hierarchy, right_part_offset: usize) -> Hierarchy {
