@@ -10,6 +10,7 @@ pub mod error;
 pub mod geom;
 pub mod io;
 pub mod model;
+pub mod plot;
 pub mod render;
 pub mod structure;
 pub mod train;
