@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::io::export::Rgb;
 use crate::render::{save_png, RgbImage};
 
-/// Okabe–Ito colours: distinguishable with the common colour-vision deficiencies.
+// Okabe–Ito colours: distinguishable with the common colour-vision deficiencies.
 pub const BLACK: Rgb = [0, 0, 0];
 pub const ORANGE: Rgb = [230, 159, 0];
 pub const SKY_BLUE: Rgb = [86, 180, 233];
