@@ -9,6 +9,7 @@ use crate::geom::Vec3;
 use crate::io::export::{export_shape, ExportOptions};
 use crate::io::{load_shape, save_shape};
 use crate::model::Model;
+use crate::plot::{LineChart, Series};
 use crate::render::{part_colors, render_items, save_png, ColorBy, RenderItem, RenderOptions, View};
 use crate::structure::Shape;
 use crate::transfer::{transfer_meshes, SourceGeometry, TransferReport};
@@ -24,6 +25,7 @@ pub const OUTPUT_FILES: &[&str] = &[
     "composed.mtl",
     "before_after.png",
     "log.csv",
+    "log.png",
     "report.json",
 ];
 
@@ -223,6 +225,27 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         ));
     }
     write_file(dir.join("log.csv"), csv.as_bytes())?;
+    let mut chart = LineChart::new("Composition energy (total VQ error)");
+    chart.x_label = "iteration (0 = input)".into();
+    chart.y_label = "energy".into();
+    let after_adjust = std::iter::once((0.0, composition.initial_energy))
+        .chain(
+            composition
+                .log
+                .iter()
+                .map(|l| ((l.iteration + 1) as f64, l.energy)),
+        )
+        .collect();
+    let after_hierarchy = composition
+        .log
+        .iter()
+        .map(|l| ((l.iteration + 1) as f64, l.energy_hierarchy))
+        .collect();
+    chart.series = vec![
+        Series::new("after adjustment", after_adjust),
+        Series::new("after hierarchy inference", after_hierarchy).dashed(),
+    ];
+    chart.save_png(&dir.join("log.png"))?;
 
     let part_report = |s: &Shape, i: usize| PartReport {
         index: i,
