@@ -267,24 +267,7 @@ pub fn substitute(h: &Hierarchy, units: &[Hierarchy]) -> Hierarchy {
 }
 
 fn graft(out: &mut Hierarchy, t: &Hierarchy) -> NodeId {
-    let base = out.nodes.len();
-    out.nodes.extend(t.nodes.iter().map(|n| match n {
-        Node::Leaf { part } => Node::Leaf { part: *part },
-        Node::Adj { left, right } => Node::Adj {
-            left: left + base,
-            right: right + base,
-        },
-        Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } => Node::Sym {
-            child: child + base,
-            symmetry: *symmetry,
-            copies: copies.clone(),
-        },
-    }));
-    t.root + base
+    t.graft_into(t.root, out, &|p| p)
 }
 
 fn single_leaf(t: &Hierarchy) -> Option<usize> {
