@@ -1,4 +1,5 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
 
+pub mod merge;
 pub mod plausibility;
 pub mod structmerge;

@@ -5,6 +5,7 @@ use super::resample::{energy, infer_hierarchy, NodeScorer, ResampleOptions};
 use crate::bench::structmerge::box_error;
 use crate::error::{Error, Result};
 use crate::geom::{Obb, Symmetry};
+use crate::structure::shape::make_instances_explicit;
 use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -53,6 +54,8 @@ pub struct ComposeOptions {
     /// Most substructures re-synthesised in one composition.
     pub max_resyntheses: usize,
     pub seed: u64,
+    /// Keep the shape after every iteration in [`Composition::history`] (for benchmarks).
+    pub keep_history: bool,
 }
 
 impl Default for ComposeOptions {
@@ -67,6 +70,7 @@ impl Default for ComposeOptions {
             match_distance: 0.15,
             max_resyntheses: 2,
             seed: 0,
+            keep_history: false,
         }
     }
 }
@@ -95,6 +99,8 @@ pub struct Composition {
     pub added: Vec<usize>,
     pub log: Vec<IterationLog>,
     pub initial_energy: f64,
+    /// The shape after each iteration, when [`ComposeOptions::keep_history`] is set.
+    pub history: Vec<Shape>,
 }
 
 /// eta(S_n) = (E_n / E_max)^alpha * (d_n / d_max)^(1 - alpha) for every internal node (0 at
@@ -188,35 +194,9 @@ pub fn splice_substructure(
         .ok_or_else(|| Error::invalid("composition", "shape has no hierarchy"))?;
     sub.hierarchy.validate(sub.boxes.len())?;
     let old_parts = h.all_parts(node);
-    // New subtree with every symmetry instance as its own box: inner groups first, so an outer
-    // group copies the inner copies too (copy order as `Hierarchy::all_parts` defines it).
+    // New subtree with every symmetry instance as its own box.
     let mut boxes = sub.boxes.clone();
-    let mut sh = sub.hierarchy.clone();
-    for id in sh.post_order() {
-        if let Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } = &sh.nodes[id]
-        {
-            if copies.is_empty() {
-                let (c, s) = (*child, *symmetry);
-                let gen = sh.all_parts(c);
-                let mut new_copies = Vec::with_capacity(gen.len() * (s.count() as usize - 1));
-                for k in 1..s.count() {
-                    for &g in &gen {
-                        boxes.push(s.apply(&boxes[g], k));
-                        new_copies.push(boxes.len() - 1);
-                    }
-                }
-                sh.nodes[id] = Node::Sym {
-                    child: c,
-                    symmetry: s,
-                    copies: new_copies,
-                };
-            }
-        }
-    }
+    let (sh, _) = make_instances_explicit(&sub.hierarchy, &mut boxes);
     // Greedy matching of new boxes to old parts.
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for (bi, b) in boxes.iter().enumerate() {
@@ -353,6 +333,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     let mut removed = Vec::new();
     let mut resyntheses = 0;
     let mut log = Vec::new();
+    let mut history = Vec::new();
     for iteration in 0..opts.iterations {
         let t0 = std::time::Instant::now();
         let mut candidates_scored = 0;
@@ -405,6 +386,9 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             seconds_inference: (t1 - t0).as_secs_f64(),
             seconds_adjustment: (t2 - t1).as_secs_f64(),
         });
+        if opts.keep_history {
+            history.push(shape.clone());
+        }
         let relative = (current - after) / current.abs().max(1e-12);
         current = after;
         if resynthesized == 0 && relative < opts.tolerance {
@@ -424,6 +408,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         added,
         log,
         initial_energy,
+        history,
     })
 }
 

@@ -60,6 +60,44 @@ pub struct PlacedBox {
     pub instance: u32,
 }
 
+/// Turns every implied symmetry instance under `h` into a box of its own (appended to `boxes`)
+/// realised as an explicit copy, inner groups first so an outer group copies the inner copies
+/// too (copy order as [`Hierarchy::all_parts`] defines it). Returns the new hierarchy and, for
+/// every appended box, the box it is an instance of.
+pub fn make_instances_explicit(h: &Hierarchy, boxes: &mut Vec<Obb>) -> (Hierarchy, Vec<usize>) {
+    let mut sh = h.clone();
+    let first_new = boxes.len();
+    let mut origin = Vec::new();
+    for id in sh.post_order() {
+        if let Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } = &sh.nodes[id]
+        {
+            if copies.is_empty() {
+                let (c, s) = (*child, *symmetry);
+                let gen = sh.all_parts(c);
+                let mut new_copies = Vec::with_capacity(gen.len() * (s.count() as usize).saturating_sub(1));
+                for k in 1..s.count() {
+                    for &g in &gen {
+                        boxes.push(s.apply(&boxes[g], k));
+                        let root = if g >= first_new { origin[g - first_new] } else { g };
+                        origin.push(root);
+                        new_copies.push(boxes.len() - 1);
+                    }
+                }
+                sh.nodes[id] = Node::Sym {
+                    child: c,
+                    symmetry: s,
+                    copies: new_copies,
+                };
+            }
+        }
+    }
+    (sh, origin)
+}
+
 impl Shape {
     pub fn new(id: impl Into<String>, parts: Vec<Part>, hierarchy: Option<Hierarchy>) -> Self {
         Shape {
@@ -143,6 +181,30 @@ impl Shape {
                 }
                 v
             }
+        }
+    }
+
+    /// The same shape with every implied symmetry instance made a part of its own (a copy of
+    /// its generator part, without provenance), so that single instances can be removed or
+    /// moved.
+    pub fn with_explicit_instances(&self) -> Shape {
+        let Some(h) = &self.hierarchy else {
+            return self.clone();
+        };
+        let mut boxes = self.boxes();
+        let (h, origin) = make_instances_explicit(h, &mut boxes);
+        let mut parts = self.parts.clone();
+        for (k, &g) in origin.iter().enumerate() {
+            let mut p = self.parts[g].clone();
+            p.obb = boxes[self.parts.len() + k];
+            p.provenance = None;
+            parts.push(p);
+        }
+        Shape {
+            id: self.id.clone(),
+            category: self.category.clone(),
+            parts,
+            hierarchy: Some(h),
         }
     }
 

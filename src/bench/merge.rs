@@ -1,0 +1,517 @@
+//! One StructMerge trial: a test shape's two part groups, noised and pulled apart (and
+//! optionally missing a part or carrying a redundant one), merged by a method, and scored
+//! against the ground truth.
+
+use super::structmerge::{box_error, perturb_box, random_direction, Case};
+use crate::compose::init::{assemble, induced_hierarchy, Source};
+use crate::compose::optimize::{compose, ComposeOptions, CompositionModel};
+use crate::error::{Error, Result};
+use crate::geom::Vec3;
+use crate::io::dataset::stable_hash;
+use crate::structure::{Node, Part, Provenance, Shape};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// How the input is corrupted beyond noise and displacement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Flex {
+    /// All parts present once (exact composition).
+    Exact,
+    /// One part left out of the input.
+    Missing(Pick),
+    /// One part present twice (a slightly shifted duplicate).
+    Redundant(Pick),
+}
+
+/// Which part a flexible case removes or duplicates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Pick {
+    /// A part drawn at random.
+    Random,
+    /// The part reaching lowest along the up axis (y): a leg on chairs.
+    Lowest,
+    /// The part reaching highest: the back on chairs.
+    Highest,
+}
+
+impl Flex {
+    pub fn name(&self) -> String {
+        match self {
+            Flex::Exact => "exact".into(),
+            Flex::Missing(p) => format!("missing-{}", p.name()),
+            Flex::Redundant(p) => format!("redundant-{}", p.name()),
+        }
+    }
+}
+
+impl Pick {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Pick::Random => "random",
+            Pick::Lowest => "lowest",
+            Pick::Highest => "highest",
+        }
+    }
+}
+
+/// The corruption of one trial.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Setting {
+    /// Gaussian noise on the box parameters, relative to the shape diagonal.
+    pub noise: f64,
+    /// Distance group b is moved away from group a, relative to the shape diagonal.
+    pub distance: f64,
+    pub flex: Flex,
+}
+
+/// A trial's input and the ground truth in the same frame. Every input part's provenance names
+/// the truth part it stands for (`provenance.shape == truth.id`); a redundant duplicate has
+/// provenance shape `"<id>#duplicate"`.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub input: Shape,
+    pub truth: Shape,
+}
+
+/// Builds a trial. For flexible settings the shape's implied symmetry instances are made parts
+/// of their own first, so one leg of four can go missing. The random draws depend only on the
+/// shape, the case groups, the setting and `seed`, so every method sees the same input.
+pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Result<Prepared> {
+    let explicit;
+    let (shape, case) = if setting.flex == Flex::Exact {
+        (shape, case.clone())
+    } else {
+        // Instances of a group get indices after the original parts; they join the group of
+        // their generator.
+        explicit = shape.with_explicit_instances();
+        let mut origin: Vec<usize> = (0..shape.parts.len()).collect();
+        let mut boxes = shape.boxes();
+        if let Some(h) = &shape.hierarchy {
+            let (_, o) = crate::structure::shape::make_instances_explicit(h, &mut boxes);
+            origin.extend(o);
+        }
+        let in_a: Vec<bool> = (0..shape.parts.len()).map(|p| case.a.contains(&p)).collect();
+        let (a, b): (Vec<usize>, Vec<usize>) = (0..explicit.parts.len()).partition(|&p| in_a[origin[p]]);
+        (
+            &explicit,
+            Case {
+                shape: case.shape.clone(),
+                a,
+                b,
+            },
+        )
+    };
+    for &p in case.a.iter().chain(&case.b) {
+        if p >= shape.parts.len() {
+            return Err(Error::invalid(
+                format!("StructMerge case of {}", shape.id),
+                format!("part {p} does not exist (the shape has {} parts)", shape.parts.len()),
+            ));
+        }
+    }
+    let sources = [
+        Source {
+            shape,
+            parts: Some(case.a.clone()),
+            offset: Vec3::zeros(),
+            scale: 1.0,
+        },
+        Source {
+            shape,
+            parts: Some(case.b.clone()),
+            offset: Vec3::zeros(),
+            scale: 1.0,
+        },
+    ];
+    let assembly = assemble(&sources)?;
+    let mut truth = assembly.shape;
+    truth.id = shape.id.clone();
+    let mut key = format!("{}|{:?}|{:?}|{:?}", shape.id, case.a, case.b, setting.flex).into_bytes();
+    key.extend(setting.noise.to_le_bytes());
+    key.extend(setting.distance.to_le_bytes());
+    let mut rng = ChaCha8Rng::seed_from_u64(stable_hash(&key, seed));
+    let scale = truth.diagonal();
+    let mut input = truth.clone();
+    input.id = format!("{}+{}", shape.id, shape.id);
+    for part in &mut input.parts {
+        part.obb = perturb_box(&part.obb, setting.noise, scale, &mut rng);
+    }
+    // Group b moves away as a whole, its symmetry groups with it.
+    let shift = random_direction(&mut rng) * (setting.distance * scale);
+    let in_b: Vec<bool> = assembly.source_of.iter().map(|&s| s == 1).collect();
+    for (part, &b) in input.parts.iter_mut().zip(&in_b) {
+        if b {
+            part.obb.center += shift;
+        }
+    }
+    let h = input.hierarchy.as_mut().expect("assembled shapes have a hierarchy");
+    let groups: Vec<Vec<usize>> = (0..h.nodes.len()).map(|id| h.all_parts(id)).collect();
+    for (id, node) in h.nodes.iter_mut().enumerate() {
+        if let Node::Sym { symmetry, .. } = node {
+            if groups[id].iter().all(|&p| in_b[p]) {
+                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
+            }
+        }
+    }
+    // Implied instances follow their (noised, moved) generators; explicit copies keep their own
+    // noise, as independent parts would.
+    match setting.flex {
+        Flex::Exact => {}
+        Flex::Missing(pick) => {
+            let victim = pick_part(&truth, pick, &mut rng);
+            input = without_part(&input, victim)?;
+        }
+        Flex::Redundant(pick) => {
+            let original = pick_part(&truth, pick, &mut rng);
+            input = with_duplicate(&input, original, 0.03 * scale, &mut rng)?;
+        }
+    }
+    input.validate()?;
+    Ok(Prepared { input, truth })
+}
+
+fn pick_part(truth: &Shape, pick: Pick, rng: &mut impl Rng) -> usize {
+    let reach = |p: usize, up: bool| {
+        let ys = truth.parts[p].obb.corners().map(|c| c.y);
+        if up {
+            ys.iter().copied().fold(f64::MIN, f64::max)
+        } else {
+            -ys.iter().copied().fold(f64::MAX, f64::min)
+        }
+    };
+    let n = truth.parts.len();
+    match pick {
+        Pick::Random => rng.random_range(0..n),
+        Pick::Lowest => (0..n).max_by(|&a, &b| reach(a, false).total_cmp(&reach(b, false))).unwrap_or(0),
+        Pick::Highest => (0..n).max_by(|&a, &b| reach(a, true).total_cmp(&reach(b, true))).unwrap_or(0),
+    }
+}
+
+/// The input without part `victim`; the hierarchy is the one induced by the other parts.
+fn without_part(input: &Shape, victim: usize) -> Result<Shape> {
+    let keep: Vec<usize> = (0..input.parts.len()).filter(|&p| p != victim).collect();
+    let h = input.hierarchy.as_ref().expect("assembled shapes have a hierarchy");
+    let hierarchy = induced_hierarchy(h, &keep)
+        .ok_or_else(|| Error::invalid(format!("shape {}", input.id), "no parts left"))?;
+    let mut out = Shape::new(
+        input.id.clone(),
+        keep.iter().map(|&p| input.parts[p].clone()).collect(),
+        Some(hierarchy),
+    );
+    out.category = input.category.clone();
+    Ok(out)
+}
+
+/// The input plus a copy of part `original`, shifted by `offset` in a random direction and
+/// made a sibling of the original's leaf.
+fn with_duplicate(input: &Shape, original: usize, offset: f64, rng: &mut impl Rng) -> Result<Shape> {
+    let mut out = input.clone();
+    let mut dup: Part = input.parts[original].clone();
+    dup.obb.center += random_direction(rng) * offset;
+    let truth_id = dup
+        .provenance
+        .as_ref()
+        .map(|p| p.shape.clone())
+        .unwrap_or_default();
+    dup.provenance = Some(Provenance {
+        shape: format!("{truth_id}#duplicate"),
+        part: original,
+    });
+    out.parts.push(dup);
+    let new = out.parts.len() - 1;
+    let h = out.hierarchy.as_mut().expect("assembled shapes have a hierarchy");
+    let leaf = h
+        .nodes
+        .iter()
+        .position(|n| matches!(n, Node::Leaf { part } if *part == original))
+        .ok_or_else(|| Error::invalid(format!("shape {}", input.id), "part without a leaf"))?;
+    let moved = h.push(Node::Leaf { part: original });
+    let extra = h.push(Node::Leaf { part: new });
+    h.nodes[leaf] = Node::Adj {
+        left: moved,
+        right: extra,
+    };
+    out.validate()?;
+    Ok(out)
+}
+
+/// How close an output is to the ground truth.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct MergeScore {
+    /// Sum of squared L2 distances of corresponding box parameter vectors (12 numbers each),
+    /// plus the charge of unmatched boxes (see [`score`]).
+    pub error: f64,
+    /// Boxes of the truth (symmetry instances included).
+    pub truth_boxes: usize,
+    pub output_boxes: usize,
+    /// Truth boxes with no output box (after matching leftovers).
+    pub missing: usize,
+    /// Output boxes with no truth box.
+    pub extra: usize,
+}
+
+/// Scores an output against the truth over placed boxes (implied symmetry instances
+/// included). Correspondence: an output box whose part descends from truth part p (by
+/// provenance) and instance k stands for truth box (p, k). Output boxes without such a
+/// counterpart (synthesised, duplicated, instances beyond the truth's count) are then matched
+/// greedily by box error to the truth boxes left over. Boxes still unmatched on either side
+/// are charged the box error to the nearest box of the other side, so a missing leg costs
+/// about as much as a leg in the wrong place, and an extra box near a true one costs little
+/// in parameters but shows in `extra`.
+pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
+    let truth_boxes = truth.placed_boxes();
+    let out_boxes = output.placed_boxes();
+    let mut index: HashMap<(usize, u32), usize> = HashMap::new();
+    for (i, b) in truth_boxes.iter().enumerate() {
+        let p = truth.parts[b.part].provenance.as_ref().map_or(b.part, |p| p.part);
+        index.insert((p, b.instance), i);
+    }
+    let mut truth_match: Vec<Option<usize>> = vec![None; truth_boxes.len()];
+    let mut out_match: Vec<Option<usize>> = vec![None; out_boxes.len()];
+    for (o, b) in out_boxes.iter().enumerate() {
+        let Some(prov) = &output.parts[b.part].provenance else {
+            continue;
+        };
+        if prov.shape != truth.id {
+            continue;
+        }
+        if let Some(&t) = index.get(&(prov.part, b.instance)) {
+            if truth_match[t].is_none() {
+                truth_match[t] = Some(o);
+                out_match[o] = Some(t);
+            }
+        }
+    }
+    // Greedy matching of the leftovers.
+    let mut pairs = Vec::new();
+    for (o, ob) in out_boxes.iter().enumerate().filter(|(o, _)| out_match[*o].is_none()) {
+        for (t, tb) in truth_boxes.iter().enumerate().filter(|(t, _)| truth_match[*t].is_none()) {
+            pairs.push((box_error(&ob.obb, &tb.obb), o, t));
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, o, t) in pairs {
+        if out_match[o].is_none() && truth_match[t].is_none() {
+            out_match[o] = Some(t);
+            truth_match[t] = Some(o);
+        }
+    }
+    let mut error = 0.0;
+    let mut missing = 0;
+    for (t, m) in truth_match.iter().enumerate() {
+        let tb = &truth_boxes[t].obb;
+        match m {
+            Some(o) => error += box_error(&out_boxes[*o].obb, tb),
+            None => {
+                missing += 1;
+                error += out_boxes
+                    .iter()
+                    .map(|b| box_error(&b.obb, tb))
+                    .fold(f64::INFINITY, f64::min)
+                    .min(1e6);
+            }
+        }
+    }
+    let mut extra = 0;
+    for (o, m) in out_match.iter().enumerate() {
+        if m.is_none() {
+            extra += 1;
+            let ob = &out_boxes[o].obb;
+            error += truth_boxes
+                .iter()
+                .map(|b| box_error(ob, &b.obb))
+                .fold(f64::INFINITY, f64::min)
+                .min(1e6);
+        }
+    }
+    MergeScore {
+        error,
+        truth_boxes: truth_boxes.len(),
+        output_boxes: out_boxes.len(),
+        missing,
+        extra,
+    }
+}
+
+/// What one method made of one trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct Outcome {
+    pub input: MergeScore,
+    pub output: MergeScore,
+    /// Merge error after each iteration (index 0 = the input), padded with the final value up
+    /// to `iterations + 1` entries when the composition stopped early.
+    pub per_iteration: Vec<f64>,
+    pub parts_added: usize,
+    pub parts_removed: usize,
+    pub seconds: f64,
+}
+
+/// Runs one method on a prepared trial. `model == None` is the "unadjusted input" baseline.
+pub fn run_method(
+    prepared: &Prepared,
+    model: Option<&dyn CompositionModel>,
+    options: &ComposeOptions,
+) -> Result<Outcome> {
+    let t = std::time::Instant::now();
+    let input = score(&prepared.input, &prepared.truth);
+    let Some(model) = model else {
+        return Ok(Outcome {
+            input,
+            output: input,
+            per_iteration: vec![input.error; options.iterations + 1],
+            parts_added: 0,
+            parts_removed: 0,
+            seconds: 0.0,
+        });
+    };
+    let mut opts = options.clone();
+    opts.keep_history = true;
+    let c = compose(model, &prepared.input, &opts)?;
+    let mut per_iteration = vec![input.error];
+    per_iteration.extend(c.history.iter().map(|s| score(s, &prepared.truth).error));
+    let output = score(&c.shape, &prepared.truth);
+    while per_iteration.len() < options.iterations + 1 {
+        per_iteration.push(output.error);
+    }
+    Ok(Outcome {
+        input,
+        output,
+        per_iteration,
+        parts_added: c.added.len(),
+        parts_removed: c.removed.len(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Obb, Symmetry};
+    use crate::structure::Hierarchy;
+
+    /// A hierarchy of a chain of leaves, for tests.
+    fn chain(n: usize) -> Hierarchy {
+        let mut h = Hierarchy {
+            root: 0,
+            nodes: vec![],
+        };
+        let mut acc = h.push(Node::Leaf { part: 0 });
+        for p in 1..n {
+            let l = h.push(Node::Leaf { part: p });
+            acc = h.push(Node::Adj { left: acc, right: l });
+        }
+        h.root = acc;
+        h
+    }
+
+
+    /// Seat, back and a leg mirrored into two (implied instance).
+    fn chair() -> Shape {
+        let seat = Obb::axis_aligned(Vec3::new(0.0, 0.5, 0.0), Vec3::new(1.0, 0.1, 1.0));
+        let back = Obb::axis_aligned(Vec3::new(0.0, 1.0, -0.45), Vec3::new(1.0, 0.9, 0.1));
+        let leg = Obb::axis_aligned(Vec3::new(0.4, 0.2, 0.0), Vec3::new(0.1, 0.5, 0.1));
+        let mut h = chain(2);
+        let l = h.push(Node::Leaf { part: 2 });
+        let s = h.push(Node::Sym {
+            child: l,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::x(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![],
+        });
+        let root = h.push(Node::Adj { left: h.root, right: s });
+        h.root = root;
+        let parts = [seat, back, leg].map(Part::from_obb).to_vec();
+        Shape::new("c", parts, Some(h))
+    }
+
+    fn case() -> Case {
+        Case {
+            shape: "c".into(),
+            a: vec![0, 1],
+            b: vec![2],
+        }
+    }
+
+    #[test]
+    fn clean_input_scores_zero_and_noise_costs() {
+        let s = chair();
+        let exact = Setting {
+            noise: 0.0,
+            distance: 0.0,
+            flex: Flex::Exact,
+        };
+        let p = prepare(&s, &case(), &exact, 1).unwrap();
+        let sc = score(&p.input, &p.truth);
+        assert_eq!(sc.error, 0.0);
+        assert_eq!((sc.truth_boxes, sc.output_boxes, sc.missing, sc.extra), (4, 4, 0, 0));
+        // Moving group b by 0.5 diagonals moves both leg instances: each costs (0.5 d)^2 in the
+        // centre (the reflected copy moves by the mirrored shift, same length).
+        let moved = Setting {
+            distance: 0.5,
+            ..exact
+        };
+        let p = prepare(&s, &case(), &moved, 1).unwrap();
+        let d = p.truth.diagonal();
+        let sc = score(&p.input, &p.truth);
+        assert!((sc.error - 2.0 * (0.5 * d).powi(2)).abs() < 1e-9, "{}", sc.error);
+        // Group a did not move.
+        assert_eq!(p.input.parts[0].obb, p.truth.parts[0].obb);
+        // Same seed, same input; another seed, another one.
+        let again = prepare(&s, &case(), &moved, 1).unwrap();
+        assert_eq!(again.input, p.input);
+        assert_ne!(prepare(&s, &case(), &moved, 2).unwrap().input, p.input);
+    }
+
+    #[test]
+    fn missing_and_redundant_parts_are_counted() {
+        let s = chair();
+        let missing = Setting {
+            noise: 0.0,
+            distance: 0.0,
+            flex: Flex::Missing(Pick::Lowest),
+        };
+        let p = prepare(&s, &case(), &missing, 1).unwrap();
+        // The truth has the leg's mirror as a part of its own; one leg is gone.
+        assert_eq!(p.truth.parts.len(), 4);
+        assert_eq!(p.input.parts.len(), 3);
+        let sc = score(&p.input, &p.truth);
+        assert_eq!((sc.missing, sc.extra), (1, 0));
+        // The missing leg is charged its distance to the nearest box (the other leg: 0.8 apart).
+        assert!((sc.error - 0.64).abs() < 1e-9, "{}", sc.error);
+
+        let redundant = Setting {
+            flex: Flex::Redundant(Pick::Highest),
+            ..missing
+        };
+        let p = prepare(&s, &case(), &redundant, 1).unwrap();
+        assert_eq!(p.input.parts.len(), 5);
+        let dup = p.input.parts.last().unwrap();
+        assert_eq!(dup.provenance.as_ref().unwrap().part, 1, "the back is highest");
+        let sc = score(&p.input, &p.truth);
+        assert_eq!((sc.missing, sc.extra), (0, 1));
+        let offset = 0.03 * p.truth.diagonal();
+        assert!((sc.error - offset * offset).abs() < 1e-9, "{}", sc.error);
+    }
+
+    #[test]
+    fn output_parts_are_matched_by_provenance_then_by_error() {
+        let s = chair();
+        let exact = Setting {
+            noise: 0.0,
+            distance: 0.0,
+            flex: Flex::Exact,
+        };
+        let p = prepare(&s, &case(), &exact, 1).unwrap();
+        // An output whose seat lost its provenance still matches the seat by box error.
+        let mut out = p.input.clone();
+        out.parts[0].provenance = None;
+        out.parts[0].obb.center.y += 0.1;
+        let sc = score(&out, &p.truth);
+        assert!((sc.error - 0.01).abs() < 1e-9);
+        assert_eq!((sc.missing, sc.extra), (0, 0));
+    }
+}
