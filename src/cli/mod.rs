@@ -1,5 +1,6 @@
 //! The `scores` command line: a thin layer of argument parsing over library calls.
 
+mod bench;
 mod compose;
 mod demo;
 mod export;
@@ -40,6 +41,8 @@ enum Command {
     Compose(compose::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
     Train(train::Args),
+    /// Benchmarks and evaluations (StructMerge, ...).
+    Bench(bench::Args),
 }
 
 /// Runs the CLI and returns the process exit code.
@@ -69,6 +72,7 @@ pub fn run() -> i32 {
         Command::Train(a) => train::run(a),
         Command::Compose(a) => compose::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     match result {
         Ok(()) => 0,

@@ -66,6 +66,16 @@ pub struct Args {
     /// Stage 2: hinge on the root E_VQ only (not on the mean over internal nodes).
     #[arg(long)]
     contrastive_root_only: bool,
+    /// Stage 2: fraction of noisy samples made like a composition's input (two part groups of
+    /// a whole shape, induced hierarchies joined, one group moved away, all boxes noised).
+    #[arg(long, default_value_t = 0.5)]
+    merge_fraction: f64,
+    /// Stage 2: largest distance a merged sample's second group moves (fraction of the scale).
+    #[arg(long, default_value_t = 0.4)]
+    merge_distance: f64,
+    /// Stage 2: largest box noise level of merged samples.
+    #[arg(long, default_value_t = 0.1)]
+    merge_noise: f64,
     /// Stage 2 and 3: samples drawn per shape and epoch.
     #[arg(long, default_value_t = 2)]
     samples_per_shape: usize,
@@ -126,6 +136,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         contrastive_margin: args.contrastive_margin,
         contrastive_nodes: !args.contrastive_root_only,
         samples_per_shape: args.samples_per_shape,
+        noise: scores::train::noise::NoiseConfig {
+            merge: args.merge_fraction,
+            merge_distance: args.merge_distance,
+            merge_noise: args.merge_noise,
+            ..Default::default()
+        },
         ..TrainConfig::default()
     };
     if args.bench {

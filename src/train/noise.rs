@@ -27,6 +27,15 @@ pub struct NoiseConfig {
     pub symmetry: f64,
     /// Each sample's level is `uniform(min_scale, 1)` times the above.
     pub min_scale: f64,
+    /// Stage 2: fraction of noisy samples made like a composition's input instead: the whole
+    /// shape's parts split into two groups whose induced hierarchies are joined under a new
+    /// root, the second group moved away, every box noised (see [`merged`]).
+    pub merge: f64,
+    /// Largest distance the second group moves, relative to the scale (uniform up to it).
+    pub merge_distance: f64,
+    /// Largest box noise level of merged samples (uniform up to it), in the units of
+    /// [`crate::bench::structmerge::perturb_box`].
+    pub merge_noise: f64,
 }
 
 impl Default for NoiseConfig {
@@ -39,6 +48,9 @@ impl Default for NoiseConfig {
             group: 0.06,
             symmetry: 0.025,
             min_scale: 0.3,
+            merge: 0.0,
+            merge_distance: 0.4,
+            merge_noise: 0.1,
         }
     }
 }
@@ -128,6 +140,57 @@ fn perturb_symmetry(sym: &Symmetry, dir_sd: f64, point_sd: f64, rng: &mut impl R
             }
         }
     }
+}
+
+/// A composition-like corruption of a whole tree: its parts split at random into two
+/// non-empty groups (in part order), each group's induced hierarchy, joined under a new
+/// adjacency root. Returns the clean tree with that hierarchy (the target) and its corrupted
+/// copy: group b moved by up to `merge_distance * scale` in a random direction (its symmetry
+/// groups with it), every box perturbed at a level up to `merge_noise`. `None` for a tree with
+/// fewer than two parts.
+pub fn merged(tree: &Tree, cfg: &NoiseConfig, scale: f64, rng: &mut impl Rng) -> Option<(Tree, Tree)> {
+    use crate::bench::structmerge::{perturb_box, random_direction};
+    use crate::compose::init::induced_hierarchy;
+    let n = tree.boxes.len();
+    if n < 2 {
+        return None;
+    }
+    let size = rng.random_range(1..n);
+    let mut idx: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        idx.swap(i, rng.random_range(0..=i));
+    }
+    let mut a: Vec<usize> = idx[..size].to_vec();
+    let mut b: Vec<usize> = idx[size..].to_vec();
+    a.sort_unstable();
+    b.sort_unstable();
+    let ha = induced_hierarchy(&tree.hierarchy, &a)?;
+    let hb = induced_hierarchy(&tree.hierarchy, &b)?;
+    let hierarchy = Hierarchy::join(&ha, &hb, a.len()).compacted();
+    let boxes: Vec<Obb> = a.iter().chain(&b).map(|&p| tree.boxes[p]).collect();
+    let clean = Tree {
+        boxes: boxes.clone(),
+        hierarchy,
+    };
+    let level = rng.random_range(0.0..=cfg.merge_noise.max(0.0));
+    let shift = random_direction(rng) * (rng.random_range(0.0..=cfg.merge_distance.max(0.0)) * scale);
+    let mut noisy = clean.clone();
+    for (i, bx) in noisy.boxes.iter_mut().enumerate() {
+        *bx = perturb_box(bx, level, scale, rng);
+        if i >= a.len() {
+            bx.center += shift;
+        }
+    }
+    let h = &mut noisy.hierarchy;
+    let groups: Vec<Vec<usize>> = (0..h.nodes.len()).map(|id| h.all_parts(id)).collect();
+    for (id, node) in h.nodes.iter_mut().enumerate() {
+        if let Node::Sym { symmetry, .. } = node {
+            if groups[id].iter().all(|&p| p >= a.len()) {
+                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
+            }
+        }
+    }
+    Some((clean, noisy))
 }
 
 /// Parent of every node.

@@ -333,6 +333,23 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
                     let Some(n) = t.random_internal(2, rng) else {
                         continue;
                     };
+                    if cfg.noise.merge > 0.0 && rng.random_bool(cfg.noise.merge.min(1.0)) {
+                        if let Some((clean, input)) = noise::merged(t, &cfg.noise, scale, rng) {
+                            items.push(Item {
+                                input: clean.clone(),
+                                target: clean.clone(),
+                                clean: true,
+                                node: 0,
+                            });
+                            items.push(Item {
+                                input,
+                                target: clean,
+                                clean: false,
+                                node: 0,
+                            });
+                            continue;
+                        }
+                    }
                     let s = if rng.random_bool(0.25) {
                         t.clone()
                     } else {
