@@ -380,6 +380,51 @@ mod tests {
     use rand::SeedableRng;
 
     #[test]
+    fn merged_samples_split_join_and_move_one_group() {
+        let b = |x: f64| Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::repeat(0.2));
+        let boxes = vec![b(0.0), b(1.0), b(2.0), b(3.0)];
+        let mut h = Hierarchy::leaf(0);
+        for p in 1..4 {
+            let l = h.push(Node::Leaf { part: p });
+            h.root = h.push(Node::Adj { left: h.root, right: l });
+        }
+        let tree = Tree { boxes, hierarchy: h };
+        let cfg = NoiseConfig {
+            merge_noise: 0.0,
+            merge_distance: 0.5,
+            ..NoiseConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut moved_any = false;
+        for _ in 0..20 {
+            let (clean, noisy) = merged(&tree, &cfg, 1.0, &mut rng).unwrap();
+            clean.hierarchy.validate(4).unwrap();
+            assert_eq!(clean.hierarchy, noisy.hierarchy);
+            // The root joins the two groups; the clean boxes are the originals reordered.
+            let Node::Adj { left, .. } = clean.hierarchy.nodes[clean.hierarchy.root] else {
+                panic!("root is not an adjacency node")
+            };
+            let na = clean.hierarchy.all_parts(left).len();
+            assert!((1..4).contains(&na));
+            let mut xs: Vec<f64> = clean.boxes.iter().map(|b| b.center.x).collect();
+            xs.sort_by(f64::total_cmp);
+            assert_eq!(xs, vec![0.0, 1.0, 2.0, 3.0]);
+            // No box noise: group a stays, group b moves rigidly by at most 0.5.
+            let d: Vec<Vec3> = (0..4).map(|i| noisy.boxes[i].center - clean.boxes[i].center).collect();
+            for (i, di) in d.iter().enumerate() {
+                if i < na {
+                    assert_eq!(di.norm(), 0.0);
+                } else {
+                    assert!((di - d[3]).norm() < 1e-12 && di.norm() <= 0.5 + 1e-12);
+                    moved_any |= di.norm() > 1e-3;
+                }
+            }
+        }
+        assert!(moved_any);
+        assert!(merged(&Tree { boxes: vec![b(0.0)], hierarchy: Hierarchy::leaf(0) }, &cfg, 1.0, &mut rng).is_none());
+    }
+
+    #[test]
     fn edits_never_break_explicit_copies_over_a_subtree() {
         // adj(sym(adj(leaf 0, leaf 1), copies [2, 3]), leaf 4): parts 0 and 1 are the generator
         // of a mirrored assembly, so only leaf 4 or the whole group may go or be duplicated.
