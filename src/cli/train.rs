@@ -18,6 +18,15 @@ enum StageArg {
     Eval,
 }
 
+/// Baseline models trained by the same command.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+enum BaselineArg {
+    /// GRASS-style global denoising autoencoder: decoding from the root code alone (no inner
+    /// codes, no codebook snapping, no prior hinge), trained on whole shapes only (stage 1
+    /// without standalone substructures, stage 2 with whole noisy shapes), no synthesis stage.
+    Global,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Dataset folder written by `scores import`.
@@ -78,9 +87,13 @@ pub struct Args {
     /// Ablation: leaf boxes from outer codes only.
     #[arg(long)]
     no_leaf_inner: bool,
-    /// Ablation: no snapping, no commitment loss.
+    /// Ablation: no substructure prior (no snapping, no commitment loss, no stage-2 hinge).
     #[arg(long)]
     no_vq: bool,
+    /// Train a baseline instead of SCORES (overrides the ablation switches and sets
+    /// --epochs-synth to 0 for `global`).
+    #[arg(long, value_enum)]
+    baseline: Option<BaselineArg>,
     /// Use only the first N training shapes (quick runs).
     #[arg(long)]
     limit: Option<usize>,
@@ -112,12 +125,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             concat_parent_inner: args.concat_parent_inner,
             no_leaf_inner: args.no_leaf_inner,
             no_vq: args.no_vq,
+            global: false,
         },
         // The model remembers its category so composition can refuse foreign sources.
         category: single_category(&index),
         ..ModelConfig::default()
     };
-    let train_cfg = TrainConfig {
+    let mut model_cfg = model_cfg;
+    let mut train_cfg = TrainConfig {
         seed: args.seed,
         epochs: [args.epochs_vqvae, args.epochs_denoise, args.epochs_synth],
         batch: args.batch,
@@ -128,10 +143,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         samples_per_shape: args.samples_per_shape,
         ..TrainConfig::default()
     };
+    if args.baseline == Some(BaselineArg::Global) {
+        if args.no_sibling_inner || args.concat_parent_inner || args.no_leaf_inner || args.no_vq {
+            bail!("--baseline global sets its own switches; drop the ablation flags");
+        }
+        model_cfg.ablations = Ablations::global_dae();
+        train_cfg.subtrees_per_shape = 0;
+        train_cfg.whole_share = 1.0;
+        train_cfg.epochs[Stage::Synth.index()] = 0;
+    }
     if args.bench {
         let mut trees = load(Split::Train)?;
         trees.truncate(args.limit.unwrap_or(usize::MAX));
-        let mut cfg = model_cfg;
+        let mut cfg = model_cfg.clone();
         cfg.normalizer = train::fit_normalizer(&trees);
         let model = Model::new(cfg, args.seed)?;
         println!("model: {} parameters", model.num_params());
@@ -198,10 +222,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "prior: {} clean vs {} noisy substructures, ROC AUC {:.4} (root E_VQ), {:.4} (mean E_VQ); mean root E_VQ {:.4} clean, {:.4} noisy",
         r.substructures, r.substructures, r.auc_root, r.auc_mean, r.mean_vq_clean, r.mean_vq_noisy
     );
+    if let (Some(a), Some(c), Some(n)) = (r.auc_residual, r.mean_residual_clean, r.mean_residual_noisy) {
+        println!(
+            "prior by reconstruction residual: ROC AUC {a:.4}; mean residual {c:.5} clean, {n:.5} noisy"
+        );
+    }
     println!(
         "denoising: box error {:.5} noisy -> {:.5} adjusted",
         r.denoise_error_before, r.denoise_error_after
     );
+    if let (Some(b), Some(a)) = (r.denoise_whole_before, r.denoise_whole_after) {
+        println!("denoising whole shapes: box error {b:.5} noisy -> {a:.5} adjusted");
+    }
     println!(
         "synthesis: {:.1}% of {} corrupted substructures re-synthesised with the right part count",
         100.0 * r.synth_count_accuracy,

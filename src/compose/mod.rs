@@ -1,6 +1,7 @@
 //! Composition: parts of several shapes -> a plausible shape, by alternating hierarchy
 //! inference and substructure adjustment under the learned substructure prior.
 
+pub mod baseline;
 pub mod init;
 pub mod network;
 pub mod optimize;

@@ -22,9 +22,12 @@ pub fn canonical_boxes(model: &Model, boxes: &[Obb]) -> Vec<Obb> {
     boxes.iter().map(|b| b.relabeled_like(&reference)).collect()
 }
 
+/// Node errors are E_VQ, or for a model without a substructure prior (the No-VQ ablation, the
+/// global baseline) the reconstruction residual of each substructure
+/// ([`Model::plausibility_errors`]).
 impl NodeScorer for Model {
     fn node_errors(&self, boxes: &[Obb], hierarchies: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
-        self.vq_errors(&canonical_boxes(self, boxes), hierarchies)
+        self.plausibility_errors(&canonical_boxes(self, boxes), hierarchies)
     }
 }
 
@@ -32,7 +35,8 @@ impl CompositionModel for Model {
     fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
         let boxes = &canonical_boxes(self, boxes)[..];
         let tree = TreeRef { boxes, hierarchy: h };
-        let out = Model::adjust(self, &[tree], true)?
+        // No-VQ models decode raw outer codes (`forward` never snaps them).
+        let out = Model::adjust(self, &[tree], !self.config.ablations.no_vq)?
             .pop()
             .ok_or_else(|| Error::invalid("adjustment", "the model returned no tree"))?;
         let mut adj = Adjustment {
@@ -51,6 +55,10 @@ impl CompositionModel for Model {
     }
 
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
+        if self.config.ablations.global {
+            // The global baseline has no synthesis decoder: it cannot add or remove parts.
+            return Err(super::baseline::no_synthesis());
+        }
         let boxes = &canonical_boxes(self, boxes)[..];
         let tree = TreeRef { boxes, hierarchy: h };
         let codes = self.synthesis_codes(&[tree], &[node])?;

@@ -20,9 +20,40 @@ pub struct Ablations {
     pub concat_parent_inner: bool,
     /// Leaf boxes are decoded from the leaf's outer code only.
     pub no_leaf_inner: bool,
-    /// No substructure prior: no snapping and no commitment loss (the codebook is still fitted,
-    /// by its moving averages, so VQ errors stay defined).
+    /// No substructure prior: no snapping, no commitment loss and no clean/noisy VQ-error
+    /// hinge in stage 2 (the codebook is still fitted by its moving averages, so VQ errors stay
+    /// defined for evaluation, but composition scores nodes by reconstruction residuals).
     pub no_vq: bool,
+    /// The GRASS-style global autoencoder baseline: decoding sees the root code alone. On top
+    /// of `no_sibling_inner`, `no_leaf_inner` and `no_vq` (which it requires), the symmetry
+    /// decoder gets no input symmetry parameters and symmetry parameters are decoded from the
+    /// node's outer code only, so nothing of the input reaches the decoder but the root code.
+    pub global: bool,
+}
+
+impl Ablations {
+    /// The switches of the global denoising autoencoder baseline ([`Ablations::global`]).
+    pub fn global_dae() -> Self {
+        Ablations {
+            no_sibling_inner: true,
+            concat_parent_inner: false,
+            no_leaf_inner: true,
+            no_vq: true,
+            global: true,
+        }
+    }
+
+    /// Checks that the switches combine into a network.
+    pub fn validate(&self) -> Result<()> {
+        if self.global && *self != Self::global_dae() {
+            return Err(Error::invalid(
+                "model config",
+                "the global ablation needs no_sibling_inner, no_leaf_inner and no_vq on and \
+                 concat_parent_inner off (decoding sees the root code only)",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Per-parameter mean and standard deviation of the network inputs. Boxes and symmetry
@@ -184,6 +215,7 @@ impl ModelConfig {
         if self.max_depth == 0 || self.max_nodes == 0 {
             return bad("synthesis guards must be positive".into());
         }
+        self.ablations.validate()?;
         self.normalizer.validate()
     }
 }

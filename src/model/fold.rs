@@ -146,7 +146,9 @@ pub fn decode_outer(
                 pi = select(inner, &lv.sym_parent_up)?;
                 v.push(&pi);
             }
-            v.push(&s);
+            if !a.global {
+                v.push(&s);
+            }
             out.push(nets.dec.sym.forward(&cat_cols(&v)?)?);
         }
         blocks.push(cat_rows(&out)?);
@@ -179,9 +181,13 @@ pub fn forward(model: &super::Model, plan: &Plan, mode: Snap, heads: bool, vq: b
         };
         boxes = Some(nets.dec.boxes.forward(&input)?);
         if !plan.sym_up.is_empty() {
-            let si = select(&inner, &plan.sym_up)?;
             let so = select(&outer, &plan.sym_down)?;
-            syms = Some(nets.dec.sym_params.forward(&cat_cols(&[&si, &so])?)?);
+            let input = if cfg.ablations.global {
+                so
+            } else {
+                cat_cols(&[&select(&inner, &plan.sym_up)?, &so])?
+            };
+            syms = Some(nets.dec.sym_params.forward(&input)?);
         }
         logits = Some(nets.dec.classify.forward(&outer)?);
     }

@@ -5,6 +5,8 @@
 //! Trees stay plain Rust ([`crate::structure`]); [`plan::Plan`] turns a forest into index
 //! lists and [`Model`] turns results back into boxes, symmetries and hierarchies.
 
+#[cfg(test)]
+mod ablation_tests;
 pub mod codebook;
 pub mod config;
 pub mod fold;
@@ -12,6 +14,7 @@ pub mod nets;
 pub mod nn;
 pub mod params;
 pub mod plan;
+pub mod residual;
 pub mod symparams;
 mod synth;
 

@@ -66,13 +66,16 @@ impl Nets {
         let parent_in = if a.concat_parent_inner { f } else { 0 };
         let sibling = if a.no_sibling_inner { 0 } else { f };
         let leaf_in = if a.no_leaf_inner { f } else { 2 * f };
+        // The global baseline decodes from the root code alone.
+        let sym_in = if a.global { 0 } else { SYM_SIZE };
+        let sym_params_in = if a.global { f } else { 2 * f };
         let dec = Decoder {
             root: Mlp::new(ps, "dec.root", &[f, h, f], Out::Tanh)?,
             adj_left: Mlp::new(ps, "dec.adj_left", &[f + parent_in + sibling, h, f], Out::Tanh)?,
             adj_right: Mlp::new(ps, "dec.adj_right", &[f + parent_in + sibling, h, f], Out::Tanh)?,
-            sym: Mlp::new(ps, "dec.sym", &[f + parent_in + SYM_SIZE, h, f], Out::Tanh)?,
+            sym: Mlp::new(ps, "dec.sym", &[f + parent_in + sym_in, h, f], Out::Tanh)?,
             boxes: Mlp::new(ps, "dec.box", &[leaf_in, h, BOX_SIZE], Out::Linear)?,
-            sym_params: Mlp::new(ps, "dec.sym_params", &[2 * f, h, SYM_SIZE], Out::Linear)?,
+            sym_params: Mlp::new(ps, "dec.sym_params", &[sym_params_in, h, SYM_SIZE], Out::Linear)?,
             classify: Mlp::new(ps, "dec.classify", &[f, h, 3], Out::Linear)?,
         };
         let g = 2 * f;

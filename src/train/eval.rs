@@ -33,9 +33,24 @@ pub struct EvalReport {
     pub auc_mean: f64,
     pub mean_vq_clean: f64,
     pub mean_vq_noisy: f64,
+    /// ROC AUC of the reconstruction residual at the substructure root (mean squared box move
+    /// of one adjustment pass): the plausibility score of models without a codebook prior.
+    #[serde(default)]
+    pub auc_residual: Option<f64>,
+    #[serde(default)]
+    pub mean_residual_clean: Option<f64>,
+    #[serde(default)]
+    pub mean_residual_noisy: Option<f64>,
     /// Box error of the noisy substructures before and after adjustment (snapped).
     pub denoise_error_before: f64,
     pub denoise_error_after: f64,
+    /// Box error of noisy whole test shapes (full noise level) before and after one
+    /// adjustment (snapped when the model has a codebook prior): the task a global model is
+    /// trained for.
+    #[serde(default)]
+    pub denoise_whole_before: Option<f64>,
+    #[serde(default)]
+    pub denoise_whole_after: Option<f64>,
     /// Share of corrupted substructures whose re-synthesis has the clean part count.
     pub synth_count_accuracy: f64,
     pub synth_cases: usize,
@@ -164,6 +179,17 @@ pub fn evaluate(
     let (cr, cm) = score(&clean)?;
     let (nr, nm) = score(&noisy)?;
     let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let residual = |trees: &[Tree]| -> Result<Vec<f64>> {
+        let mut out = Vec::with_capacity(trees.len());
+        for c in chunks(trees, batch) {
+            let refs: Vec<TreeRef> = c.iter().map(Tree::as_ref).collect();
+            for (t, r) in c.iter().zip(model.residuals_forest(&refs)?) {
+                out.push(r[t.hierarchy.root]);
+            }
+        }
+        Ok(out)
+    };
+    let (rc, rn) = (residual(&clean)?, residual(&noisy)?);
 
     // Denoising gain.
     let (mut before, mut after, mut m) = (0.0, 0.0, 0usize);
@@ -184,7 +210,13 @@ pub fn evaluate(
     let mut inputs = Vec::new();
     let mut nodes = Vec::new();
     let mut want = Vec::new();
-    for t in tests {
+    // The global baseline has no synthesis decoder.
+    let synth_tests = if model.config.ablations.global {
+        &[][..]
+    } else {
+        tests
+    };
+    for t in synth_tests {
         let counts = t.leaf_counts();
         let cands: Vec<NodeId> = t
             .internal_nodes()
@@ -220,6 +252,26 @@ pub fn evaluate(
         }
     }
 
+    // Whole-shape denoising, from its own stream so the numbers above stay comparable.
+    let mut wrng = ChaCha8Rng::seed_from_u64(seed ^ 0x0001_e5a1);
+    let (mut wb, mut wa, mut wn) = (0.0, 0.0, 0usize);
+    let noisy_whole: Vec<Tree> = tests
+        .iter()
+        .map(|t| noise::noisy(t, noise_cfg, 1.0, noise::scale_of(&t.boxes), &mut wrng))
+        .collect();
+    for (cc, nc) in chunks(tests, batch).zip(chunks(&noisy_whole, batch)) {
+        let refs: Vec<TreeRef> = nc.iter().map(Tree::as_ref).collect();
+        let adj = model.adjust(&refs, true)?;
+        for ((c, z), a) in cc.iter().zip(nc).zip(&adj) {
+            let leaves = c.hierarchy.leaf_parts(c.hierarchy.root);
+            let pick = |bs: &[crate::geom::Obb]| leaves.iter().map(|&p| bs[p]).collect::<Vec<_>>();
+            let truth = pick(&c.boxes);
+            wb += box_error(&truth, &pick(&z.boxes)).0 * leaves.len() as f64;
+            wa += box_error(&truth, &pick(&a.boxes)).0 * leaves.len() as f64;
+            wn += leaves.len();
+        }
+    }
+
     Ok(EvalReport {
         shapes: tests.len(),
         box_error_snapped: es / n.max(1) as f64,
@@ -233,8 +285,13 @@ pub fn evaluate(
         auc_mean: roc_auc(&cm, &nm),
         mean_vq_clean: avg(&cr),
         mean_vq_noisy: avg(&nr),
+        auc_residual: Some(roc_auc(&rc, &rn)),
+        mean_residual_clean: Some(avg(&rc)),
+        mean_residual_noisy: Some(avg(&rn)),
         denoise_error_before: before / m.max(1) as f64,
         denoise_error_after: after / m.max(1) as f64,
+        denoise_whole_before: Some(wb / wn.max(1) as f64),
+        denoise_whole_after: Some(wa / wn.max(1) as f64),
         synth_count_accuracy: right as f64 / cases.max(1) as f64,
         synth_cases: cases,
     })

@@ -132,7 +132,10 @@ pub fn reconstruction(
         }
         assignments = Some((z.detach(), idx.clone()));
     }
-    if pairs && cfg.contrastive > 0.0 && plan.num_trees >= 2 {
+    // The hinge shapes the substructure prior: the No-VQ ablation and the global baseline
+    // have none, so they are trained as plain denoising autoencoders.
+    let prior = !model.config.ablations.no_vq;
+    if pairs && prior && cfg.contrastive > 0.0 && plan.num_trees >= 2 {
         // Trees come as (clean, noisy) pairs of one substructure: the noisy E_VQ must exceed
         // `ratio` times the clean one's (and the margin), at the root and on average over
         // the internal nodes.

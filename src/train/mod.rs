@@ -74,6 +74,9 @@ pub struct TrainConfig {
     pub contrastive_nodes: bool,
     /// Stage 2 and 3: samples per shape and epoch.
     pub samples_per_shape: usize,
+    /// Stage 2: share of the denoising samples that are whole shapes (the rest are random
+    /// substructures). The global baseline trains on whole shapes only (1.0).
+    pub whole_share: f64,
     /// Stage 3: largest substructure (in leaves) to re-synthesise.
     pub synth_max_leaves: usize,
     pub noise: NoiseConfig,
@@ -95,6 +98,7 @@ impl Default for TrainConfig {
             contrastive_margin: 1.0,
             contrastive_nodes: true,
             samples_per_shape: 2,
+            whole_share: 0.25,
             synth_max_leaves: 12,
             noise: NoiseConfig::default(),
         }

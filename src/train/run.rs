@@ -333,7 +333,7 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
                     let Some(n) = t.random_internal(2, rng) else {
                         continue;
                     };
-                    let s = if rng.random_bool(0.25) {
+                    let s = if rng.random_bool(cfg.whole_share.clamp(0.0, 1.0)) {
                         t.clone()
                     } else {
                         t.subtree(n)
