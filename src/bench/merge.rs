@@ -160,11 +160,22 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
     match setting.flex {
         Flex::Exact => {}
         Flex::Missing(pick) => {
-            let victim = pick_part(&truth, pick, &mut rng);
+            let all: Vec<usize> = (0..truth.parts.len()).collect();
+            let victim = pick_part(&truth, pick, &all, &mut rng);
             input = without_part(&input, victim)?;
         }
         Flex::Redundant(pick) => {
-            let original = pick_part(&truth, pick, &mut rng);
+            // Only a part with a leaf of its own can get a sibling (not an explicit copy).
+            let h = input.hierarchy.as_ref().expect("assembled shapes have a hierarchy");
+            let leaves: Vec<usize> = h
+                .nodes
+                .iter()
+                .filter_map(|n| match n {
+                    Node::Leaf { part } => Some(*part),
+                    _ => None,
+                })
+                .collect();
+            let original = pick_part(&truth, pick, &leaves, &mut rng);
             input = with_duplicate(&input, original, 0.03 * scale, &mut rng)?;
         }
     }
@@ -172,7 +183,8 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
     Ok(Prepared { input, truth })
 }
 
-fn pick_part(truth: &Shape, pick: Pick, rng: &mut impl Rng) -> usize {
+/// A part among `candidates` (not empty).
+fn pick_part(truth: &Shape, pick: Pick, candidates: &[usize], rng: &mut impl Rng) -> usize {
     let reach = |p: usize, up: bool| {
         let ys = truth.parts[p].obb.corners().map(|c| c.y);
         if up {
@@ -181,11 +193,11 @@ fn pick_part(truth: &Shape, pick: Pick, rng: &mut impl Rng) -> usize {
             -ys.iter().copied().fold(f64::MAX, f64::min)
         }
     };
-    let n = truth.parts.len();
+    let c = candidates.iter().copied();
     match pick {
-        Pick::Random => rng.random_range(0..n),
-        Pick::Lowest => (0..n).max_by(|&a, &b| reach(a, false).total_cmp(&reach(b, false))).unwrap_or(0),
-        Pick::Highest => (0..n).max_by(|&a, &b| reach(a, true).total_cmp(&reach(b, true))).unwrap_or(0),
+        Pick::Random => candidates[rng.random_range(0..candidates.len())],
+        Pick::Lowest => c.max_by(|&a, &b| reach(a, false).total_cmp(&reach(b, false))).unwrap_or(0),
+        Pick::Highest => c.max_by(|&a, &b| reach(a, true).total_cmp(&reach(b, true))).unwrap_or(0),
     }
 }
 

@@ -56,6 +56,13 @@ pub struct ComposeOptions {
     pub seed: u64,
     /// Keep the shape after every iteration in [`Composition::history`] (for benchmarks).
     pub keep_history: bool,
+    /// Nodes tried for re-synthesis per iteration (largest eta first).
+    pub synthesis_candidates: usize,
+    /// Largest substructure (in parts) to re-synthesise (the synthesis decoder's training
+    /// range).
+    pub synthesis_max_parts: usize,
+    /// A re-synthesis is kept only if it lowers the mean internal node error by this fraction.
+    pub synthesis_gain: f64,
 }
 
 impl Default for ComposeOptions {
@@ -71,6 +78,9 @@ impl Default for ComposeOptions {
             max_resyntheses: 2,
             seed: 0,
             keep_history: false,
+            synthesis_candidates: 4,
+            synthesis_max_parts: 12,
+            synthesis_gain: 0.05,
         }
     }
 }
@@ -123,6 +133,36 @@ pub fn eta(h: &Hierarchy, errors: &[f64], alpha: f64) -> Vec<f64> {
         out[id] = (errors[id] / e_max).powf(alpha) * (depths[id] as f64 / d_max as f64).powf(1.0 - alpha);
     }
     out
+}
+
+/// Mean node error over the internal nodes of `h` (0 when there are none).
+pub fn mean_internal_error(h: &Hierarchy, errors: &[f64]) -> f64 {
+    let internal: Vec<f64> = h
+        .post_order()
+        .into_iter()
+        .filter(|&id| !matches!(h.nodes[id], Node::Leaf { .. }))
+        .map(|id| errors[id])
+        .collect();
+    if internal.is_empty() {
+        0.0
+    } else {
+        internal.iter().sum::<f64>() / internal.len() as f64
+    }
+}
+
+/// Nodes worth trying to re-synthesise: internal, not the root, eta above the threshold, with
+/// a size the synthesis decoder was trained on; largest eta first, at most
+/// `synthesis_candidates` of them.
+fn synthesis_candidates(h: &Hierarchy, etas: &[f64], opts: &ComposeOptions) -> Vec<NodeId> {
+    let mut c: Vec<NodeId> = h
+        .post_order()
+        .into_iter()
+        .filter(|&id| id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > opts.eta_threshold)
+        .filter(|&id| (2..=opts.synthesis_max_parts).contains(&h.all_parts(id).len()))
+        .collect();
+    c.sort_by(|&a, &b| etas[b].total_cmp(&etas[a]));
+    c.truncate(opts.synthesis_candidates);
+    c
 }
 
 /// The top-most internal nodes whose eta exceeds the threshold (nested picks are dropped).
@@ -360,16 +400,35 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             errors = total_energy(model, &shape)?.0;
         }
         let mut resynthesized = 0;
-        if resyntheses < opts.max_resyntheses {
+        if resyntheses < opts.max_resyntheses && opts.eta_threshold < 1.0 {
             let h = shape.hierarchy.clone().expect("has hierarchy");
             let etas = eta(&h, &errors, opts.alpha);
-            let worst = nodes_to_resynthesize(&h, &etas, opts.eta_threshold)
-                .into_iter()
-                .max_by(|&a, &b| etas[a].total_cmp(&etas[b]));
-            if let Some(node) = worst {
+            let current_mean = mean_internal_error(&h, &errors);
+            let reach = opts.match_distance * shape.diagonal();
+            let mut best: Option<(f64, Shape, Vec<Part>)> = None;
+            for node in synthesis_candidates(&h, &etas, opts) {
                 let sub = model.synthesize(&shape.boxes(), &h, node)?;
-                let reach = opts.match_distance * shape.diagonal();
-                let (r, _) = splice_substructure(&mut shape, node, &sub, reach)?;
+                let mut trial = shape.clone();
+                let Ok((r, _)) = splice_substructure(&mut trial, node, &sub, reach) else {
+                    continue;
+                };
+                // The new substructure gets one adjustment pass, as the rest already had.
+                let th = trial.hierarchy.clone().expect("has hierarchy");
+                let adj = model.adjust(&trial.boxes(), &th)?;
+                let mut adjusted = trial.clone();
+                apply_adjustment(&mut adjusted, &adj)?;
+                let (e_trial, _) = total_energy(model, &trial)?;
+                let (e_adj, _) = total_energy(model, &adjusted)?;
+                let (m_trial, m_adj) = (mean_internal_error(&th, &e_trial), mean_internal_error(&th, &e_adj));
+                let (m, candidate) = if m_adj < m_trial { (m_adj, adjusted) } else { (m_trial, trial) };
+                if m < current_mean * (1.0 - opts.synthesis_gain) && best.as_ref().is_none_or(|b| m < b.0) {
+                    best = Some((m, candidate, r));
+                }
+            }
+            // Re-synthesis is kept only when it makes the substructures more plausible on
+            // average (the mean, not the sum, so adding a part is not penalised for its nodes).
+            if let Some((_, s, r)) = best {
+                shape = s;
                 removed.extend(r);
                 resyntheses += 1;
                 resynthesized = 1;
