@@ -1,4 +1,6 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
 
+pub mod cross;
 pub mod plausibility;
+pub mod scorecard;
 pub mod structmerge;

@@ -1,0 +1,571 @@
+//! Cross-shape merges: the upper parts of one shape with the lower parts of another, composed,
+//! and the [`Scorecard`] of the input and of the output. There is no ground truth for such
+//! merges, so the question is only whether composition makes them more plausible: fewer
+//! floating parts, less interpenetration, more symmetric, standing.
+//!
+//! The split is a horizontal plane (y up): parts whose box centre lies at or above it are
+//! "upper" (back, seat, arms), the rest "lower" (legs, stretchers, base). Input A gives its
+//! upper parts, B its lower parts; [`assemble`] centres each source's whole-shape bounds at
+//! the origin, so B's base lands roughly where A's was.
+
+use super::scorecard::{Scorecard, ScorecardOptions};
+use crate::compose::init::{assemble, Source};
+use crate::compose::optimize::{compose, ComposeOptions, CompositionModel};
+use crate::error::{Error, Result};
+use crate::geom::Vec3;
+use crate::plot::{BarChart, BarSeries};
+use crate::render::{part_colors, render_items, ColorBy, RenderItem, RenderOptions, RgbImage, View};
+use crate::structure::Shape;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+/// Where the cutting plane lies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CutRule {
+    /// At the centre height of the seat: the part with the largest horizontal footprint among
+    /// those whose bounds are thinnest vertically (the median rule when there is none).
+    Seat,
+    /// At the median of the part centre heights (as `scores demo` does).
+    Median,
+}
+
+/// Height of the cutting plane of a shape (`None` for a shape without parts).
+pub fn cut_height(shape: &Shape, rule: CutRule) -> Option<f64> {
+    let centres: Vec<f64> = shape.parts.iter().map(|p| p.obb.center.y).collect();
+    if centres.is_empty() {
+        return None;
+    }
+    let median = || {
+        let mut ys = centres.clone();
+        ys.sort_by(f64::total_cmp);
+        ys[ys.len() / 2]
+    };
+    match rule {
+        CutRule::Median => Some(median()),
+        CutRule::Seat => {
+            let seat = shape
+                .parts
+                .iter()
+                .filter_map(|p| {
+                    let (lo, hi) = p.obb.aabb();
+                    let e: Vec3 = hi - lo;
+                    (e.y <= e.x && e.y <= e.z).then_some((e.x * e.z, p.obb.center.y))
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            Some(seat.map_or_else(median, |(_, y)| y))
+        }
+    }
+}
+
+/// (upper, lower) part indices of a shape cut by `rule`.
+pub fn split_parts(shape: &Shape, rule: CutRule) -> (Vec<usize>, Vec<usize>) {
+    let Some(h) = cut_height(shape, rule) else {
+        return (vec![], vec![]);
+    };
+    (0..shape.parts.len()).partition(|&i| shape.parts[i].obb.center.y >= h)
+}
+
+#[derive(Debug, Clone)]
+pub struct CrossOptions {
+    pub pairs: usize,
+    pub seed: u64,
+    pub cut: CutRule,
+    /// Composition settings; each pair composes with `seed + pair index`.
+    pub compose: ComposeOptions,
+    pub scorecard: ScorecardOptions,
+}
+
+impl Default for CrossOptions {
+    fn default() -> Self {
+        CrossOptions {
+            pairs: 100,
+            seed: 0,
+            cut: CutRule::Seat,
+            compose: ComposeOptions::default(),
+            scorecard: ScorecardOptions::default(),
+        }
+    }
+}
+
+/// One merge to make: the upper parts of shape `a` with the lower parts of shape `b`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct PairSpec {
+    pub a: usize,
+    pub b: usize,
+    pub upper: Vec<usize>,
+    pub lower: Vec<usize>,
+}
+
+/// Draws up to `pairs` distinct ordered pairs of different shapes (seeded) whose cut gives A
+/// some upper parts and B some lower parts. Fewer come back only when the shapes do not allow
+/// more.
+pub fn pick_pairs(shapes: &[Shape], opts: &CrossOptions) -> Vec<PairSpec> {
+    let splits: Vec<(Vec<usize>, Vec<usize>)> = shapes.iter().map(|s| split_parts(s, opts.cut)).collect();
+    let uppers: Vec<usize> = (0..shapes.len()).filter(|&i| !splits[i].0.is_empty()).collect();
+    let lowers: Vec<usize> = (0..shapes.len()).filter(|&i| !splits[i].1.is_empty()).collect();
+    let possible = uppers.len() * lowers.len() - uppers.iter().filter(|i| lowers.contains(i)).count();
+    let want = opts.pairs.min(possible);
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut seen = BTreeSet::new();
+    let mut out = Vec::with_capacity(want);
+    while out.len() < want {
+        let a = uppers[rng.random_range(0..uppers.len())];
+        let b = lowers[rng.random_range(0..lowers.len())];
+        if a == b || !seen.insert((a, b)) {
+            continue;
+        }
+        out.push(PairSpec {
+            a,
+            b,
+            upper: splits[a].0.clone(),
+            lower: splits[b].1.clone(),
+        });
+    }
+    out
+}
+
+/// Scores and bookkeeping of one merge.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairResult {
+    pub pair: usize,
+    pub shape_a: String,
+    pub shape_b: String,
+    pub upper_parts: usize,
+    pub lower_parts: usize,
+    pub input: Scorecard,
+    pub output: Scorecard,
+    pub initial_energy: f64,
+    pub final_energy: f64,
+    pub iterations: usize,
+    pub added: usize,
+    pub removed: usize,
+    pub seconds: f64,
+}
+
+/// A merge with its shapes, for pictures and files.
+#[derive(Debug, Clone)]
+pub struct PairOutcome {
+    pub result: PairResult,
+    pub input: Shape,
+    pub output: Shape,
+}
+
+/// Assembles, composes and scores one pair.
+pub fn run_pair(
+    model: &dyn CompositionModel,
+    shapes: &[Shape],
+    index: usize,
+    spec: &PairSpec,
+    opts: &CrossOptions,
+) -> Result<PairOutcome> {
+    let start = Instant::now();
+    let (a, b) = (&shapes[spec.a], &shapes[spec.b]);
+    let mut b_renamed;
+    let b = if a.id == b.id {
+        b_renamed = b.clone();
+        b_renamed.id = format!("{}#2", b.id);
+        &b_renamed
+    } else {
+        b
+    };
+    let sources = [
+        Source {
+            parts: Some(spec.upper.clone()),
+            ..Source::whole(a)
+        },
+        Source {
+            parts: Some(spec.lower.clone()),
+            ..Source::whole(b)
+        },
+    ];
+    let compose_opts = ComposeOptions {
+        seed: opts.compose.seed.wrapping_add(index as u64),
+        ..opts.compose.clone()
+    };
+    let context = |e: Error| match e {
+        Error::Invalid { context, message } => Error::invalid(
+            format!(
+                "pair {index} ({} parts {:?} + {} parts {:?}, composition seed {}): {context}",
+                a.id, spec.upper, b.id, spec.lower, compose_opts.seed
+            ),
+            message,
+        ),
+        other => other,
+    };
+    let mut input = assemble(&sources).map_err(context)?.shape;
+    input.id = format!("pair{index:03}-input");
+    input.category = a.category.clone();
+    let comp = compose(model, &input, &compose_opts).map_err(context)?;
+    let mut output = comp.shape;
+    output.id = format!("pair{index:03}-output");
+    let result = PairResult {
+        pair: index,
+        shape_a: a.id.clone(),
+        shape_b: b.id.clone(),
+        upper_parts: spec.upper.len(),
+        lower_parts: spec.lower.len(),
+        input: Scorecard::of(&input, &opts.scorecard).map_err(context)?,
+        output: Scorecard::of(&output, &opts.scorecard).map_err(context)?,
+        initial_energy: comp.initial_energy,
+        final_energy: comp.log.last().map_or(comp.initial_energy, |l| l.energy),
+        iterations: comp.log.len(),
+        added: comp.added.len(),
+        removed: comp.removed.len(),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok(PairOutcome { result, input, output })
+}
+
+/// Runs every pair in parallel (rayon), calling `done` after each; results in pair order.
+pub fn run_pairs(
+    model: &(dyn CompositionModel + Sync),
+    shapes: &[Shape],
+    pairs: &[PairSpec],
+    opts: &CrossOptions,
+    done: &(dyn Fn() + Sync),
+) -> Vec<Result<PairOutcome>> {
+    pairs
+        .par_iter()
+        .enumerate()
+        .map(|(i, spec)| {
+            let r = run_pair(model, shapes, i, spec, opts);
+            done();
+            r
+        })
+        .collect()
+}
+
+/// Which way is better for a measure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Better {
+    Lower,
+    Higher,
+}
+
+/// One measure over all pairs: means (and standard errors of the means) for input and output,
+/// and the fractions of pairs where the output is better, worse, or the same.
+#[derive(Debug, Clone, Serialize)]
+pub struct MeasureSummary {
+    pub name: String,
+    pub better: Better,
+    pub mean_input: f64,
+    pub mean_output: f64,
+    pub sem_input: f64,
+    pub sem_output: f64,
+    pub improved: f64,
+    pub worse: f64,
+    pub unchanged: f64,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CrossSummary {
+    pub pairs: usize,
+    pub failed: usize,
+    pub cut: CutRule,
+    pub seed: u64,
+    pub contact_tolerance: f64,
+    pub seconds: f64,
+    pub measures: Vec<MeasureSummary>,
+}
+
+/// The measures summarised, with how to read each from a scorecard. Booleans count as 0/1.
+pub fn measures() -> Vec<(&'static str, Better, fn(&Scorecard) -> f64)> {
+    vec![
+        ("floating_boxes", Better::Lower, |s| s.floating_boxes as f64),
+        ("has_floating", Better::Lower, |s| f64::from(u8::from(s.floating_boxes > 0))),
+        ("components", Better::Lower, |s| s.components as f64),
+        ("connection_gap", Better::Lower, |s| s.connection_gap),
+        ("interpenetration", Better::Lower, |s| s.interpenetration),
+        ("overlapping_pairs", Better::Lower, |s| s.overlapping_pairs as f64),
+        ("bilateral_symmetry_error", Better::Lower, |s| s.bilateral_symmetry_error),
+        ("symmetry_copy_error", Better::Lower, |s| s.symmetry_copy_error),
+        ("stands", Better::Higher, |s| f64::from(u8::from(s.stands))),
+        ("support_margin", Better::Higher, |s| s.support_margin),
+    ]
+}
+
+fn mean_sem(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, (var / n).sqrt())
+}
+
+/// Means and improvement fractions over the pairs that ran. Differences within 1e-9 (relative
+/// to the larger magnitude, at least 1e-12 absolute) count as unchanged.
+pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, seconds: f64) -> CrossSummary {
+    let n = results.len().max(1) as f64;
+    let measures = measures()
+        .into_iter()
+        .map(|(name, better, get)| {
+            let ins: Vec<f64> = results.iter().map(|r| get(&r.input)).collect();
+            let outs: Vec<f64> = results.iter().map(|r| get(&r.output)).collect();
+            let (mut improved, mut worse) = (0usize, 0usize);
+            for (&i, &o) in ins.iter().zip(&outs) {
+                let tol = (1e-9 * i.abs().max(o.abs())).max(1e-12);
+                let gain = match better {
+                    Better::Lower => i - o,
+                    Better::Higher => o - i,
+                };
+                if gain > tol {
+                    improved += 1;
+                } else if gain < -tol {
+                    worse += 1;
+                }
+            }
+            let (mean_input, sem_input) = mean_sem(&ins);
+            let (mean_output, sem_output) = mean_sem(&outs);
+            MeasureSummary {
+                name: name.to_string(),
+                better,
+                mean_input,
+                mean_output,
+                sem_input,
+                sem_output,
+                improved: improved as f64 / n,
+                worse: worse as f64 / n,
+                unchanged: (results.len() - improved - worse) as f64 / n,
+            }
+        })
+        .collect();
+    CrossSummary {
+        pairs: results.len(),
+        failed,
+        cut: opts.cut,
+        seed: opts.seed,
+        contact_tolerance: opts.scorecard.contact_tolerance,
+        seconds,
+        measures,
+    }
+}
+
+/// One CSV row per pair: ids, part counts, energy, and every scorecard field for the input
+/// (`in_*`) and the output (`out_*`).
+pub fn to_csv(results: &[PairResult]) -> String {
+    let fields = [
+        "parts",
+        "boxes",
+        "components",
+        "floating_boxes",
+        "connection_gap",
+        "interpenetration",
+        "overlapping_pairs",
+        "bilateral_symmetry_error",
+        "symmetry_groups",
+        "symmetry_copies",
+        "symmetry_copy_error",
+        "stands",
+        "support_margin",
+    ];
+    let mut out = String::from(
+        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,seconds",
+    );
+    for side in ["in", "out"] {
+        for f in fields {
+            out.push_str(&format!(",{side}_{f}"));
+        }
+    }
+    out.push('\n');
+    let row = |s: &Scorecard| {
+        [
+            s.parts.to_string(),
+            s.boxes.to_string(),
+            s.components.to_string(),
+            s.floating_boxes.to_string(),
+            format!("{:.6}", s.connection_gap),
+            format!("{:.6}", s.interpenetration),
+            s.overlapping_pairs.to_string(),
+            format!("{:.6}", s.bilateral_symmetry_error),
+            s.symmetry_groups.to_string(),
+            s.symmetry_copies.to_string(),
+            format!("{:.6}", s.symmetry_copy_error),
+            u8::from(s.stands).to_string(),
+            format!("{:.6}", s.support_margin),
+        ]
+        .join(",")
+    };
+    for r in results {
+        out.push_str(&format!(
+            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.3},{},{}\n",
+            r.pair,
+            r.shape_a,
+            r.shape_b,
+            r.upper_parts,
+            r.lower_parts,
+            r.initial_energy,
+            r.final_energy,
+            r.iterations,
+            r.added,
+            r.removed,
+            r.seconds,
+            row(&r.input),
+            row(&r.output)
+        ));
+    }
+    out
+}
+
+/// Input-vs-output bar charts (means ± standard error), one panel per concern, side by side in
+/// a 2 x 2 grid.
+pub fn summary_chart(summary: &CrossSummary) -> Result<RgbImage> {
+    let get = |name: &str| summary.measures.iter().find(|m| m.name == name);
+    let panels: [(&str, &[(&str, &str)]); 4] = [
+        (
+            "Connectivity",
+            &[
+                ("floating_boxes", "floating boxes"),
+                ("has_floating", "pairs with floating"),
+                ("connection_gap", "gap / diagonal"),
+            ],
+        ),
+        (
+            "Interpenetration",
+            &[("interpenetration", "overlap volume / total volume")],
+        ),
+        (
+            "Symmetry",
+            &[
+                ("bilateral_symmetry_error", "bilateral error / diag"),
+                ("symmetry_copy_error", "copy error / diag"),
+            ],
+        ),
+        (
+            "Support",
+            &[("stands", "fraction standing"), ("support_margin", "margin / diag")],
+        ),
+    ];
+    let (w, h) = (640u32, 420u32);
+    let mut out = RgbImage::filled(2 * w, 2 * h, [255, 255, 255]);
+    for (k, (title, items)) in panels.iter().enumerate() {
+        let found: Vec<(&MeasureSummary, &str)> =
+            items.iter().filter_map(|(n, label)| get(n).map(|m| (m, *label))).collect();
+        let mut chart = BarChart::new(format!("{title} ({} pairs)", summary.pairs));
+        chart.size = (w, h);
+        chart.categories = found.iter().map(|(_, l)| l.to_string()).collect();
+        chart.series = vec![
+            BarSeries::new("input", found.iter().map(|(m, _)| m.mean_input).collect())
+                .errors(found.iter().map(|(m, _)| m.sem_input).collect()),
+            BarSeries::new("composed", found.iter().map(|(m, _)| m.mean_output).collect())
+                .errors(found.iter().map(|(m, _)| m.sem_output).collect()),
+        ];
+        let img = chart.render()?;
+        out.blit(&img, (k as u32 % 2) * w, (k as u32 / 2) * h);
+    }
+    Ok(out)
+}
+
+/// Before/after pictures of some merges: for each, input above output in two views (shared
+/// scale), coloured by source (A blue-ish, B the second source colour, synthesised parts grey);
+/// merges side by side, `per_row` to a row.
+pub fn picture_grid(outcomes: &[&PairOutcome], per_row: usize) -> Result<RgbImage> {
+    if outcomes.is_empty() {
+        return Err(Error::invalid("picture grid", "no merges to draw"));
+    }
+    let opts = RenderOptions {
+        panel_width: 300,
+        panel_height: 260,
+        views: vec![View::ThreeQuarter, View::Front],
+        captions: true,
+        supersample: 2,
+        ..Default::default()
+    };
+    let tiles: Vec<RgbImage> = outcomes
+        .iter()
+        .map(|o| {
+            let by = ColorBy::Provenance {
+                sources: vec![o.result.shape_a.clone(), o.result.shape_b.clone()],
+            };
+            let mut before = RenderItem::new(&o.input, None);
+            before.colors = Some(part_colors(&o.input, &by));
+            before.caption = Some(format!(
+                "#{} in: float {} ovl {:.3}",
+                o.result.pair, o.result.input.floating_boxes, o.result.input.interpenetration
+            ));
+            let mut after = RenderItem::new(&o.output, None);
+            after.colors = Some(part_colors(&o.output, &by));
+            after.caption = Some(format!(
+                "#{} out: float {} ovl {:.3}",
+                o.result.pair, o.result.output.floating_boxes, o.result.output.interpenetration
+            ));
+            render_items(&[before, after], &opts)
+        })
+        .collect::<Result<_>>()?;
+    let per_row = per_row.clamp(1, tiles.len());
+    let (tw, th) = (tiles[0].width, tiles[0].height);
+    let rows = tiles.len().div_ceil(per_row) as u32;
+    let mut out = RgbImage::filled(tw * per_row as u32, th * rows, [255, 255, 255]);
+    for (i, t) in tiles.iter().enumerate() {
+        out.blit(t, (i % per_row) as u32 * tw, (i / per_row) as u32 * th);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Obb;
+    use crate::structure::Part;
+
+    fn chair(seat_y: f64) -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        Shape::new(
+            "c",
+            vec![
+                b([0.0, 0.8, -0.25], [0.5, 0.6, 0.05]),    // back
+                b([0.0, seat_y, 0.0], [0.5, 0.05, 0.5]),   // seat
+                b([-0.2, seat_y / 2.0, 0.2], [0.05, seat_y, 0.05]), // legs
+                b([0.2, seat_y / 2.0, 0.2], [0.05, seat_y, 0.05]),
+                b([0.0, 0.1, -0.2], [0.4, 0.03, 0.03]), // stretcher
+            ],
+            None,
+        )
+    }
+
+    #[test]
+    fn seat_cut_puts_the_seat_up_and_the_legs_down() {
+        let c = chair(0.45);
+        assert_eq!(cut_height(&c, CutRule::Seat), Some(0.45));
+        assert_eq!(split_parts(&c, CutRule::Seat), (vec![0, 1], vec![2, 3, 4]));
+        // The median of (0.8, 0.45, 0.225, 0.225, 0.1) is 0.225: legs go up with it.
+        assert_eq!(split_parts(&c, CutRule::Median), (vec![0, 1, 2, 3], vec![4]));
+    }
+
+    #[test]
+    fn pairs_are_seeded_distinct_and_complementary() {
+        let shapes: Vec<Shape> = (0..6)
+            .map(|i| {
+                let mut s = chair(0.4 + 0.02 * i as f64);
+                s.id = format!("c{i}");
+                s
+            })
+            .collect();
+        let opts = CrossOptions {
+            pairs: 10,
+            seed: 3,
+            ..Default::default()
+        };
+        let p = pick_pairs(&shapes, &opts);
+        assert_eq!(p.len(), 10);
+        assert_eq!(p, pick_pairs(&shapes, &opts));
+        let set: BTreeSet<(usize, usize)> = p.iter().map(|s| (s.a, s.b)).collect();
+        assert_eq!(set.len(), 10);
+        assert!(p.iter().all(|s| s.a != s.b && s.upper == vec![0, 1] && s.lower == vec![2, 3, 4]));
+        // Only 30 ordered pairs exist.
+        let all = pick_pairs(&shapes, &CrossOptions { pairs: 1000, ..opts });
+        assert_eq!(all.len(), 30);
+    }
+}
