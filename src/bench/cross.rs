@@ -144,6 +144,9 @@ pub struct PairResult {
     pub iterations: usize,
     pub added: usize,
     pub removed: usize,
+    /// How far composition moved the kept input parts: the mean corner distance between each
+    /// output part and the input part of the same provenance, relative to the input diagonal.
+    pub part_shift: f64,
     pub seconds: f64,
 }
 
@@ -216,9 +219,33 @@ pub fn run_pair(
         iterations: comp.log.len(),
         added: comp.added.len(),
         removed: comp.removed.len(),
+        part_shift: part_shift(&input, &output),
         seconds: start.elapsed().as_secs_f64(),
     };
-    Ok(PairOutcome { result, input, output })
+    Ok(PairOutcome {
+        result,
+        input,
+        output,
+    })
+}
+
+/// Mean corner distance between output parts and the input parts they came from (matched by
+/// provenance), relative to the input's diagonal; 0 when no part is matched.
+pub fn part_shift(input: &Shape, output: &Shape) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for p in &output.parts {
+        let Some(prov) = &p.provenance else { continue };
+        let found = input.parts.iter().find(|q| q.provenance.as_ref() == Some(prov));
+        if let Some(q) = found {
+            sum += p.obb.corner_distance(&q.obb);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64 / input.diagonal().max(1e-12)
+    }
 }
 
 /// Runs every pair in parallel (rayon), calling `done` after each; results in pair order.
@@ -258,6 +285,9 @@ pub struct MeasureSummary {
     pub mean_output: f64,
     pub sem_input: f64,
     pub sem_output: f64,
+    /// Mean over the whole source shapes the pairs were drawn from: what real shapes score
+    /// (NaN when not given).
+    pub mean_sources: f64,
     pub improved: f64,
     pub worse: f64,
     pub unchanged: f64,
@@ -271,7 +301,15 @@ pub struct CrossSummary {
     pub cut: CutRule,
     pub seed: u64,
     pub contact_tolerance: f64,
+    pub ground_tolerance: f64,
     pub seconds: f64,
+    /// Mean composition energy (total VQ error) before and after.
+    pub mean_initial_energy: f64,
+    pub mean_final_energy: f64,
+    /// Fraction of pairs where synthesis added or removed parts.
+    pub resynthesized: f64,
+    /// Mean [`PairResult::part_shift`].
+    pub mean_part_shift: f64,
     pub measures: Vec<MeasureSummary>,
 }
 
@@ -279,12 +317,16 @@ pub struct CrossSummary {
 pub fn measures() -> Vec<(&'static str, Better, fn(&Scorecard) -> f64)> {
     vec![
         ("floating_boxes", Better::Lower, |s| s.floating_boxes as f64),
-        ("has_floating", Better::Lower, |s| f64::from(u8::from(s.floating_boxes > 0))),
+        ("has_floating", Better::Lower, |s| {
+            f64::from(u8::from(s.floating_boxes > 0))
+        }),
         ("components", Better::Lower, |s| s.components as f64),
         ("connection_gap", Better::Lower, |s| s.connection_gap),
         ("interpenetration", Better::Lower, |s| s.interpenetration),
         ("overlapping_pairs", Better::Lower, |s| s.overlapping_pairs as f64),
-        ("bilateral_symmetry_error", Better::Lower, |s| s.bilateral_symmetry_error),
+        ("bilateral_symmetry_error", Better::Lower, |s| {
+            s.bilateral_symmetry_error
+        }),
         ("symmetry_copy_error", Better::Lower, |s| s.symmetry_copy_error),
         ("stands", Better::Higher, |s| f64::from(u8::from(s.stands))),
         ("support_margin", Better::Higher, |s| s.support_margin),
@@ -305,9 +347,16 @@ fn mean_sem(v: &[f64]) -> (f64, f64) {
     (m, (var / n).sqrt())
 }
 
-/// Means and improvement fractions over the pairs that ran. Differences within 1e-9 (relative
-/// to the larger magnitude, at least 1e-12 absolute) count as unchanged.
-pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, seconds: f64) -> CrossSummary {
+/// Means and improvement fractions over the pairs that ran, with the mean scores of the source
+/// shapes themselves (`sources`, may be empty) for reference. Differences within 1e-9
+/// (relative to the larger magnitude, at least 1e-12 absolute) count as unchanged.
+pub fn summarize(
+    results: &[PairResult],
+    sources: &[Scorecard],
+    failed: usize,
+    opts: &CrossOptions,
+    seconds: f64,
+) -> CrossSummary {
     let n = results.len().max(1) as f64;
     let measures = measures()
         .into_iter()
@@ -329,6 +378,7 @@ pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, sec
             }
             let (mean_input, sem_input) = mean_sem(&ins);
             let (mean_output, sem_output) = mean_sem(&outs);
+            let refs: Vec<f64> = sources.iter().map(get).collect();
             MeasureSummary {
                 name: name.to_string(),
                 better,
@@ -336,6 +386,7 @@ pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, sec
                 mean_output,
                 sem_input,
                 sem_output,
+                mean_sources: mean_sem(&refs).0,
                 improved: improved as f64 / n,
                 worse: worse as f64 / n,
                 unchanged: (results.len() - improved - worse) as f64 / n,
@@ -348,7 +399,12 @@ pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, sec
         cut: opts.cut,
         seed: opts.seed,
         contact_tolerance: opts.scorecard.contact_tolerance,
+        ground_tolerance: opts.scorecard.ground_tolerance,
         seconds,
+        mean_initial_energy: mean_sem(&results.iter().map(|r| r.initial_energy).collect::<Vec<_>>()).0,
+        mean_final_energy: mean_sem(&results.iter().map(|r| r.final_energy).collect::<Vec<_>>()).0,
+        resynthesized: results.iter().filter(|r| r.added + r.removed > 0).count() as f64 / n,
+        mean_part_shift: mean_sem(&results.iter().map(|r| r.part_shift).collect::<Vec<_>>()).0,
         measures,
     }
 }
@@ -356,51 +412,18 @@ pub fn summarize(results: &[PairResult], failed: usize, opts: &CrossOptions, sec
 /// One CSV row per pair: ids, part counts, energy, and every scorecard field for the input
 /// (`in_*`) and the output (`out_*`).
 pub fn to_csv(results: &[PairResult]) -> String {
-    let fields = [
-        "parts",
-        "boxes",
-        "components",
-        "floating_boxes",
-        "connection_gap",
-        "interpenetration",
-        "overlapping_pairs",
-        "bilateral_symmetry_error",
-        "symmetry_groups",
-        "symmetry_copies",
-        "symmetry_copy_error",
-        "stands",
-        "support_margin",
-    ];
     let mut out = String::from(
-        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,seconds",
+        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seconds",
     );
     for side in ["in", "out"] {
-        for f in fields {
+        for f in Scorecard::CSV_FIELDS {
             out.push_str(&format!(",{side}_{f}"));
         }
     }
     out.push('\n');
-    let row = |s: &Scorecard| {
-        [
-            s.parts.to_string(),
-            s.boxes.to_string(),
-            s.components.to_string(),
-            s.floating_boxes.to_string(),
-            format!("{:.6}", s.connection_gap),
-            format!("{:.6}", s.interpenetration),
-            s.overlapping_pairs.to_string(),
-            format!("{:.6}", s.bilateral_symmetry_error),
-            s.symmetry_groups.to_string(),
-            s.symmetry_copies.to_string(),
-            format!("{:.6}", s.symmetry_copy_error),
-            u8::from(s.stands).to_string(),
-            format!("{:.6}", s.support_margin),
-        ]
-        .join(",")
-    };
     for r in results {
         out.push_str(&format!(
-            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.3},{},{}\n",
+            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.3},{},{}\n",
             r.pair,
             r.shape_a,
             r.shape_b,
@@ -411,16 +434,26 @@ pub fn to_csv(results: &[PairResult]) -> String {
             r.iterations,
             r.added,
             r.removed,
+            r.part_shift,
             r.seconds,
-            row(&r.input),
-            row(&r.output)
+            r.input.csv_row(),
+            r.output.csv_row()
         ));
     }
     out
 }
 
-/// Input-vs-output bar charts (means ± standard error), one panel per concern, side by side in
-/// a 2 x 2 grid.
+/// One CSV row per source shape: its id and scorecard.
+pub fn sources_csv(shapes: &[Shape], cards: &[Scorecard]) -> String {
+    let mut out = format!("shape,{}\n", Scorecard::CSV_FIELDS.join(","));
+    for (s, c) in shapes.iter().zip(cards) {
+        out.push_str(&format!("{},{}\n", s.id, c.csv_row()));
+    }
+    out
+}
+
+/// Input-vs-output bar charts (means ± standard error, and the source shapes' means), one
+/// panel per concern, in a 2 x 2 grid.
 pub fn summary_chart(summary: &CrossSummary) -> Result<RgbImage> {
     let get = |name: &str| summary.measures.iter().find(|m| m.name == name);
     let panels: [(&str, &[(&str, &str)]); 4] = [
@@ -445,14 +478,19 @@ pub fn summary_chart(summary: &CrossSummary) -> Result<RgbImage> {
         ),
         (
             "Support",
-            &[("stands", "fraction standing"), ("support_margin", "margin / diag")],
+            &[
+                ("stands", "fraction standing"),
+                ("support_margin", "margin / diag"),
+            ],
         ),
     ];
     let (w, h) = (640u32, 420u32);
     let mut out = RgbImage::filled(2 * w, 2 * h, [255, 255, 255]);
     for (k, (title, items)) in panels.iter().enumerate() {
-        let found: Vec<(&MeasureSummary, &str)> =
-            items.iter().filter_map(|(n, label)| get(n).map(|m| (m, *label))).collect();
+        let found: Vec<(&MeasureSummary, &str)> = items
+            .iter()
+            .filter_map(|(n, label)| get(n).map(|m| (m, *label)))
+            .collect();
         let mut chart = BarChart::new(format!("{title} ({} pairs)", summary.pairs));
         chart.size = (w, h);
         chart.categories = found.iter().map(|(_, l)| l.to_string()).collect();
@@ -462,6 +500,12 @@ pub fn summary_chart(summary: &CrossSummary) -> Result<RgbImage> {
             BarSeries::new("composed", found.iter().map(|(m, _)| m.mean_output).collect())
                 .errors(found.iter().map(|(m, _)| m.sem_output).collect()),
         ];
+        if found.iter().any(|(m, _)| m.mean_sources.is_finite()) {
+            chart.series.push(BarSeries::new(
+                "whole source shapes",
+                found.iter().map(|(m, _)| m.mean_sources).collect(),
+            ));
+        }
         let img = chart.render()?;
         out.blit(&img, (k as u32 % 2) * w, (k as u32 / 2) * h);
     }
@@ -469,7 +513,7 @@ pub fn summary_chart(summary: &CrossSummary) -> Result<RgbImage> {
 }
 
 /// Before/after pictures of some merges: for each, input above output in two views (shared
-/// scale), coloured by source (A blue-ish, B the second source colour, synthesised parts grey);
+/// scale), coloured by source (A red, B green, synthesised parts blue);
 /// merges side by side, `per_row` to a row.
 pub fn picture_grid(outcomes: &[&PairOutcome], per_row: usize) -> Result<RgbImage> {
     if outcomes.is_empty() {
@@ -525,8 +569,8 @@ mod tests {
         Shape::new(
             "c",
             vec![
-                b([0.0, 0.8, -0.25], [0.5, 0.6, 0.05]),    // back
-                b([0.0, seat_y, 0.0], [0.5, 0.05, 0.5]),   // seat
+                b([0.0, 0.8, -0.25], [0.5, 0.6, 0.05]),             // back
+                b([0.0, seat_y, 0.0], [0.5, 0.05, 0.5]),            // seat
                 b([-0.2, seat_y / 2.0, 0.2], [0.05, seat_y, 0.05]), // legs
                 b([0.2, seat_y / 2.0, 0.2], [0.05, seat_y, 0.05]),
                 b([0.0, 0.1, -0.2], [0.4, 0.03, 0.03]), // stretcher
@@ -563,7 +607,9 @@ mod tests {
         assert_eq!(p, pick_pairs(&shapes, &opts));
         let set: BTreeSet<(usize, usize)> = p.iter().map(|s| (s.a, s.b)).collect();
         assert_eq!(set.len(), 10);
-        assert!(p.iter().all(|s| s.a != s.b && s.upper == vec![0, 1] && s.lower == vec![2, 3, 4]));
+        assert!(p
+            .iter()
+            .all(|s| s.a != s.b && s.upper == vec![0, 1] && s.lower == vec![2, 3, 4]));
         // Only 30 ordered pairs exist.
         let all = pick_pairs(&shapes, &CrossOptions { pairs: 1000, ..opts });
         assert_eq!(all.len(), 30);

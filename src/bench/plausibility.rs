@@ -81,14 +81,24 @@ pub struct Support {
     pub contact_points: usize,
 }
 
+/// [`support_with`] with corners within 1% of the diagonal of the lowest point on the ground.
 pub fn support(boxes: &[Obb]) -> Support {
+    support_with(boxes, 0.01)
+}
+
+/// Support with corners within `ground_tolerance` (relative to the diagonal) of the lowest
+/// point counted as touching the ground. Real part boxes end at slightly different heights (a
+/// chair's rear legs a little longer than its front legs), so an exact test would stand such a
+/// chair on two legs; a tolerance of a few percent treats it as resting on all of them, as it
+/// would after settling.
+pub fn support_with(boxes: &[Obb], ground_tolerance: f64) -> Support {
     let corners: Vec<Vec3> = boxes.iter().flat_map(|b| b.corners()).collect();
     let (lo, hi) = crate::geom::obb::bounds_of(boxes).unwrap_or((Vec3::zeros(), Vec3::zeros()));
     let diag = (hi - lo).norm().max(1e-12);
     let ground = lo.y;
     let touching: Vec<Vector2<f64>> = corners
         .iter()
-        .filter(|c| c.y <= ground + 0.01 * diag)
+        .filter(|c| c.y <= ground + ground_tolerance * diag)
         .map(|c| Vector2::new(c.x, c.z))
         .collect();
     let mass: f64 = boxes.iter().map(|b| b.volume()).sum();

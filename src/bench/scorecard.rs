@@ -12,7 +12,7 @@
 //! All measures run on the shape's placed boxes (implied symmetry instances generated), since
 //! those are the physical pieces.
 
-use super::plausibility::{bilateral_symmetry_error, support};
+use super::plausibility::{bilateral_symmetry_error, support_with};
 use crate::error::{Error, Result};
 use crate::geom::contact::{box_distance, overlap_volume, ContactGraph};
 use crate::geom::Obb;
@@ -24,12 +24,16 @@ use serde::Serialize;
 pub struct ScorecardOptions {
     /// Boxes at most this far apart (relative to the shape diagonal) touch.
     pub contact_tolerance: f64,
+    /// Box corners this close (relative to the diagonal) to the lowest point rest on the
+    /// ground ([`support_with`]).
+    pub ground_tolerance: f64,
 }
 
 impl Default for ScorecardOptions {
     fn default() -> Self {
         ScorecardOptions {
             contact_tolerance: 0.02,
+            ground_tolerance: 0.03,
         }
     }
 }
@@ -68,6 +72,8 @@ pub struct Scorecard {
     /// Signed distance of the centre of mass to the support polygon's edge, relative to the
     /// diagonal: positive inside.
     pub support_margin: f64,
+    /// Box corners resting on the ground (see [`ScorecardOptions::ground_tolerance`]).
+    pub ground_contacts: usize,
 }
 
 impl Scorecard {
@@ -75,11 +81,16 @@ impl Scorecard {
     /// invalid hierarchy is an error naming the shape and part.
     pub fn of(shape: &Shape, opts: &ScorecardOptions) -> Result<Scorecard> {
         shape.validate()?;
-        if !(opts.contact_tolerance.is_finite() && opts.contact_tolerance >= 0.0) {
-            return Err(Error::invalid(
-                "scorecard options",
-                format!("contact tolerance {} must be >= 0", opts.contact_tolerance),
-            ));
+        for (name, v) in [
+            ("contact tolerance", opts.contact_tolerance),
+            ("ground tolerance", opts.ground_tolerance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(
+                    "scorecard options",
+                    format!("{name} {v} must be >= 0"),
+                ));
+            }
         }
         for (i, p) in shape.parts.iter().enumerate() {
             let b = &p.obb;
@@ -123,7 +134,7 @@ impl Scorecard {
         let total_volume: f64 = boxes.iter().map(Obb::volume).sum();
 
         let (groups, copies, copy_error) = symmetry_copy_error(shape);
-        let s = support(&boxes);
+        let s = support_with(&boxes, opts.ground_tolerance);
         Ok(Scorecard {
             parts: shape.parts.len(),
             boxes: boxes.len(),
@@ -138,7 +149,49 @@ impl Scorecard {
             symmetry_copy_error: copy_error / diag,
             stands: s.stands,
             support_margin: s.margin,
+            ground_contacts: s.contact_points,
         })
+    }
+}
+
+impl Scorecard {
+    /// Column names of [`Scorecard::csv_row`].
+    pub const CSV_FIELDS: [&'static str; 14] = [
+        "parts",
+        "boxes",
+        "components",
+        "floating_boxes",
+        "connection_gap",
+        "interpenetration",
+        "overlapping_pairs",
+        "bilateral_symmetry_error",
+        "symmetry_groups",
+        "symmetry_copies",
+        "symmetry_copy_error",
+        "stands",
+        "support_margin",
+        "ground_contacts",
+    ];
+
+    /// The fields as comma-separated values (booleans as 0/1).
+    pub fn csv_row(&self) -> String {
+        [
+            self.parts.to_string(),
+            self.boxes.to_string(),
+            self.components.to_string(),
+            self.floating_boxes.to_string(),
+            format!("{:.6}", self.connection_gap),
+            format!("{:.6}", self.interpenetration),
+            self.overlapping_pairs.to_string(),
+            format!("{:.6}", self.bilateral_symmetry_error),
+            self.symmetry_groups.to_string(),
+            self.symmetry_copies.to_string(),
+            format!("{:.6}", self.symmetry_copy_error),
+            u8::from(self.stands).to_string(),
+            format!("{:.6}", self.support_margin),
+            self.ground_contacts.to_string(),
+        ]
+        .join(",")
     }
 }
 

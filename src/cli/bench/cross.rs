@@ -3,9 +3,10 @@
 
 use indicatif::{ProgressBar, ProgressStyle};
 use scores::bench::cross::{
-    pick_pairs, picture_grid, run_pairs, summarize, summary_chart, to_csv, CrossOptions, CutRule, PairOutcome,
+    pick_pairs, picture_grid, run_pairs, sources_csv, summarize, summary_chart, to_csv, CrossOptions,
+    CutRule, PairOutcome,
 };
-use scores::bench::scorecard::ScorecardOptions;
+use scores::bench::scorecard::{Scorecard, ScorecardOptions};
 use scores::compose::optimize::ComposeOptions;
 use scores::error::write_file;
 use scores::io::{save_shape, DatasetIndex, Split};
@@ -15,7 +16,13 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// Files the benchmark writes into its output folder (plus `shapes/`).
-const OUTPUT_FILES: &[&str] = &["pairs.csv", "summary.json", "scorecard.png", "before_after.png"];
+const OUTPUT_FILES: &[&str] = &[
+    "pairs.csv",
+    "sources.csv",
+    "summary.json",
+    "scorecard.png",
+    "before_after.png",
+];
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Cut {
@@ -60,6 +67,9 @@ pub struct Args {
     /// Boxes this close (relative to the shape diagonal) touch.
     #[arg(long, default_value_t = 0.02)]
     contact_tolerance: f64,
+    /// Box corners this close (relative to the diagonal) to the lowest point rest on the ground.
+    #[arg(long, default_value_t = 0.03)]
+    ground_tolerance: f64,
     /// Merges drawn in before_after.png (the first ones).
     #[arg(long, default_value_t = 6)]
     pictures: usize,
@@ -83,6 +93,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.contact_tolerance.is_finite() && args.contact_tolerance >= 0.0,
         "--contact-tolerance must be a number >= 0, got {}",
         args.contact_tolerance
+    );
+    anyhow::ensure!(
+        args.ground_tolerance.is_finite() && args.ground_tolerance >= 0.0,
+        "--ground-tolerance must be a number >= 0, got {}",
+        args.ground_tolerance
     );
     if !args.force && OUTPUT_FILES.iter().any(|f| args.out.join(f).exists()) {
         anyhow::bail!(
@@ -119,10 +134,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         scorecard: ScorecardOptions {
             contact_tolerance: args.contact_tolerance,
+            ground_tolerance: args.ground_tolerance,
         },
     };
     let pairs = pick_pairs(&shapes, &opts);
-    anyhow::ensure!(!pairs.is_empty(), "no pair of shapes has both upper and lower parts");
+    anyhow::ensure!(
+        !pairs.is_empty(),
+        "no pair of shapes has both upper and lower parts"
+    );
     if pairs.len() < args.pairs {
         eprintln!("only {} pairs are possible", pairs.len());
     }
@@ -147,15 +166,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     anyhow::ensure!(!ok.is_empty(), "every merge failed");
     let results: Vec<_> = ok.iter().map(|o| o.result.clone()).collect();
-    let summary = summarize(&results, failed, &opts, start.elapsed().as_secs_f64());
+    // What the real shapes of the split score, for reference.
+    let sources: Vec<Scorecard> = shapes
+        .iter()
+        .map(|s| Scorecard::of(s, &opts.scorecard))
+        .collect::<scores::Result<_>>()?;
+    let summary = summarize(&results, &sources, failed, &opts, start.elapsed().as_secs_f64());
 
     let dir = &args.out;
     std::fs::create_dir_all(dir.join("shapes"))?;
     for o in &ok {
         save_shape(&o.input, dir.join("shapes").join(format!("{}.json", o.input.id)))?;
-        save_shape(&o.output, dir.join("shapes").join(format!("{}.json", o.output.id)))?;
+        save_shape(
+            &o.output,
+            dir.join("shapes").join(format!("{}.json", o.output.id)),
+        )?;
     }
     write_file(dir.join("pairs.csv"), to_csv(&results).as_bytes())?;
+    write_file(dir.join("sources.csv"), sources_csv(&shapes, &sources).as_bytes())?;
     write_file(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
@@ -172,19 +200,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.seconds
     );
     println!(
-        "{:<26} {:>10} {:>10} {:>9} {:>7}",
-        "measure", "input", "composed", "improved", "worse"
+        "{:<26} {:>10} {:>10} {:>9} {:>7} {:>10}",
+        "measure", "input", "composed", "improved", "worse", "sources"
     );
     for m in &summary.measures {
         println!(
-            "{:<26} {:>10.4} {:>10.4} {:>8.0}% {:>6.0}%",
+            "{:<26} {:>10.4} {:>10.4} {:>8.0}% {:>6.0}% {:>10.4}",
             m.name,
             m.mean_input,
             m.mean_output,
             100.0 * m.improved,
-            100.0 * m.worse
+            100.0 * m.worse,
+            m.mean_sources
         );
     }
+    println!(
+        "energy {:.3} -> {:.3}; {:.0}% of pairs re-synthesised parts; kept parts moved {:.4} of the diagonal on average",
+        summary.mean_initial_energy,
+        summary.mean_final_energy,
+        100.0 * summary.resynthesized,
+        summary.mean_part_shift
+    );
     println!("results in {}", dir.display());
     Ok(())
 }
