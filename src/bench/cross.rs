@@ -313,8 +313,11 @@ pub struct CrossSummary {
     pub measures: Vec<MeasureSummary>,
 }
 
+/// A summarised measure: its name, which way is better, and how to read it from a scorecard.
+pub type Measure = (&'static str, Better, fn(&Scorecard) -> f64);
+
 /// The measures summarised, with how to read each from a scorecard. Booleans count as 0/1.
-pub fn measures() -> Vec<(&'static str, Better, fn(&Scorecard) -> f64)> {
+pub fn measures() -> Vec<Measure> {
     vec![
         ("floating_boxes", Better::Lower, |s| s.floating_boxes as f64),
         ("has_floating", Better::Lower, |s| {
