@@ -1,21 +1,22 @@
-//! `scores bench ...`: the evaluation commands.
+//! `scores bench ...`: evaluation jobs writing CSV, JSON and PNG results.
 
+mod cross;
 mod structmerge;
 
-#[derive(clap::Subcommand)]
+use clap::Subcommand;
+
+#[derive(Subcommand)]
 pub enum BenchCommand {
     /// StructMerge: merge error under noise, displacement, per iteration, and flexible merges.
     Structmerge(structmerge::Args),
+    /// Cross-shape merges (upper parts of A + lower parts of B) over random pairs: a
+    /// plausibility scorecard of the input and of the composed output.
+    Cross(cross::Args),
 }
 
-#[derive(clap::Args)]
-pub struct Args {
-    #[command(subcommand)]
-    command: BenchCommand,
-}
-
-pub fn run(args: Args) -> anyhow::Result<()> {
-    match args.command {
+pub fn run(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
         BenchCommand::Structmerge(a) => structmerge::run(a),
+        BenchCommand::Cross(a) => cross::run(a),
     }
 }
