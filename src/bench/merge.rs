@@ -165,16 +165,22 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
             input = without_part(&input, victim)?;
         }
         Flex::Redundant(pick) => {
-            // Only a part with a leaf of its own can get a sibling (not an explicit copy).
+            // Only a part with a leaf of its own, outside the generator of a group with
+            // explicit copies, can get a sibling (the copies must keep matching).
             let h = input.hierarchy.as_ref().expect("assembled shapes have a hierarchy");
-            let leaves: Vec<usize> = h
-                .nodes
-                .iter()
-                .filter_map(|n| match n {
-                    Node::Leaf { part } => Some(*part),
+            let parents = h.parents();
+            let leaves: Vec<usize> = (0..h.nodes.len())
+                .filter_map(|id| match h.nodes[id] {
+                    Node::Leaf { part } if !h.under_explicit_copies(&parents, id) => Some(part),
                     _ => None,
                 })
                 .collect();
+            if leaves.is_empty() {
+                return Err(Error::invalid(
+                    format!("StructMerge case of {}", shape.id),
+                    "no part can be duplicated",
+                ));
+            }
             let original = pick_part(&truth, pick, &leaves, &mut rng);
             input = with_duplicate(&input, original, 0.03 * scale, &mut rng)?;
         }

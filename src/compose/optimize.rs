@@ -150,15 +150,17 @@ pub fn mean_internal_error(h: &Hierarchy, errors: &[f64]) -> f64 {
     }
 }
 
-/// Nodes worth trying to re-synthesise: internal, not the root, eta above the threshold, with
+/// Nodes worth trying to re-synthesise (not under a group with explicit copies): internal, not the root, eta above the threshold, with
 /// a size the synthesis decoder was trained on; largest eta first, at most
 /// `synthesis_candidates` of them.
 fn synthesis_candidates(h: &Hierarchy, etas: &[f64], opts: &ComposeOptions) -> Vec<NodeId> {
+    let parents = h.parents();
     let mut c: Vec<NodeId> = h
         .post_order()
         .into_iter()
         .filter(|&id| id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > opts.eta_threshold)
         .filter(|&id| (2..=opts.synthesis_max_parts).contains(&h.all_parts(id).len()))
+        .filter(|&id| !h.under_explicit_copies(&parents, id))
         .collect();
     c.sort_by(|&a, &b| etas[b].total_cmp(&etas[a]));
     c.truncate(opts.synthesis_candidates);

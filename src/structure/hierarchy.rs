@@ -415,6 +415,20 @@ impl Hierarchy {
         out.push(node)
     }
 
+    /// Whether a symmetry group with explicit copies lies strictly above `id` (`parents` from
+    /// [`Hierarchy::parents`]): editing parts there would change the group's generator, which
+    /// its copies must match.
+    pub fn under_explicit_copies(&self, parents: &[Option<NodeId>], id: NodeId) -> bool {
+        let mut up = parents[id];
+        while let Some(p) = up {
+            if matches!(&self.nodes[p], Node::Sym { copies, .. } if !copies.is_empty()) {
+                return true;
+            }
+            up = parents[p];
+        }
+        false
+    }
+
     /// Joins two hierarchies under a new adjacency root; parts of `right` are offset by
     /// `right_part_offset`.
     pub fn join(left: &Hierarchy, right: &Hierarchy, right_part_offset: usize) -> Hierarchy {

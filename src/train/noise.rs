@@ -211,19 +211,6 @@ fn under(parents: &[Option<NodeId>], mut id: NodeId, top: NodeId) -> bool {
     }
 }
 
-/// Whether some symmetry node with explicit copies lies strictly above `id`: adding or
-/// removing a part there would change that group's generator and break its copy count.
-fn under_explicit_copies(h: &Hierarchy, parents: &[Option<NodeId>], id: NodeId) -> bool {
-    let mut up = parents[id];
-    while let Some(p) = up {
-        if matches!(&h.nodes[p], Node::Sym { copies, .. } if !copies.is_empty()) {
-            return true;
-        }
-        up = parents[p];
-    }
-    false
-}
-
 /// Rebuilds a tree after editing its arena: drops unreachable nodes and unused boxes,
 /// renumbering both; returns the new id of `keep`.
 fn rebuild(h: &Hierarchy, boxes: &[Obb], keep: NodeId) -> (Tree, NodeId) {
@@ -279,7 +266,7 @@ pub fn remove_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(Tree
         if let Some(p) = par[u] {
             if matches!(h.nodes[p], Node::Adj { .. })
                 && under(&par, p, top)
-                && !under_explicit_copies(h, &par, p)
+                && !h.under_explicit_copies(&par, p)
             {
                 units.push((u, p));
             }
@@ -324,7 +311,7 @@ pub fn duplicate_part(tree: &Tree, top: NodeId, rng: &mut impl Rng) -> Option<(T
         .filter(|&id| {
             matches!(h.nodes[id], Node::Leaf { .. })
                 && under(&par, id, top)
-                && !under_explicit_copies(h, &par, id)
+                && !h.under_explicit_copies(&par, id)
         })
         .collect();
     if leaves.is_empty() {
