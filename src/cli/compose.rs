@@ -44,6 +44,13 @@ pub struct Args {
     /// with the GRASS-trained chair model).
     #[arg(long)]
     scale_to: Option<f64>,
+    /// Dataset folder (index.json + shapes with part meshes, e.g. an imported PSB) whose parts
+    /// fill synthesised boxes; the sources' own parts when omitted.
+    #[arg(long)]
+    parts_db: Option<PathBuf>,
+    /// Keep parts where their boxes put them (no least-squares docking of adjacent parts).
+    #[arg(long)]
+    no_docking: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -83,6 +90,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overwrite: args.force,
         any_category: args.any_category,
         scale_to: args.scale_to,
+        parts_db: args.parts_db,
+        docking: !args.no_docking,
     };
     let (_, report) = run_job(&job)?;
     println!(
@@ -103,6 +112,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "  removed part {} of {}",
             r.source_part.map(|p| p.to_string()).unwrap_or("?".into()),
             r.source.as_deref().unwrap_or("?")
+        );
+    }
+    if let Some(r) = &report.retrieval {
+        for p in &r.retrieved {
+            println!(
+                "  part {} filled with part {} of {} (distance {:.3})",
+                p.index, p.db_part, p.db_shape, p.distance
+            );
+        }
+        for p in &r.boxes_only {
+            println!("  part {} stays a box: {}", p.index, p.reason);
+        }
+    }
+    if let Some(d) = &report.docking {
+        println!(
+            "  docking: {} adjacent pairs, gap max {:.2}% -> {:.2}%, mean {:.2}% -> {:.2}% of the diagonal",
+            d.pairs.len(),
+            d.gap_before_max_pct,
+            d.gap_after_max_pct,
+            d.gap_before_mean_pct,
+            d.gap_after_mean_pct
         );
     }
     println!("wrote {}", args.out.display());

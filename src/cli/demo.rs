@@ -68,6 +68,8 @@ fn compose_pair(args: &Args, name: &str, a: &Path, b: &Path, scale_to: Option<f6
         overwrite: true,
         any_category: false,
         scale_to,
+        parts_db: None,
+        docking: true,
     };
     let (_, r) = compose_job(&job)?;
     println!(

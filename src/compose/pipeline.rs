@@ -12,7 +12,12 @@ use crate::model::Model;
 use crate::plot::{LineChart, Series};
 use crate::render::{part_colors, render_items, save_png, ColorBy, RenderItem, RenderOptions, View};
 use crate::structure::Shape;
-use crate::transfer::{transfer_meshes, SourceGeometry, TransferReport};
+use crate::transfer::docking::source_contact_filter;
+use crate::transfer::retrieval::{context_codes, ContextCode, DatabaseOptions};
+use crate::transfer::{
+    dock_mesh_files, retrieve_meshes, transfer_meshes, DockingOptions, DockingReport, PartDatabase,
+    RetrievalOptions, RetrievalReport, SourceGeometry, TransferReport,
+};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -44,6 +49,10 @@ pub struct ComposeJob {
     /// Scale each source uniformly so its bounding diagonal has this length (datasets differ
     /// in units: GRASS chairs are about 1.5 across, PSB chairs about 2).
     pub scale_to: Option<f64>,
+    /// Dataset folder whose part meshes fill synthesised boxes (the sources when `None`).
+    pub parts_db: Option<PathBuf>,
+    /// Close small gaps between adjacent parts by least squares after the meshes are placed.
+    pub docking: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -68,6 +77,10 @@ pub struct ComposeReport {
     pub seconds_hierarchy_inference: f64,
     pub seconds_adjustment: f64,
     pub meshes: TransferReport,
+    /// How synthesised boxes were filled with database parts (when there were any).
+    pub retrieval: Option<RetrievalReport>,
+    /// Gaps between adjacent parts before and after docking (when enabled).
+    pub docking: Option<DockingReport>,
     pub log: Vec<super::optimize::IterationLog>,
 }
 
@@ -102,6 +115,15 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         return Err(Error::invalid("composition", "give at least one --source"));
     }
     check_output_folder(job)?;
+    if let Some(db) = &job.parts_db {
+        // A bad database folder fails before the (longer) composition runs.
+        crate::io::dataset::DatasetIndex::load(db).map_err(|e| {
+            Error::invalid(
+                db.display().to_string(),
+                format!("--parts-db needs a dataset folder with index.json: {e}"),
+            )
+        })?;
+    }
     let model = Model::load(&job.model_dir)?;
     let shapes: Vec<Shape> = job
         .sources
@@ -169,7 +191,8 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         })
         .collect();
     let mut result = composition.shape.clone();
-    let meshes = transfer_meshes(&mut result, &geometry, dir)?;
+    let mut meshes = transfer_meshes(&mut result, &geometry, dir)?;
+    let (retrieval, docking) = fill_and_dock(job, &model, &mut result, &geometry, &mut meshes)?;
     let mut input = assembly.shape.clone();
     transfer_meshes(&mut input, &geometry, &dir.join("input"))?;
     for p in input.parts.iter_mut() {
@@ -276,6 +299,8 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         seconds_hierarchy_inference: composition.log.iter().map(|l| l.seconds_inference).sum(),
         seconds_adjustment: composition.log.iter().map(|l| l.seconds_adjustment).sum(),
         meshes,
+        retrieval,
+        docking,
         log: composition.log.clone(),
     };
     write_file(
@@ -285,4 +310,53 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             .as_bytes(),
     )?;
     Ok((composition, report))
+}
+
+/// Fills synthesised boxes with retrieved database parts, then docks adjacent parts; meshes are
+/// files under the output folder throughout.
+fn fill_and_dock(
+    job: &ComposeJob,
+    model: &Model,
+    result: &mut Shape,
+    geometry: &[SourceGeometry],
+    meshes: &mut TransferReport,
+) -> Result<(Option<RetrievalReport>, Option<DockingReport>)> {
+    let dir = &job.out_dir;
+    let synthesized = result
+        .parts
+        .iter()
+        .any(|p| p.provenance.is_none() && p.mesh.is_none());
+    let retrieval = if synthesized {
+        let opts = DatabaseOptions {
+            code: ContextCode::Outer,
+            code_diagonal: Some(result.diagonal()),
+        };
+        let db = match &job.parts_db {
+            Some(d) => PartDatabase::load(d, Some(model), &opts)?,
+            None => PartDatabase::from_shapes(geometry, "sources", Some(model), &opts)?,
+        };
+        let codes = context_codes(model, &[&*result], ContextCode::Outer, None).pop();
+        let ropts = RetrievalOptions {
+            any_category: job.any_category,
+            ..Default::default()
+        };
+        let r = retrieve_meshes(result, &db, codes.as_deref(), &ropts, dir)?;
+        meshes.transferred += r.retrieved.len();
+        meshes.boxes_only = meshes.boxes_only.saturating_sub(r.retrieved.len());
+        meshes
+            .files
+            .extend(r.retrieved.iter().map(|p| dir.join(&p.mesh)));
+        Some(r)
+    } else {
+        None
+    };
+    let docking = if job.docking {
+        let opts = DockingOptions::default();
+        let before = result.clone();
+        let keep = source_contact_filter(&before, geometry, opts.contact_tol);
+        Some(dock_mesh_files(result, dir, &opts, &keep)?)
+    } else {
+        None
+    };
+    Ok((retrieval, docking))
 }

@@ -11,16 +11,16 @@ use parry3d_f64::math::{Mat3 as GMat3, Pose, Rot3, Vector as GVec};
 use parry3d_f64::query;
 use parry3d_f64::shape::Cuboid;
 
-fn to_glam(v: &Vec3) -> GVec {
+pub(crate) fn to_glam(v: &Vec3) -> GVec {
     GVec::new(v.x, v.y, v.z)
 }
 
-fn from_glam(v: GVec) -> Vec3 {
+pub(crate) fn from_glam(v: GVec) -> Vec3 {
     Vec3::new(v.x, v.y, v.z)
 }
 
 /// The box as a parry cuboid placed by a pose (parry works in glam types).
-fn to_parry(o: &Obb) -> (Pose, Cuboid) {
+pub(crate) fn to_parry(o: &Obb) -> (Pose, Cuboid) {
     let m = GMat3::from_cols(to_glam(&o.axes[0]), to_glam(&o.axes[1]), to_glam(&o.axes[2]));
     let pose = Pose::from_parts(to_glam(&o.center), Rot3::from_mat3(&m).normalize());
     (pose, Cuboid::new(to_glam(&o.half_lengths())))

@@ -1,6 +1,12 @@
 //! Geometry transfer: real part meshes follow their boxes from the sources into the composed
 //! shape (paper, "Synthesizing fine-grained shape geometry").
 
+pub mod docking;
+pub mod retrieval;
+
+pub use docking::{dock, dock_mesh_files, DockingOptions, DockingReport};
+pub use retrieval::{retrieve_meshes, PartDatabase, RetrievalOptions, RetrievalReport};
+
 use crate::error::{Error, Result};
 use crate::geom::Mesh;
 use crate::io::export::load_part_mesh;
