@@ -343,9 +343,7 @@ fn fill_and_dock(
         let r = retrieve_meshes(result, &db, codes.as_deref(), &ropts, dir)?;
         meshes.transferred += r.retrieved.len();
         meshes.boxes_only = meshes.boxes_only.saturating_sub(r.retrieved.len());
-        meshes
-            .files
-            .extend(r.retrieved.iter().map(|p| dir.join(&p.mesh)));
+        meshes.files.extend(r.retrieved.iter().map(|p| dir.join(&p.mesh)));
         Some(r)
     } else {
         None

@@ -7,7 +7,9 @@
 
 use super::SourceGeometry;
 use crate::error::Result;
-use crate::geom::contact::{closest_points as box_closest, from_glam, overlap_volume, to_glam, to_parry, ContactGraph};
+use crate::geom::contact::{
+    closest_points as box_closest, from_glam, overlap_volume, to_glam, to_parry, ContactGraph,
+};
 use crate::geom::{Mesh, Obb, Vec3};
 use crate::io::export::load_part_mesh;
 use crate::io::obj::write_obj;
@@ -85,7 +87,7 @@ pub struct DockingReport {
 
 /// A part's geometry for closest-point queries.
 enum Geo {
-    Mesh(TriMesh),
+    Mesh(Box<TriMesh>),
     Box(Pose, Cuboid),
 }
 
@@ -94,7 +96,7 @@ impl Geo {
         if let Some(m) = mesh.filter(|m| !m.triangles.is_empty()) {
             let verts = m.positions.iter().map(to_glam).collect();
             if let Ok(t) = TriMesh::new(verts, m.triangles.clone()) {
-                return Geo::Mesh(t);
+                return Geo::Mesh(Box::new(t));
             }
         }
         let (p, c) = to_parry(obb);
@@ -103,7 +105,7 @@ impl Geo {
 
     fn pose_shape(&self) -> (Pose, &dyn parry3d_f64::shape::Shape) {
         match self {
-            Geo::Mesh(t) => (Pose::IDENTITY, t),
+            Geo::Mesh(t) => (Pose::IDENTITY, t.as_ref()),
             Geo::Box(p, c) => (*p, c),
         }
     }
@@ -172,7 +174,9 @@ pub fn dock(
     let tol = opts.contact_tol * diag;
     let boxes0 = shape.boxes();
     let meshes0: Vec<Option<Mesh>> = (0..n).map(|i| meshes.get(i).cloned().flatten()).collect();
-    let geos0: Vec<Geo> = (0..n).map(|i| Geo::new(&boxes0[i], meshes0[i].as_ref())).collect();
+    let geos0: Vec<Geo> = (0..n)
+        .map(|i| Geo::new(&boxes0[i], meshes0[i].as_ref()))
+        .collect();
     let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
     for e in ContactGraph::build_abs(&boxes0, tol).edges {
         if !keep_pair(e.a, e.b) {
@@ -202,7 +206,12 @@ pub fn dock(
                 let perm = [0, 1, 2].map(|j| {
                     let d = lin * boxes0[g].axes[j];
                     (0..3)
-                        .max_by(|&x, &y| boxes0[c].axes[x].dot(&d).abs().total_cmp(&boxes0[c].axes[y].dot(&d).abs()))
+                        .max_by(|&x, &y| {
+                            boxes0[c].axes[x]
+                                .dot(&d)
+                                .abs()
+                                .total_cmp(&boxes0[c].axes[y].dot(&d).abs())
+                        })
                         .unwrap_or(j)
                 });
                 sym.push((g, c, lin, perm));
@@ -213,7 +222,13 @@ pub fn dock(
     let stiff: Vec<f64> = shape
         .parts
         .iter()
-        .map(|p| if p.provenance.is_none() { opts.synthesized_factor } else { 1.0 })
+        .map(|p| {
+            if p.provenance.is_none() {
+                opts.synthesized_factor
+            } else {
+                1.0
+            }
+        })
         .collect();
     let mut motion = vec![
         Motion {
@@ -248,7 +263,8 @@ pub fn dock(
         };
         let jac = |k: usize, p: &Vec3, sign: f64| {
             let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();
-            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() * sign));
+            j.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(Matrix3::identity() * sign));
             let local = boxes[k].to_local(p);
             for a in 0..3 {
                 j.fixed_view_mut::<3, 1>(0, 3 + a)
@@ -281,7 +297,11 @@ pub fn dock(
             jc.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
             let mut jg = nalgebra::SMatrix::<f64, 3, 6>::zeros();
             jg.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-lin));
-            add(&[(c, jc), (g, jg)], motion[c].t - lin * motion[g].t, opts.symmetry_weight);
+            add(
+                &[(c, jc), (g, jg)],
+                motion[c].t - lin * motion[g].t,
+                opts.symmetry_weight,
+            );
             if opts.scales {
                 let mut jc = nalgebra::SMatrix::<f64, 3, 6>::zeros();
                 let mut jg = nalgebra::SMatrix::<f64, 3, 6>::zeros();
@@ -304,7 +324,8 @@ pub fn dock(
             mk.t += Vec3::new(x[k * dof], x[k * dof + 1], x[k * dof + 2]);
             if opts.scales {
                 let s = Vec3::new(x[k * dof + 3], x[k * dof + 4], x[k * dof + 5]);
-                let total = (Vec3::repeat(1.0) + mk.s).component_mul(&(Vec3::repeat(1.0) + s)) - Vec3::repeat(1.0);
+                let total =
+                    (Vec3::repeat(1.0) + mk.s).component_mul(&(Vec3::repeat(1.0) + s)) - Vec3::repeat(1.0);
                 mk.s = total.map(|v| v.clamp(-opts.max_scale, opts.max_scale));
             }
         }
@@ -312,7 +333,11 @@ pub fn dock(
         let moved: Vec<Option<Mesh>> = (0..n)
             .map(|k| {
                 meshes0[k].as_ref().map(|m| Mesh {
-                    positions: m.positions.iter().map(|p| motion[k].apply_point(&boxes0[k], p)).collect(),
+                    positions: m
+                        .positions
+                        .iter()
+                        .map(|p| motion[k].apply_point(&boxes0[k], p))
+                        .collect(),
                     triangles: m.triangles.clone(),
                 })
             })
@@ -330,7 +355,11 @@ pub fn dock(
         shape.parts[k].obb = boxes[k];
         if let (Some(slot), Some(m0)) = (meshes.get_mut(k), &meshes0[k]) {
             *slot = Some(Mesh {
-                positions: m0.positions.iter().map(|p| motion[k].apply_point(&boxes0[k], p)).collect(),
+                positions: m0
+                    .positions
+                    .iter()
+                    .map(|p| motion[k].apply_point(&boxes0[k], p))
+                    .collect(),
                 triangles: m0.triangles.clone(),
             });
         }
@@ -376,7 +405,12 @@ pub fn dock_mesh_files(
     let mut meshes: Vec<Option<Mesh>> = shape
         .parts
         .iter()
-        .map(|p| p.mesh.as_ref().map(|m| load_part_mesh(&folder.join(m))).transpose())
+        .map(|p| {
+            p.mesh
+                .as_ref()
+                .map(|m| load_part_mesh(&folder.join(m)))
+                .transpose()
+        })
         .collect::<Result<_>>()?;
     let report = dock(shape, &mut meshes, opts, keep_pair);
     for (p, m) in shape.parts.iter().zip(&meshes) {

@@ -124,7 +124,11 @@ impl PartDescriptor {
         }
         if let (Some(a), Some(b)) = (&self.code, &other.code) {
             if a.len() == b.len() {
-                d += w.code * a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>();
+                d += w.code
+                    * a.iter()
+                        .zip(b)
+                        .map(|(x, y)| ((x - y) as f64).powi(2))
+                        .sum::<f64>();
             }
         }
         d
@@ -500,7 +504,9 @@ pub fn retrieve_meshes(
         i
     };
     let descs = describe_shape(composed, codes);
-    let category = (!opts.any_category).then_some(composed.category.as_deref()).flatten();
+    let category = (!opts.any_category)
+        .then_some(composed.category.as_deref())
+        .flatten();
     let mut picks: HashMap<usize, (usize, f64)> = HashMap::new();
     let mut cache: HashMap<usize, Mesh> = HashMap::new();
     // Generators first, so copies can share their pick.
@@ -516,10 +522,7 @@ pub fn retrieve_meshes(
                 None => {
                     report.boxes_only.push(UnfilledPart {
                         index: i,
-                        reason: format!(
-                            "no part of the database ({}) has a mesh",
-                            db.source
-                        ),
+                        reason: format!("no part of the database ({}) has a mesh", db.source),
                     });
                     continue;
                 }
