@@ -331,6 +331,7 @@ fn fill_and_dock(
             code: ContextCode::Outer,
             code_diagonal: Some(result.diagonal()),
         };
+        let t = std::time::Instant::now();
         let db = match &job.parts_db {
             Some(d) => PartDatabase::load(d, Some(model), &opts)?,
             None => PartDatabase::from_shapes(geometry, "sources", Some(model), &opts)?,
@@ -340,7 +341,9 @@ fn fill_and_dock(
             any_category: job.any_category,
             ..Default::default()
         };
-        let r = retrieve_meshes(result, &db, codes.as_deref(), &ropts, dir)?;
+        let seconds_database = t.elapsed().as_secs_f64();
+        let mut r = retrieve_meshes(result, &db, codes.as_deref(), &ropts, dir)?;
+        r.seconds_database = seconds_database;
         meshes.transferred += r.retrieved.len();
         meshes.boxes_only = meshes.boxes_only.saturating_sub(r.retrieved.len());
         meshes.files.extend(r.retrieved.iter().map(|p| dir.join(&p.mesh)));

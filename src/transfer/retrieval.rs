@@ -447,6 +447,8 @@ pub struct RetrievalReport {
     pub codes_used: bool,
     pub retrieved: Vec<RetrievedPart>,
     pub boxes_only: Vec<UnfilledPart>,
+    /// Time to build the database (set by whoever built it) and to retrieve and fit.
+    pub seconds_database: f64,
     pub seconds: f64,
 }
 
