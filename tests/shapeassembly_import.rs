@@ -58,27 +58,25 @@ fn has_box(shape: &Shape, center: Vec3, lengths: Vec3) -> bool {
     shape.parts.iter().any(|p| corner_distance(&p.obb, &want) < 1e-9)
 }
 
-/// Every symmetry node's instance k reproduces its copy k: the stored part exactly (to 1e-12)
-/// and the executed cuboid to 1e-6. Returns how many copies were checked.
+/// Every symmetry node's instance k reproduces its copies: the stored parts exactly (to
+/// 1e-12) and the executed cuboids to 1e-6. Returns how many copies were checked.
 fn check_symmetry_copies(exec: &sa::Executed, shape: &Shape) -> usize {
     let h = shape.hierarchy.as_ref().unwrap();
     let mut n = 0;
-    for node in &h.nodes {
+    for id in h.post_order() {
         if let Node::Sym {
             child,
             symmetry,
             copies,
-        } = node
+        } = &h.nodes[id]
         {
-            let Node::Leaf { part: gen } = h.nodes[*child] else {
-                panic!("symmetry over a non-leaf")
-            };
-            assert_eq!(copies.len() + 1, symmetry.count() as usize);
-            for (k, &c) in copies.iter().enumerate() {
-                let inst = symmetry.apply(&shape.parts[gen].obb, k as u32 + 1);
+            let gen = h.all_parts(*child);
+            assert_eq!(copies.len(), (symmetry.count() as usize - 1) * gen.len(), "{}", shape.id);
+            for (k, g, c) in h.sym_instances(id) {
+                let inst = symmetry.apply(&shape.parts[g].obb, k);
                 assert!(inst.max_param_diff(&shape.parts[c].obb) < 1e-12, "{}", shape.id);
                 let raw = corner_distance(&inst, &exec.parts[c]);
-                assert!(raw < 1e-6, "{}: copy {k} is {raw} from its instance", shape.id);
+                assert!(raw < 1e-6, "{}: copy {c} is {raw} from its instance", shape.id);
                 n += 1;
             }
         }
@@ -148,8 +146,8 @@ fn small_chair_has_known_parts_and_hierarchy() {
             item.name
         );
     }
-    // Hierarchy: 2 leg reflections + a translation in each sub-program block are symmetry nodes;
-    // the reflected sub-program is its own subtree.
+    // Hierarchy: 2 leg reflections, the translation of the sub-program block and the
+    // reflection of the sub-program (its 6 parts mirrored) are symmetry nodes.
     let h = shape.hierarchy.as_ref().unwrap();
     let syms: Vec<&str> = h
         .nodes
@@ -159,11 +157,20 @@ fn small_chair_has_known_parts_and_hierarchy() {
             _ => None,
         })
         .collect();
-    assert_eq!(syms.iter().filter(|k| **k == "reflect").count(), 2);
-    assert_eq!(syms.iter().filter(|k| **k == "translate").count(), 2);
-    assert_eq!(check_symmetry_copies(&exec, &shape), 2 + 2 * 3);
+    assert_eq!(syms.iter().filter(|k| **k == "reflect").count(), 3);
+    assert_eq!(syms.iter().filter(|k| **k == "translate").count(), 1);
+    assert_eq!(check_symmetry_copies(&exec, &shape), 2 + 3 + 6);
     let (leaves, adj, sym) = h.type_counts();
-    assert_eq!((leaves, sym), (17 - 8, 4));
+    assert_eq!((leaves, sym), (17 - 11, 4));
+    let sub = h
+        .nodes
+        .iter()
+        .find_map(|n| match n {
+            Node::Sym { child, copies, .. } if copies.len() == 6 => Some(*child),
+            _ => None,
+        })
+        .expect("the reflected sub-program is one symmetry node");
+    assert_eq!(h.all_parts(sub).len(), 6);
     assert_eq!(adj, leaves - 1);
     // The translation in the mirrored block still steps along +z.
     for n in &h.nodes {
@@ -333,7 +340,7 @@ fn import_writes_index_splits_skips_and_notes() {
     assert!(notes.contains("table: 1 imported"), "{notes}");
     assert!(notes.contains("1 programs are in neither split list"), "{notes}");
     assert!(
-        notes.contains("symmetry nodes: 6 reflect, 6 translate"),
+        notes.contains("symmetry nodes: 9 reflect, 3 translate"),
         "{notes}"
     );
     let shape = scores::io::load_shape(out.join(&idx.shapes[0].file)).unwrap();
@@ -413,6 +420,7 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
     let mut summary = CheckSummary::default();
     let (mut blocks, mut first, mut second, mut leaf_groups, mut sym_nodes, mut copies) = (0, 0, 0, 0, 0, 0);
     let (mut bad_first, mut bad_second, mut bad_box) = (0, 0, 0);
+    let mut unmatched_sub = 0;
     for (cat, f) in files {
         let text = std::fs::read_to_string(f).unwrap();
         let prog = parse_program(&text, f).unwrap();
@@ -455,13 +463,30 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
         bad_first += c.attach_violations(AttachClass::First);
         bad_second += c.attach_violations(AttachClass::Second);
         leaf_groups += c.symmetry.iter().filter(|s| s.leaf).count();
-        // Every reflect/translate group over a leaf whose copies match became a symmetry node.
-        let matching = c
-            .symmetry
-            .iter()
-            .filter(|s| s.leaf && s.error <= sa::checks::SYMMETRY_TOL)
-            .count();
-        assert_eq!(stats.reflect_nodes + stats.translate_nodes, matching, "{id}");
+        // Every reflect/translate group over a leaf whose copies match is a symmetry node, or
+        // lies inside the copy of a symmetric sub-program (its parts are that node's copies).
+        let h = shape.hierarchy.as_ref().unwrap();
+        let (mut generators, mut copied) = (Vec::new(), Vec::new());
+        for n in &h.nodes {
+            if let Node::Sym { child, copies, .. } = n {
+                generators.push(*child);
+                copied.extend(copies.iter().copied());
+            }
+        }
+        for b in &exec.blocks {
+            for g in b.groups.iter().filter(|g| g.error <= sa::checks::SYMMETRY_TOL) {
+                let Content::Leaf(p) = b.items[g.generator].content else { continue };
+                let is_sym = generators
+                    .iter()
+                    .any(|&c| matches!(h.nodes[c], Node::Leaf { part } if part == p));
+                assert!(is_sym || copied.contains(&p), "{id}: group at line {} lost", g.line);
+            }
+        }
+        assert_eq!(
+            h.nodes.iter().filter(|n| matches!(n, Node::Sym { .. })).count(),
+            stats.reflect_nodes + stats.translate_nodes
+        );
+        unmatched_sub += stats.subprogram_groups;
         summary.add(c);
     }
     for line in summary.lines() {
@@ -482,9 +507,15 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
         bad_second * 100 < second.max(1),
         "{bad_second} of {second} second attachments apart"
     );
+    // Symmetric sub-programs are symmetry nodes too (the whole data: 44 of about 4070 are
+    // not, because their copies' parts are not the generator's instances).
     assert!(
         sym_nodes * 100 >= leaf_groups * 97,
         "{sym_nodes} symmetry nodes for {leaf_groups} groups"
+    );
+    assert!(
+        unmatched_sub * 100 <= sym_nodes,
+        "{unmatched_sub} sub-program groups kept apart"
     );
     assert!(copies > 0);
     summary

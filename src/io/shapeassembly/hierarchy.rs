@@ -1,7 +1,8 @@
 //! The part hierarchy of an executed program. Each block becomes a subtree over its units:
-//! a leaf cuboid, a `reflect`/`translate` group over a leaf cuboid (a [`Node::Sym`] with the
-//! generator as child and the copies listed as its parts), or the subtree of a sub-program
-//! block (which replaces the cuboid it refines). The units of a block are merged by the
+//! a leaf cuboid, a `reflect`/`translate` group (a [`Node::Sym`] with the generator's subtree
+//! as child and the copies' parts listed as its explicit copies; over a sub-program cuboid the
+//! copies are the parts of the copies' blocks), or the subtree of a sub-program block (which
+//! replaces the cuboid it refines). The units of a block are merged by the
 //! contact-based builder, run on one representative box per unit, and then the units'
 //! subtrees are put in place of the builder's leaves.
 
@@ -18,8 +19,8 @@ pub struct HierarchyStats {
     /// Groups that became symmetry nodes, by kind.
     pub reflect_nodes: usize,
     pub translate_nodes: usize,
-    /// Groups over a sub-program cuboid: generator and copies stay separate subtrees (a
-    /// symmetry node may list explicit copies only over a leaf).
+    /// Groups over a sub-program cuboid whose copies' parts are not the instances of the
+    /// generator's parts one to one: generator and copies stay separate subtrees.
     pub subprogram_groups: usize,
     /// Groups whose copies are not the generator's instances within [`SYMMETRY_TOL`].
     pub mismatched: usize,
@@ -112,7 +113,15 @@ fn block_tree(
             leaf(g.generator),
             g.copies.iter().map(|&c| leaf(c)).collect::<Option<Vec<_>>>(),
         ) else {
-            stats.subprogram_groups += 1;
+            match subprogram_unit(exec, b, g, boxes, stats, opts) {
+                Some(unit) => {
+                    units.push(unit);
+                    for m in members {
+                        used[m] = true;
+                    }
+                }
+                None => stats.subprogram_groups += 1,
+            }
             continue;
         };
         if g.error > SYMMETRY_TOL {
@@ -191,6 +200,96 @@ fn block_tree(
             Some(substitute(&h, &trees))
         }
     }
+}
+
+/// A `reflect`/`translate` group over a sub-program cuboid as one symmetry node: the
+/// generator's subtree as child and every part of the copies' blocks as explicit copies, each
+/// matched to the instance of a generator part it realises (within [`SYMMETRY_TOL`], then set
+/// to it exactly). `None` (the caller keeps the blocks as separate subtrees) when a copy is
+/// not a sub-program, the group is not representable, or the parts do not match one to one.
+fn subprogram_unit(
+    exec: &Executed,
+    b: &ExecBlock,
+    g: &super::world::Group,
+    boxes: &mut [Obb],
+    stats: &mut HierarchyStats,
+    opts: &BuildOptions,
+) -> Option<Unit> {
+    let block = |i: usize| match b.items[i].content {
+        Content::Block(k) => Some(k),
+        Content::Leaf(_) => None,
+    };
+    let gen_block = block(g.generator)?;
+    let copy_blocks: Vec<usize> = g.copies.iter().map(|&c| block(c)).collect::<Option<_>>()?;
+    let symmetry = g.symmetry.validated().ok()?;
+    if copy_blocks.len() + 1 != symmetry.count() as usize {
+        return None;
+    }
+    // Matching only reads `boxes`; the generator's subtree is built (and its own symmetry
+    // copies snapped) on a scratch copy and committed once everything matched.
+    let mut trial = boxes.to_vec();
+    let mut trial_stats = HierarchyStats::default();
+    let tree = block_tree(exec, gen_block, &mut trial, &mut trial_stats, opts)?;
+    let gen_parts = tree.all_parts(tree.root);
+    let mut copies = Vec::with_capacity(gen_parts.len() * copy_blocks.len());
+    for (k, &cb) in copy_blocks.iter().enumerate() {
+        let mut pool = block_parts(exec, cb);
+        if pool.len() != gen_parts.len() {
+            return None;
+        }
+        for &p in &gen_parts {
+            let want = symmetry.apply(&trial[p], k as u32 + 1);
+            let (i, d) = pool
+                .iter()
+                .enumerate()
+                .map(|(i, &c)| (i, super::world::corner_distance(&want, &trial[c])))
+                .min_by(|a, b| a.1.total_cmp(&b.1))?;
+            if d > SYMMETRY_TOL {
+                return None;
+            }
+            let c = pool.swap_remove(i);
+            trial[c] = want;
+            copies.push(c);
+        }
+    }
+    boxes.copy_from_slice(&trial);
+    stats.add(&trial_stats);
+    match symmetry {
+        Symmetry::Translate { .. } => stats.translate_nodes += 1,
+        _ => stats.reflect_nodes += 1,
+    }
+    let mut instances = vec![b.items[g.generator].obb];
+    instances.extend(g.copies.iter().map(|&c| b.items[c].obb));
+    let mut out = Hierarchy {
+        root: 0,
+        nodes: Vec::new(),
+    };
+    let child = graft(&mut out, &tree);
+    out.root = out.push(Node::Sym {
+        child,
+        symmetry,
+        copies,
+    });
+    Some(Unit {
+        first: std::iter::once(g.generator).chain(g.copies.iter().copied()).min()?,
+        rep: enclosing_box(b, &instances),
+        tree: out,
+    })
+}
+
+/// Every leaf-level part made under executed block `id` (its sub-programs included).
+fn block_parts(exec: &Executed, id: usize) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut stack = vec![id];
+    while let Some(k) = stack.pop() {
+        for item in &exec.blocks[k].items {
+            match item.content {
+                Content::Leaf(p) => out.push(p),
+                Content::Block(c) => stack.push(c),
+            }
+        }
+    }
+    out
 }
 
 /// The box around `instances` with the block's axes.

@@ -329,7 +329,7 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
         }
     }
     notes.push(format!(
-        "symmetry nodes: {} reflect, {} translate; groups left as separate parts: {} over sub-program cuboids (kept as subtrees), {} with copies off their instances, {} sharing a cuboid with an earlier group, {} not representable",
+        "symmetry nodes: {} reflect, {} translate; groups left as separate parts: {} over sub-program cuboids whose copies' parts do not match the generator's (kept as subtrees), {} with copies off their instances, {} sharing a cuboid with an earlier group, {} not representable",
         hstats.reflect_nodes,
         hstats.translate_nodes,
         hstats.subprogram_groups,
