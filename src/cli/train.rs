@@ -81,6 +81,10 @@ pub struct Args {
     /// Ablation: no snapping, no commitment loss.
     #[arg(long)]
     no_vq: bool,
+    /// Train and evaluate on the shapes of this category only (datasets that mix several,
+    /// e.g. ShapeAssembly's chair, table and storage); the model records it.
+    #[arg(long)]
+    category: Option<String>,
     /// Use only the first N training shapes (quick runs).
     #[arg(long)]
     limit: Option<usize>,
@@ -93,7 +97,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let index = DatasetIndex::load(&args.data)?;
+    let mut index = DatasetIndex::load(&args.data)?;
+    if let Some(cat) = &args.category {
+        index = data::select_category(&index, cat)
+            .with_context(|| format!("--category {cat} in {}", args.data.display()))?;
+    }
     let load = |split| -> anyhow::Result<Vec<data::Tree>> {
         let shapes = index.load_shapes(&args.data, Some(split))?;
         let (trees, skipped) = data::trees_of(&shapes)?;
