@@ -71,7 +71,12 @@ fn check_symmetry_copies(exec: &sa::Executed, shape: &Shape) -> usize {
         } = &h.nodes[id]
         {
             let gen = h.all_parts(*child);
-            assert_eq!(copies.len(), (symmetry.count() as usize - 1) * gen.len(), "{}", shape.id);
+            assert_eq!(
+                copies.len(),
+                (symmetry.count() as usize - 1) * gen.len(),
+                "{}",
+                shape.id
+            );
             for (k, g, c) in h.sym_instances(id) {
                 let inst = symmetry.apply(&shape.parts[g].obb, k);
                 assert!(inst.max_param_diff(&shape.parts[c].obb) < 1e-12, "{}", shape.id);
@@ -475,11 +480,17 @@ fn check_real(files: &[(String, PathBuf)]) -> CheckSummary {
         }
         for b in &exec.blocks {
             for g in b.groups.iter().filter(|g| g.error <= sa::checks::SYMMETRY_TOL) {
-                let Content::Leaf(p) = b.items[g.generator].content else { continue };
+                let Content::Leaf(p) = b.items[g.generator].content else {
+                    continue;
+                };
                 let is_sym = generators
                     .iter()
                     .any(|&c| matches!(h.nodes[c], Node::Leaf { part } if part == p));
-                assert!(is_sym || copied.contains(&p), "{id}: group at line {} lost", g.line);
+                assert!(
+                    is_sym || copied.contains(&p),
+                    "{id}: group at line {} lost",
+                    g.line
+                );
             }
         }
         assert_eq!(

@@ -50,9 +50,30 @@ pub(crate) fn rows(v: &[f32], width: usize, dev: &Device, like: &Tensor) -> Resu
         .map_err(ce("input rows"))
 }
 
+/// Rows `i` of `t`. `t` may be a view (e.g. the symmetry columns narrowed out of a level's
+/// output when one level holds all symmetry nodes of a batch); index-select needs contiguous
+/// storage, so views are copied first (a no-op for contiguous tensors).
 fn select(t: &Tensor, i: &[u32]) -> Result<Tensor> {
-    t.index_select(&idx(i, t.device())?, 0)
+    let rows = idx(i, t.device())?;
+    t.contiguous()
+        .and_then(|t| t.index_select(&rows, 0))
         .map_err(ce("gather codes"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_gathers_rows_of_a_narrowed_view() {
+        let t = Tensor::arange(0f32, 12.0, &Device::Cpu)
+            .unwrap()
+            .reshape((3, 4))
+            .unwrap();
+        let view = t.narrow(1, 1, 2).unwrap();
+        let got: Vec<Vec<f32>> = select(&view, &[2, 0]).unwrap().to_vec2().unwrap();
+        assert_eq!(got, vec![vec![9.0, 10.0], vec![1.0, 2.0]]);
+    }
 }
 
 fn cat_rows(parts: &[Tensor]) -> Result<Tensor> {

@@ -150,7 +150,10 @@ pub fn select_category(index: &DatasetIndex, category: &str) -> Result<DatasetIn
         cats.dedup();
         return Err(Error::invalid(
             format!("dataset from {}", index.source),
-            format!("has no shape of category {category:?} (it has {})", cats.join(", ")),
+            format!(
+                "has no shape of category {category:?} (it has {})",
+                cats.join(", ")
+            ),
         ));
     }
     Ok(out)
@@ -234,6 +237,9 @@ mod tests {
         let ids: Vec<&str> = chairs.shapes.iter().map(|e| e.id.as_str()).collect();
         assert_eq!(ids, ["chair-1", "chair-2"]);
         let err = select_category(&index, "lamp").unwrap_err().to_string();
-        assert!(err.contains("\"lamp\"") && err.contains("(none), chair, table"), "{err}");
+        assert!(
+            err.contains("\"lamp\"") && err.contains("(none), chair, table"),
+            "{err}"
+        );
     }
 }

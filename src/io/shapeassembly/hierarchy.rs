@@ -271,7 +271,9 @@ fn subprogram_unit(
         copies,
     });
     Some(Unit {
-        first: std::iter::once(g.generator).chain(g.copies.iter().copied()).min()?,
+        first: std::iter::once(g.generator)
+            .chain(g.copies.iter().copied())
+            .min()?,
         rep: enclosing_box(b, &instances),
         tree: out,
     })
