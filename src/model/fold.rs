@@ -60,22 +60,6 @@ fn select(t: &Tensor, i: &[u32]) -> Result<Tensor> {
         .map_err(ce("gather codes"))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn select_gathers_rows_of_a_narrowed_view() {
-        let t = Tensor::arange(0f32, 12.0, &Device::Cpu)
-            .unwrap()
-            .reshape((3, 4))
-            .unwrap();
-        let view = t.narrow(1, 1, 2).unwrap();
-        let got: Vec<Vec<f32>> = select(&view, &[2, 0]).unwrap().to_vec2().unwrap();
-        assert_eq!(got, vec![vec![9.0, 10.0], vec![1.0, 2.0]]);
-    }
-}
-
 fn cat_rows(parts: &[Tensor]) -> Result<Tensor> {
     if parts.len() == 1 {
         return Ok(parts[0].clone());
@@ -265,4 +249,20 @@ pub fn synth_forward(gen: &Synth, plan: &Plan, codes: &Tensor) -> Result<SynthFo
         Some(select(&level, &order)?)
     };
     Ok(SynthForward { logits, boxes, syms })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_gathers_rows_of_a_narrowed_view() {
+        let t = Tensor::arange(0f32, 12.0, &Device::Cpu)
+            .unwrap()
+            .reshape((3, 4))
+            .unwrap();
+        let view = t.narrow(1, 1, 2).unwrap();
+        let got: Vec<Vec<f32>> = select(&view, &[2, 0]).unwrap().to_vec2().unwrap();
+        assert_eq!(got, vec![vec![9.0, 10.0], vec![1.0, 2.0]]);
+    }
 }
