@@ -63,6 +63,8 @@ pub struct ComposeOptions {
     pub synthesis_max_parts: usize,
     /// A re-synthesis is kept only if it lowers the mean internal node error by this fraction.
     pub synthesis_gain: f64,
+    /// ... and changes the number of boxes (symmetry instances included) by at most this.
+    pub synthesis_max_change: usize,
 }
 
 impl Default for ComposeOptions {
@@ -81,6 +83,7 @@ impl Default for ComposeOptions {
             synthesis_candidates: 4,
             synthesis_max_parts: 12,
             synthesis_gain: 0.05,
+            synthesis_max_change: 1,
         }
     }
 }
@@ -423,6 +426,13 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 let (e_adj, _) = total_energy(model, &adjusted)?;
                 let (m_trial, m_adj) = (mean_internal_error(&th, &e_trial), mean_internal_error(&th, &e_adj));
                 let (m, candidate) = if m_adj < m_trial { (m_adj, adjusted) } else { (m_trial, trial) };
+                // One re-synthesis fixes a part too many or too few; a substructure decoded with
+                // a very different count is the decoder falling back to a generic layout (and
+                // collapsing a substructure would also game the mean error).
+                let change = candidate.placed_boxes().len().abs_diff(shape.placed_boxes().len());
+                if change > opts.synthesis_max_change {
+                    continue;
+                }
                 if m < current_mean * (1.0 - opts.synthesis_gain) && best.as_ref().is_none_or(|b| m < b.0) {
                     best = Some((m, candidate, r));
                 }
