@@ -2,3 +2,4 @@
 
 pub mod plausibility;
 pub mod structmerge;
+pub mod speed;

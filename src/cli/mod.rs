@@ -1,5 +1,6 @@
 //! The `scores` command line: a thin layer of argument parsing over library calls.
 
+mod bench;
 mod compose;
 mod demo;
 mod export;
@@ -40,6 +41,9 @@ enum Command {
     Compose(compose::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
     Train(train::Args),
+    /// Evaluation benchmarks.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// Runs the CLI and returns the process exit code.
@@ -69,6 +73,7 @@ pub fn run() -> i32 {
         Command::Train(a) => train::run(a),
         Command::Compose(a) => compose::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Bench(c) => bench::run(c),
     };
     match result {
         Ok(()) => 0,

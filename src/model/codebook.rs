@@ -46,6 +46,10 @@ impl Codebook {
     /// Nearest entry of every row of `z` ([n, dim]) by one matmul: argmin ||e||^2 - 2 z.e.
     /// Returns the indices and the (detached) snapped codes.
     pub fn nearest(&self, z: &Tensor) -> Result<(Tensor, Tensor)> {
+        super::timing::vq_search(|| self.nearest_untimed(z))
+    }
+
+    fn nearest_untimed(&self, z: &Tensor) -> Result<(Tensor, Tensor)> {
         let e = self.entries.as_detached_tensor();
         let f = ce("codebook search");
         let e2 = e.sqr().and_then(|s| s.sum(1)).map_err(&f)?;

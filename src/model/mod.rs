@@ -14,6 +14,7 @@ pub mod params;
 pub mod plan;
 pub mod symparams;
 mod synth;
+pub mod timing;
 
 pub use codebook::{Codebook, Usage};
 pub use config::{Ablations, ModelConfig, Normalizer, BOX_SIZE, SYM_SIZE};

@@ -1,0 +1,478 @@
+//! Composition speed: fixed benchmark inputs (a 30-part composition, merges of 5 to 8 parts of
+//! GRASS test chairs) and a profiler that splits each composition's time into its steps.
+//!
+//! The steps are timed from outside the optimisation loop: [`Timed`] wraps any
+//! [`CompositionModel`] and times every call it delegates. A scoring call over several
+//! hierarchies is a batch of hierarchy-inference candidates; a call over one hierarchy is an
+//! energy evaluation (re-scoring: the start of each inference step, after adjustment and after
+//! synthesis). The nearest-codebook search runs inside those calls and is read from
+//! [`crate::model::timing`], so its share overlaps the others.
+
+use crate::bench::structmerge::partitions;
+use crate::compose::init::{assemble, Source};
+use crate::compose::optimize::{compose, Adjustment, ComposeOptions, CompositionModel, Substructure};
+use crate::compose::resample::NodeScorer;
+use crate::error::{Error, Result};
+use crate::geom::{Obb, Vec3};
+use crate::io::dataset::{split_for, DatasetIndex, Split};
+use crate::io::grass::GrassData;
+use crate::model::timing;
+use crate::structure::{synthetic, Hierarchy, NodeId, Part, Shape};
+use serde::Serialize;
+use std::cell::RefCell;
+use std::path::Path;
+use std::time::Instant;
+
+/// Seconds spent in each step of a composition.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepTimes {
+    /// Scoring batches of candidate hierarchies (hierarchy inference).
+    pub scoring: f64,
+    /// Local adjustment passes.
+    pub adjustment: f64,
+    /// Energy evaluations of a single hierarchy.
+    pub rescoring: f64,
+    /// Re-synthesis of substructures.
+    pub synthesis: f64,
+    /// Nearest-codebook search (inside the steps above).
+    pub vq_search: f64,
+    /// Everything else: candidate generation, applying adjustments, splicing.
+    pub other: f64,
+    /// Wall time of the whole composition.
+    pub total: f64,
+}
+
+impl StepTimes {
+    fn add(&mut self, o: &StepTimes) {
+        self.scoring += o.scoring;
+        self.adjustment += o.adjustment;
+        self.rescoring += o.rescoring;
+        self.synthesis += o.synthesis;
+        self.vq_search += o.vq_search;
+        self.other += o.other;
+        self.total += o.total;
+    }
+
+    /// Each step as a fraction of the total time.
+    pub fn shares(&self) -> StepTimes {
+        let t = self.total.max(1e-12);
+        StepTimes {
+            scoring: self.scoring / t,
+            adjustment: self.adjustment / t,
+            rescoring: self.rescoring / t,
+            synthesis: self.synthesis / t,
+            vq_search: self.vq_search / t,
+            other: self.other / t,
+            total: 1.0,
+        }
+    }
+}
+
+/// Calls of each kind a composition made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct CallCounts {
+    pub scoring_calls: usize,
+    pub candidates_scored: usize,
+    pub adjustments: usize,
+    pub rescorings: usize,
+    pub syntheses: usize,
+}
+
+/// A [`CompositionModel`] that times every call and hands it to the model it wraps.
+pub struct Timed<'a> {
+    inner: &'a dyn CompositionModel,
+    times: RefCell<(StepTimes, CallCounts)>,
+}
+
+impl<'a> Timed<'a> {
+    pub fn new(inner: &'a dyn CompositionModel) -> Self {
+        Timed {
+            inner,
+            times: RefCell::new(Default::default()),
+        }
+    }
+
+    /// Times and counts so far (`other`, `total` and `vq_search` are left to the caller).
+    pub fn take(&self) -> (StepTimes, CallCounts) {
+        self.times.take()
+    }
+
+    fn timed<R>(&self, f: impl FnOnce() -> R, book: impl FnOnce(&mut StepTimes, &mut CallCounts, f64)) -> R {
+        let t = Instant::now();
+        let r = f();
+        let dt = t.elapsed().as_secs_f64();
+        let mut g = self.times.borrow_mut();
+        let (s, c) = &mut *g;
+        book(s, c, dt);
+        r
+    }
+}
+
+impl NodeScorer for Timed<'_> {
+    fn node_errors(&self, boxes: &[Obb], hierarchies: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+        let n = hierarchies.len();
+        self.timed(
+            || self.inner.node_errors(boxes, hierarchies),
+            |s, c, dt| {
+                if n > 1 {
+                    s.scoring += dt;
+                    c.scoring_calls += 1;
+                    c.candidates_scored += n;
+                } else {
+                    s.rescoring += dt;
+                    c.rescorings += 1;
+                }
+            },
+        )
+    }
+}
+
+impl CompositionModel for Timed<'_> {
+    fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
+        self.timed(
+            || self.inner.adjust(boxes, h),
+            |s, c, dt| {
+                s.adjustment += dt;
+                c.adjustments += 1;
+            },
+        )
+    }
+
+    fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
+        self.timed(
+            || self.inner.synthesize(boxes, h, node),
+            |s, c, dt| {
+                s.synthesis += dt;
+                c.syntheses += 1;
+            },
+        )
+    }
+}
+
+/// One benchmark input.
+#[derive(Debug, Clone)]
+pub struct SpeedCase {
+    pub name: String,
+    /// Which group of cases it belongs to (`compose30`, `merge5-8`).
+    pub group: String,
+    pub input: Shape,
+    pub options: ComposeOptions,
+}
+
+/// Timing of one composition.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseTiming {
+    pub name: String,
+    pub group: String,
+    pub parts: usize,
+    pub iterations: usize,
+    pub steps: StepTimes,
+    pub calls: CallCounts,
+}
+
+/// Composes every case on this thread and times its steps.
+pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Result<Vec<CaseTiming>> {
+    cases
+        .iter()
+        .map(|case| {
+            let timed = Timed::new(model);
+            timing::reset();
+            let t = Instant::now();
+            let c = compose(&timed, &case.input, &case.options)
+                .map_err(|e| Error::invalid(format!("speed case {}", case.name), e.to_string()))?;
+            let total = t.elapsed().as_secs_f64();
+            let (mut steps, calls) = timed.take();
+            steps.total = total;
+            steps.vq_search = timing::vq_search_seconds();
+            steps.other = (total - steps.scoring - steps.adjustment - steps.rescoring - steps.synthesis).max(0.0);
+            Ok(CaseTiming {
+                name: case.name.clone(),
+                group: case.group.clone(),
+                parts: case.input.parts.len(),
+                iterations: c.log.len(),
+                steps,
+                calls,
+            })
+        })
+        .collect()
+}
+
+/// Summary of the timings of one group of cases.
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupSummary {
+    pub group: String,
+    pub cases: usize,
+    pub median_seconds: f64,
+    pub min_seconds: f64,
+    pub max_seconds: f64,
+    /// Summed step times of all cases of the group, and their shares.
+    pub steps: StepTimes,
+    pub shares: StepTimes,
+}
+
+/// Median, range and step shares per group, in the order groups first appear.
+pub fn summarize(timings: &[CaseTiming]) -> Vec<GroupSummary> {
+    let mut groups: Vec<String> = Vec::new();
+    for t in timings {
+        if !groups.contains(&t.group) {
+            groups.push(t.group.clone());
+        }
+    }
+    groups
+        .into_iter()
+        .map(|g| {
+            let of: Vec<&CaseTiming> = timings.iter().filter(|t| t.group == g).collect();
+            let mut secs: Vec<f64> = of.iter().map(|t| t.steps.total).collect();
+            secs.sort_by(f64::total_cmp);
+            let mut steps = StepTimes::default();
+            for t in &of {
+                steps.add(&t.steps);
+            }
+            GroupSummary {
+                group: g,
+                cases: of.len(),
+                median_seconds: median(&secs),
+                min_seconds: secs[0],
+                max_seconds: secs[secs.len() - 1],
+                steps,
+                shares: steps.shares(),
+            }
+        })
+        .collect()
+}
+
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
+/// Options of a speed run: a fixed number of iterations (the early stop is off, as in the
+/// timings we compare against) and the paper's M = N = 10.
+pub fn fixed_iterations(iterations: usize) -> ComposeOptions {
+    ComposeOptions {
+        iterations,
+        tolerance: f64::NEG_INFINITY,
+        ..ComposeOptions::default()
+    }
+}
+
+/// The test chairs of a GRASS source: a prepared dataset folder (with `index.json`) or the
+/// raw GRASS folder (`box_data.mat`, ...), split as `scores import` splits it (seed 0, 20 %).
+pub fn grass_test_chairs(dir: &Path) -> Result<Vec<Shape>> {
+    if dir.join(crate::io::dataset::INDEX_FILE).is_file() {
+        return DatasetIndex::load(dir)?.load_shapes(dir, Some(Split::Test));
+    }
+    let data = GrassData::read(dir)?;
+    let mut out = Vec::new();
+    for i in 0..data.shapes {
+        if split_for(&data.content_key(i), 0, 0.2) != Split::Test {
+            continue;
+        }
+        // Shapes the importer would skip are skipped here too.
+        if let Ok(d) = data.decode(i) {
+            if d.shape.parts.len() >= 2 && d.shape.hierarchy.is_some() {
+                out.push(d.shape);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A 30-part composition: whole test chairs side by side (the first of them with 10 parts),
+/// the last one cut to fill up 30 parts.
+pub fn compose30_from_chairs(chairs: &[Shape], iterations: usize) -> Result<SpeedCase> {
+    let mut picked: Vec<&Shape> = chairs.iter().filter(|s| s.parts.len() == 10).take(3).collect();
+    if picked.len() < 3 {
+        let mut by_size: Vec<&Shape> = chairs.iter().collect();
+        by_size.sort_by_key(|s| std::cmp::Reverse(s.parts.len()));
+        picked = by_size.into_iter().take(5).collect();
+    }
+    let mut sources = Vec::new();
+    let mut left = 30usize;
+    for (i, s) in picked.iter().enumerate() {
+        if left == 0 {
+            break;
+        }
+        let k = s.parts.len().min(left);
+        left -= k;
+        sources.push(Source {
+            shape: s,
+            parts: Some((0..k).collect()),
+            offset: Vec3::new(0.9 * i as f64, 0.0, 0.0),
+            scale: 1.0,
+        });
+    }
+    if left > 0 {
+        return Err(Error::invalid("speed benchmark", "too few chair parts for 30 parts"));
+    }
+    let shape = assemble(&sources)?.shape;
+    Ok(SpeedCase {
+        name: shape.id.clone(),
+        group: "compose30".into(),
+        input: shape,
+        options: fixed_iterations(iterations),
+    })
+}
+
+/// A 30-part composition without data: a synthetic structured layout (hubs with mirrored
+/// pairs, rings and rows) with its built hierarchy.
+pub fn compose30_synthetic(iterations: usize) -> Result<SpeedCase> {
+    let s = synthetic::random_structured(30, 3);
+    let parts: Vec<Part> = s.boxes.iter().map(|b| Part::from_obb(*b)).collect();
+    // Scale to chair size (GRASS chairs are about 1.5 across).
+    let raw = Shape::new("synthetic30", parts, None);
+    let src = Source {
+        shape: &raw,
+        parts: None,
+        offset: Vec3::zeros(),
+        scale: 1.5 / raw.diagonal().max(1e-12),
+    };
+    let shape = assemble(&[src])?.shape;
+    Ok(SpeedCase {
+        name: "synthetic30".into(),
+        group: "compose30".into(),
+        input: shape,
+        options: fixed_iterations(iterations),
+    })
+}
+
+/// StructMerge-style merges: for each of the first `count` test chairs with 5 to 8 parts, the
+/// first partition of its parts into two groups, the second group moved by 5 % of the diagonal.
+pub fn merges_from_chairs(chairs: &[Shape], count: usize, iterations: usize) -> Result<Vec<SpeedCase>> {
+    let mut out = Vec::new();
+    for s in chairs.iter().filter(|s| (5..=8).contains(&s.parts.len())) {
+        if out.len() == count {
+            break;
+        }
+        let Some(case) = partitions(&s.id, s.parts.len(), 0).into_iter().next() else {
+            continue;
+        };
+        let shift = Vec3::new(0.05, 0.03, -0.04) * s.diagonal();
+        let sources = [
+            Source {
+                shape: s,
+                parts: Some(case.a.clone()),
+                offset: Vec3::zeros(),
+                scale: 1.0,
+            },
+            Source {
+                shape: s,
+                parts: Some(case.b.clone()),
+                offset: shift,
+                scale: 1.0,
+            },
+        ];
+        let input = assemble(&sources)?.shape;
+        out.push(SpeedCase {
+            name: format!("{} {:?}|{:?}", s.id, case.a, case.b),
+            group: "merge5-8".into(),
+            input,
+            options: fixed_iterations(iterations),
+        });
+    }
+    Ok(out)
+}
+
+/// Merges of synthetic chairs (5 to 8 parts) when no data is at hand.
+pub fn merges_synthetic(count: usize, iterations: usize) -> Result<Vec<SpeedCase>> {
+    let chairs: Vec<Shape> = (0..count as u64 * 4)
+        .filter_map(|seed| {
+            let s = synthetic::random_chair(seed);
+            let parts: Vec<Part> = s.boxes.iter().map(|b| Part::from_obb(*b)).collect();
+            let raw = Shape::new(format!("synthetic-chair-{seed}"), parts, None);
+            let src = Source::whole(&raw);
+            let shape = assemble(&[src]).ok()?.shape;
+            Some(Shape { id: raw.id, ..shape })
+        })
+        .filter(|s| (5..=8).contains(&s.parts.len()))
+        .take(count)
+        .collect();
+    merges_from_chairs(&chairs, count, iterations)
+}
+
+/// The standard cases: the 30-part composition (`iterations30`) and `merges` merges
+/// (`iterations_merge`), from GRASS chairs in `data` when given and readable, else synthetic.
+/// Returns the cases and where they came from.
+pub fn standard_cases(
+    data: Option<&Path>,
+    merges: usize,
+    iterations30: usize,
+    iterations_merge: usize,
+) -> Result<(Vec<SpeedCase>, String)> {
+    if let Some(dir) = data {
+        if let Ok(chairs) = grass_test_chairs(dir) {
+            let mut cases = vec![compose30_from_chairs(&chairs, iterations30)?];
+            cases.extend(merges_from_chairs(&chairs, merges, iterations_merge)?);
+            return Ok((cases, format!("GRASS test chairs from {}", dir.display())));
+        }
+    }
+    let mut cases = vec![compose30_synthetic(iterations30)?];
+    cases.extend(merges_synthetic(merges, iterations_merge)?);
+    Ok((cases, "synthetic shapes (no GRASS data found)".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compose::optimize::Adjustment;
+    use crate::structure::Node;
+
+    /// Scores every internal node 1, moves nothing.
+    struct Flat;
+    impl NodeScorer for Flat {
+        fn node_errors(&self, _b: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            Ok(hs
+                .iter()
+                .map(|h| {
+                    h.nodes
+                        .iter()
+                        .map(|n| if matches!(n, Node::Leaf { .. }) { 0.0 } else { 1.0 })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+    impl CompositionModel for Flat {
+        fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
+            Ok(Adjustment {
+                boxes: boxes.iter().map(|b| Some(*b)).collect(),
+                symmetries: vec![None; h.nodes.len()],
+            })
+        }
+        fn synthesize(&self, _b: &[Obb], _h: &Hierarchy, _n: NodeId) -> Result<Substructure> {
+            Err(Error::invalid("flat", "no synthesis"))
+        }
+    }
+
+    #[test]
+    fn synthetic_cases_have_the_promised_sizes_and_profiles_add_up() {
+        let c = compose30_synthetic(3).unwrap();
+        assert_eq!(c.input.parts.len(), 30);
+        let m = merges_synthetic(3, 2).unwrap();
+        assert_eq!(m.len(), 3);
+        assert!(m.iter().all(|c| (5..=8).contains(&c.input.parts.len())));
+        let t = profile(&Flat, &[c]).unwrap();
+        let t = &t[0];
+        // The early stop is off: every iteration runs, each with one adjustment.
+        assert_eq!(t.iterations, 3);
+        assert_eq!(t.calls.adjustments, 3);
+        assert!(t.calls.scoring_calls >= 3, "{:?}", t.calls);
+        let s = t.steps;
+        let parts = s.scoring + s.adjustment + s.rescoring + s.synthesis + s.other;
+        assert!((parts - s.total).abs() < 1e-6, "{s:?}");
+        let g = summarize(&t_all(t));
+        assert_eq!(g[0].cases, 1);
+        assert!((g[0].shares.scoring + g[0].shares.adjustment + g[0].shares.rescoring + g[0].shares.other
+            - 1.0)
+            .abs()
+            < 1e-6);
+    }
+
+    fn t_all(t: &CaseTiming) -> Vec<CaseTiming> {
+        vec![t.clone()]
+    }
+}
