@@ -450,7 +450,9 @@ mod tests {
 
     #[test]
     fn synthetic_cases_have_the_promised_sizes_and_profiles_add_up() {
-        let c = compose30_synthetic(3).unwrap();
+        let mut c = compose30_synthetic(3).unwrap();
+        // The stand-in cannot synthesise.
+        c.options.eta_threshold = 1.0;
         assert_eq!(c.input.parts.len(), 30);
         let m = merges_synthetic(3, 2).unwrap();
         assert_eq!(m.len(), 3);
