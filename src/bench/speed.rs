@@ -168,31 +168,38 @@ pub struct CaseTiming {
     pub iterations: usize,
     pub steps: StepTimes,
     pub calls: CallCounts,
+    /// Why the composition failed (then the times are not counted).
+    pub error: Option<String>,
 }
 
-/// Composes every case on this thread and times its steps.
-pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Result<Vec<CaseTiming>> {
+/// Composes every case on this thread and times its steps. A composition that fails is
+/// recorded with its error (and no times) rather than ending the run.
+pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Vec<CaseTiming> {
     cases
         .iter()
         .map(|case| {
             let timed = Timed::new(model);
             timing::reset();
             let t = Instant::now();
-            let c = compose(&timed, &case.input, &case.options)
-                .map_err(|e| Error::invalid(format!("speed case {}", case.name), e.to_string()))?;
+            let result = compose(&timed, &case.input, &case.options);
             let total = t.elapsed().as_secs_f64();
             let (mut steps, calls) = timed.take();
             steps.total = total;
             steps.vq_search = timing::vq_search_seconds();
             steps.other = (total - steps.scoring - steps.adjustment - steps.rescoring - steps.synthesis).max(0.0);
-            Ok(CaseTiming {
+            let (iterations, error) = match result {
+                Ok(c) => (c.log.len(), None),
+                Err(e) => (0, Some(e.to_string())),
+            };
+            CaseTiming {
                 name: case.name.clone(),
                 group: case.group.clone(),
                 parts: case.input.parts.len(),
-                iterations: c.log.len(),
+                iterations,
                 steps,
                 calls,
-            })
+                error,
+            }
         })
         .collect()
 }
@@ -201,7 +208,9 @@ pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Result<Vec<
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupSummary {
     pub group: String,
+    /// Compositions that ran to the end (failed ones are left out of the numbers).
     pub cases: usize,
+    pub failed: usize,
     pub median_seconds: f64,
     pub min_seconds: f64,
     pub max_seconds: f64,
@@ -221,7 +230,9 @@ pub fn summarize(timings: &[CaseTiming]) -> Vec<GroupSummary> {
     groups
         .into_iter()
         .map(|g| {
-            let of: Vec<&CaseTiming> = timings.iter().filter(|t| t.group == g).collect();
+            let all = timings.iter().filter(|t| t.group == g);
+            let failed = all.clone().filter(|t| t.error.is_some()).count();
+            let of: Vec<&CaseTiming> = all.filter(|t| t.error.is_none()).collect();
             let mut secs: Vec<f64> = of.iter().map(|t| t.steps.total).collect();
             secs.sort_by(f64::total_cmp);
             let mut steps = StepTimes::default();
@@ -231,9 +242,10 @@ pub fn summarize(timings: &[CaseTiming]) -> Vec<GroupSummary> {
             GroupSummary {
                 group: g,
                 cases: of.len(),
+                failed,
                 median_seconds: median(&secs),
-                min_seconds: secs[0],
-                max_seconds: secs[secs.len() - 1],
+                min_seconds: secs.first().copied().unwrap_or(f64::NAN),
+                max_seconds: secs.last().copied().unwrap_or(f64::NAN),
                 steps,
                 shares: steps.shares(),
             }
@@ -243,7 +255,9 @@ pub fn summarize(timings: &[CaseTiming]) -> Vec<GroupSummary> {
 
 fn median(sorted: &[f64]) -> f64 {
     let n = sorted.len();
-    if n % 2 == 1 {
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
         sorted[n / 2]
     } else {
         0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
@@ -457,8 +471,9 @@ mod tests {
         let m = merges_synthetic(3, 2).unwrap();
         assert_eq!(m.len(), 3);
         assert!(m.iter().all(|c| (5..=8).contains(&c.input.parts.len())));
-        let t = profile(&Flat, &[c]).unwrap();
+        let t = profile(&Flat, &[c]);
         let t = &t[0];
+        assert_eq!(t.error, None);
         // The early stop is off: every iteration runs, each with one adjustment.
         assert_eq!(t.iterations, 3);
         assert_eq!(t.calls.adjustments, 3);
@@ -467,7 +482,8 @@ mod tests {
         let parts = s.scoring + s.adjustment + s.rescoring + s.synthesis + s.other;
         assert!((parts - s.total).abs() < 1e-6, "{s:?}");
         let g = summarize(&t_all(t));
-        assert_eq!(g[0].cases, 1);
+        assert_eq!((g[0].cases, g[0].failed), (1, 1));
+        assert_eq!(g[0].median_seconds, s.total);
         assert!((g[0].shares.scoring + g[0].shares.adjustment + g[0].shares.rescoring + g[0].shares.other
             - 1.0)
             .abs()
@@ -475,6 +491,9 @@ mod tests {
     }
 
     fn t_all(t: &CaseTiming) -> Vec<CaseTiming> {
-        vec![t.clone()]
+        let mut failed = t.clone();
+        failed.error = Some("broken".into());
+        failed.steps.total = 1e6;
+        vec![t.clone(), failed]
     }
 }

@@ -101,6 +101,10 @@ pub fn select_units(h: &Hierarchy, errors: &[f64], sigma: f64, rng: &mut impl Rn
 
 /// A random binary grouping of `units` (subtrees of `h`): repeatedly merges a random pair,
 /// nearby pairs (by box-centre distance relative to `scale`) being more likely.
+///
+/// The pair weights exp(-locality d) are computed once per pair (a merged group only adds
+/// its own), and each draw walks the pairs in the same order with the same sums as a full
+/// recomputation would, so the result for a given random stream does not depend on that.
 pub fn random_regroup(
     h: &Hierarchy,
     units: &[NodeId],
@@ -126,39 +130,62 @@ pub fn random_regroup(
             (h.graft_into(u, &mut out, &|p| p), centre, parts.len() as f64)
         })
         .collect();
+    let weight = |a: &nalgebra::Vector3<f64>, b: &nalgebra::Vector3<f64>| {
+        let d = (a - b).norm() / scale.max(1e-12);
+        (-locality * d).exp()
+    };
+    // Pair weights by slot; `slots[i]` is the slot of `groups[i]`. Every group ever made gets
+    // a slot: units first, then one per merge.
+    let cap = (2 * groups.len()).max(1);
+    let mut w = vec![0.0f64; cap * cap];
+    let mut slots: Vec<usize> = (0..groups.len()).collect();
+    for i in 0..groups.len() {
+        for j in i + 1..groups.len() {
+            w[i * cap + j] = weight(&groups[i].1, &groups[j].1);
+        }
+    }
+    let mut next_slot = groups.len();
     while groups.len() > 1 {
         let n = groups.len();
-        let mut pairs = Vec::with_capacity(n * (n - 1) / 2);
+        let pair = |i: usize, j: usize| w[slots[i] * cap + slots[j]];
         let mut total = 0.0;
         for i in 0..n {
             for j in i + 1..n {
-                let d = (groups[i].1 - groups[j].1).norm() / scale.max(1e-12);
-                let w = (-locality * d).exp();
-                total += w;
-                pairs.push((i, j, w));
+                total += pair(i, j);
             }
         }
         let mut pick = rng.random::<f64>() * total;
-        let mut chosen = pairs[pairs.len() - 1];
-        for &pair in &pairs {
-            pick -= pair.2;
-            if pick <= 0.0 {
-                chosen = pair;
-                break;
+        let mut chosen = (n - 2, n - 1);
+        'draw: for i in 0..n {
+            for j in i + 1..n {
+                pick -= pair(i, j);
+                if pick <= 0.0 {
+                    chosen = (i, j);
+                    break 'draw;
+                }
             }
         }
-        let (i, j, _) = chosen;
+        let (i, j) = chosen;
         let (a, b) = if rng.random::<bool>() { (i, j) } else { (j, i) };
         let (ga, gb) = (groups[a], groups[b]);
         let id = out.push(Node::Adj {
             left: ga.0,
             right: gb.0,
         });
-        let w = ga.2 + gb.2;
-        let merged = (id, (ga.1 * ga.2 + gb.1 * gb.2) / w, w);
+        let wt = ga.2 + gb.2;
+        let merged = (id, (ga.1 * ga.2 + gb.1 * gb.2) / wt, wt);
         groups.remove(i.max(j));
         groups.remove(i.min(j));
+        slots.remove(i.max(j));
+        slots.remove(i.min(j));
+        // The merged group comes last: its pairs are (k, merged) for every remaining k.
+        let s = next_slot;
+        next_slot += 1;
+        for (k, g) in groups.iter().enumerate() {
+            w[slots[k] * cap + s] = weight(&g.1, &merged.1);
+        }
         groups.push(merged);
+        slots.push(s);
     }
     out.root = groups[0].0;
     out.compacted()
@@ -296,6 +323,90 @@ mod tests {
         }
         let e0 = energy(&CompactnessScorer.node_errors(&boxes, &[h0]).unwrap()[0]);
         assert!(last < 0.8 * e0, "{last} vs {e0}");
+    }
+
+    /// The straightforward form: every pair weight recomputed for every draw.
+    fn regroup_reference(
+        h: &Hierarchy,
+        units: &[NodeId],
+        boxes: &[Obb],
+        scale: f64,
+        locality: f64,
+        rng: &mut impl Rng,
+    ) -> Hierarchy {
+        let mut out = Hierarchy {
+            root: 0,
+            nodes: vec![],
+        };
+        let mut groups: Vec<(NodeId, Vec3, f64)> = units
+            .iter()
+            .map(|&u| {
+                let parts = h.leaf_parts(u);
+                let c = parts.iter().map(|&p| boxes[p].center).sum::<Vec3>() / parts.len() as f64;
+                (h.graft_into(u, &mut out, &|p| p), c, parts.len() as f64)
+            })
+            .collect();
+        while groups.len() > 1 {
+            let n = groups.len();
+            let mut pairs = Vec::new();
+            let mut total = 0.0;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = (groups[i].1 - groups[j].1).norm() / scale.max(1e-12);
+                    let w = (-locality * d).exp();
+                    total += w;
+                    pairs.push((i, j, w));
+                }
+            }
+            let mut pick = rng.random::<f64>() * total;
+            let mut chosen = pairs[pairs.len() - 1];
+            for &pair in &pairs {
+                pick -= pair.2;
+                if pick <= 0.0 {
+                    chosen = pair;
+                    break;
+                }
+            }
+            let (i, j, _) = chosen;
+            let (a, b) = if rng.random::<bool>() { (i, j) } else { (j, i) };
+            let (ga, gb) = (groups[a], groups[b]);
+            let id = out.push(Node::Adj {
+                left: ga.0,
+                right: gb.0,
+            });
+            let w = ga.2 + gb.2;
+            let merged = (id, (ga.1 * ga.2 + gb.1 * gb.2) / w, w);
+            groups.remove(i.max(j));
+            groups.remove(i.min(j));
+            groups.push(merged);
+        }
+        out.root = groups[0].0;
+        out.compacted()
+    }
+
+    #[test]
+    fn cached_pair_weights_draw_exactly_as_recomputed_ones() {
+        // Boxes in a jittered 3D grid, so distances are all different.
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let boxes: Vec<Obb> = (0..30)
+            .map(|i| {
+                let c = Vec3::new((i % 4) as f64, (i / 4 % 3) as f64, (i / 12) as f64)
+                    + Vec3::new(rng.random(), rng.random(), rng.random()) * 0.3;
+                Obb::axis_aligned(c, Vec3::new(0.2, 0.2, 0.2))
+            })
+            .collect();
+        let h = scrambled(30);
+        let errors = vec![1.0; h.nodes.len()];
+        for seed in 0..40 {
+            let mut r1 = ChaCha8Rng::seed_from_u64(seed);
+            let units = select_units(&h, &errors, 0.6, &mut r1);
+            let mut r2 = r1.clone();
+            let locality = [0.0, 2.0, 8.0, 40.0][seed as usize % 4];
+            let a = random_regroup(&h, &units, &boxes, 5.0, locality, &mut r1);
+            let b = regroup_reference(&h, &units, &boxes, 5.0, locality, &mut r2);
+            assert_eq!(a, b, "seed {seed}");
+            assert_eq!(r1.random::<u64>(), r2.random::<u64>(), "same draws used");
+        }
     }
 
     #[test]

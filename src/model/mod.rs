@@ -7,6 +7,7 @@
 
 pub mod codebook;
 pub mod config;
+mod fast;
 pub mod fold;
 pub mod nets;
 pub mod nn;
@@ -20,6 +21,7 @@ pub use codebook::{Codebook, Usage};
 pub use config::{Ablations, ModelConfig, Normalizer, BOX_SIZE, SYM_SIZE};
 pub use fold::{Forward, Snap};
 pub use plan::{Plan, TreeRef};
+use plan::check_forest;
 pub use synth::Synthesized;
 
 use candle_core::{DType, Device, Tensor};
@@ -181,6 +183,17 @@ impl Model {
     /// E_VQ of every node of every tree of a forest: ||z_q(x_out) - x_out||^2 at internal
     /// nodes (outer codes decoded with snapped parents, as during adjustment), 0 at leaves.
     pub fn vq_errors_forest(&self, forest: &[TreeRef]) -> Result<Vec<Vec<f64>>> {
+        if fast::applies(self) {
+            check_forest(forest)?;
+            if let Some(e) = fast::vq_errors(self, forest) {
+                return Ok(e);
+            }
+        }
+        self.vq_errors_forest_tensors(forest)
+    }
+
+    /// [`Model::vq_errors_forest`] through the batched tensor pass ([`fold::forward`]).
+    pub(crate) fn vq_errors_forest_tensors(&self, forest: &[TreeRef]) -> Result<Vec<Vec<f64>>> {
         let plan = self.plan(forest)?;
         let f = self.forward(&plan, Snap::Hard, false, true)?;
         let mut out: Vec<Vec<f64>> = forest
@@ -223,6 +236,56 @@ impl Model {
     /// Local adjustment: encode, decode with internal outer codes snapped to the codebook
     /// (when `snap`), and read back new boxes and symmetry parameters.
     pub fn adjust(&self, forest: &[TreeRef], snap: bool) -> Result<Vec<Adjusted>> {
+        if fast::applies(self) {
+            check_forest(forest)?;
+            if let Some(h) = fast::heads(self, forest, snap) {
+                return Ok(self.adjusted_from(forest, &h.leaves, &h.syms));
+            }
+        }
+        self.adjust_tensors(forest, snap)
+    }
+
+    /// Boxes and symmetries from decoded numbers (normalised; leaf and symmetry node ids per tree).
+    fn adjusted_from(
+        &self,
+        forest: &[TreeRef],
+        leaves: &[Vec<(NodeId, [f32; BOX_SIZE])>],
+        syms: &[Vec<(NodeId, [f32; SYM_SIZE])>],
+    ) -> Vec<Adjusted> {
+        let norm = &self.config.normalizer;
+        let mut out: Vec<Adjusted> = forest
+            .iter()
+            .map(|t| Adjusted {
+                boxes: t.boxes.to_vec(),
+                symmetries: Vec::new(),
+            })
+            .collect();
+        for (t, tree) in forest.iter().enumerate() {
+            for (id, b) in &leaves[t] {
+                let Node::Leaf { part } = tree.hierarchy.nodes[*id] else {
+                    unreachable!()
+                };
+                out[t].boxes[part] = box_from_params(&norm.denorm_box(b));
+            }
+        }
+        for (t, tree) in forest.iter().enumerate() {
+            let h = tree.hierarchy;
+            for (id, p) in &syms[t] {
+                let p = norm.denorm_sym(p);
+                let Node::Sym { child, symmetry, .. } = &h.nodes[*id] else {
+                    unreachable!()
+                };
+                let c = symparams::generator_center(h, &out[t].boxes, *child);
+                out[t]
+                    .symmetries
+                    .push((*id, p, symparams::decode_like(&p, symmetry, &c)));
+            }
+        }
+        out
+    }
+
+    /// [`Model::adjust`] through the batched tensor pass.
+    pub(crate) fn adjust_tensors(&self, forest: &[TreeRef], snap: bool) -> Result<Vec<Adjusted>> {
         let plan = self.plan(forest)?;
         let mode = if snap { Snap::Hard } else { Snap::Off };
         let f = self.forward(&plan, mode, true, false)?;
@@ -263,6 +326,24 @@ impl Model {
     /// The synthesis code [x_in, x_out] of one node per tree (`nodes[t]` in tree t), with
     /// the outer code snapped to the codebook (what full re-synthesis starts from).
     pub fn synthesis_codes(&self, forest: &[TreeRef], nodes: &[NodeId]) -> Result<Vec<Vec<f32>>> {
+        if fast::applies(self) && nodes.len() == forest.len() {
+            check_forest(forest)?;
+            match fast::synthesis_codes(self, forest, nodes) {
+                Some(Ok(codes)) => return Ok(codes),
+                Some(Err(t)) => {
+                    return Err(Error::invalid(
+                        format!("tree {t}"),
+                        format!("node {} is not in the tree", nodes[t]),
+                    ))
+                }
+                None => {}
+            }
+        }
+        self.synthesis_codes_tensors(forest, nodes)
+    }
+
+    /// [`Model::synthesis_codes`] through the batched tensor pass.
+    pub(crate) fn synthesis_codes_tensors(&self, forest: &[TreeRef], nodes: &[NodeId]) -> Result<Vec<Vec<f32>>> {
         let plan = self.plan(forest)?;
         let t = self.synthesis_code_tensor(&plan, nodes)?;
         to_f32(&t)?.to_vec2().map_err(ce("codes"))

@@ -23,6 +23,14 @@ impl Linear {
         })
     }
 
+    pub(crate) fn weight(&self) -> &Tensor {
+        &self.w
+    }
+
+    pub(crate) fn bias(&self) -> &Tensor {
+        &self.b
+    }
+
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         x.matmul(&self.w)
             .and_then(|y| y.broadcast_add(&self.b))
@@ -55,6 +63,15 @@ impl Mlp {
             .map(|(i, w)| Linear::new(ps, &format!("{name}.{i}"), w[0], w[1]))
             .collect::<Result<Vec<_>>>()?;
         Ok(Mlp { layers, out })
+    }
+
+    pub(crate) fn layers(&self) -> &[Linear] {
+        &self.layers
+    }
+
+    /// Whether tanh follows the last layer too.
+    pub(crate) fn tanh_out(&self) -> bool {
+        self.out == Out::Tanh
     }
 
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {

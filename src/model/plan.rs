@@ -84,6 +84,24 @@ pub struct Plan {
     pub types_down: Vec<u32>,
 }
 
+/// Every tree's hierarchy is valid over its boxes and every box parameter is finite.
+pub(crate) fn check_forest(trees: &[TreeRef]) -> Result<()> {
+    for (t, tr) in trees.iter().enumerate() {
+        tr.hierarchy
+            .validate(tr.boxes.len())
+            .map_err(|e| Error::invalid(format!("tree {t}"), e.to_string()))?;
+        for (i, b) in tr.boxes.iter().enumerate() {
+            if b.to_params().iter().any(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    format!("tree {t} box {i}"),
+                    "a parameter is NaN or infinite",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 impl Plan {
     pub fn num_leaves(&self) -> usize {
         self.leaf_keys.len()
@@ -100,18 +118,8 @@ impl Plan {
         }
         let mut infos: Vec<Vec<Option<Info>>> = Vec::with_capacity(trees.len());
         let mut max_h = 0;
-        for (t, tr) in trees.iter().enumerate() {
-            tr.hierarchy
-                .validate(tr.boxes.len())
-                .map_err(|e| Error::invalid(format!("tree {t}"), e.to_string()))?;
-            for (i, b) in tr.boxes.iter().enumerate() {
-                if b.to_params().iter().any(|v| !v.is_finite()) {
-                    return Err(Error::invalid(
-                        format!("tree {t} box {i}"),
-                        "a parameter is NaN or infinite",
-                    ));
-                }
-            }
+        check_forest(trees)?;
+        for tr in trees {
             let h = tr.hierarchy;
             let mut info: Vec<Option<Info>> = (0..h.nodes.len()).map(|_| None).collect();
             for id in h.post_order() {

@@ -58,20 +58,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| scores::shared_data_dir().join("grass-chairs"));
     let (cases, source) = standard_cases(Some(&data), args.merges, args.iterations, args.merge_iterations)?;
-    let timings = profile(&model, &cases)?;
+    let timings = profile(&model, &cases);
     let groups = summarize(&timings);
     println!("cases from {source}, {} thread(s)", args.threads);
     println!(
-        "{:<10} {:>5} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "group", "cases", "median s", "min s", "max s", "scoring", "adjust", "rescore", "synth", "other", "vq*"
+        "{:<10} {:>5} {:>6} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "group", "cases", "failed", "median s", "min s", "max s", "scoring", "adjust", "rescore", "synth", "other", "vq*"
     );
     for g in &groups {
         let s = &g.shares;
         let pc = |v: f64| format!("{:.1}%", 100.0 * v);
         println!(
-            "{:<10} {:>5} {:>9.4} {:>9.4} {:>9.4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            "{:<10} {:>5} {:>6} {:>9.4} {:>9.4} {:>9.4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
             g.group,
             g.cases,
+            g.failed,
             g.median_seconds,
             g.min_seconds,
             g.max_seconds,
@@ -84,6 +85,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!("(* nearest-codebook search, part of scoring, adjustment and synthesis)");
+    for t in timings.iter().filter(|t| t.error.is_some()) {
+        println!("failed: {}: {}", t.name, t.error.as_deref().unwrap_or(""));
+    }
     if let Some(p) = &args.json {
         let r = Report {
             source: &source,
