@@ -21,7 +21,9 @@ fn bench(c: &mut Criterion) {
         } else {
             format!("merge_{}_parts_16_iterations_{i}", case.input.parts.len())
         };
-        g.bench_function(name, |b| b.iter(|| compose(&model, &case.input, &case.options).unwrap()));
+        g.bench_function(name, |b| {
+            b.iter(|| compose(&model, &case.input, &case.options).unwrap())
+        });
     }
     // The timing wrapper itself must cost nothing measurable.
     let first = &cases[1];

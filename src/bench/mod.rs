@@ -1,5 +1,5 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
 
 pub mod plausibility;
-pub mod structmerge;
 pub mod speed;
+pub mod structmerge;

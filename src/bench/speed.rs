@@ -186,7 +186,8 @@ pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Vec<CaseTim
             let (mut steps, calls) = timed.take();
             steps.total = total;
             steps.vq_search = timing::vq_search_seconds();
-            steps.other = (total - steps.scoring - steps.adjustment - steps.rescoring - steps.synthesis).max(0.0);
+            steps.other =
+                (total - steps.scoring - steps.adjustment - steps.rescoring - steps.synthesis).max(0.0);
             let (iterations, error) = match result {
                 Ok(c) => (c.log.len(), None),
                 Err(e) => (0, Some(e.to_string())),
@@ -321,7 +322,10 @@ pub fn compose30_from_chairs(chairs: &[Shape], iterations: usize) -> Result<Spee
         });
     }
     if left > 0 {
-        return Err(Error::invalid("speed benchmark", "too few chair parts for 30 parts"));
+        return Err(Error::invalid(
+            "speed benchmark",
+            "too few chair parts for 30 parts",
+        ));
     }
     let shape = assemble(&sources)?.shape;
     Ok(SpeedCase {
@@ -484,10 +488,11 @@ mod tests {
         let g = summarize(&t_all(t));
         assert_eq!((g[0].cases, g[0].failed), (1, 1));
         assert_eq!(g[0].median_seconds, s.total);
-        assert!((g[0].shares.scoring + g[0].shares.adjustment + g[0].shares.rescoring + g[0].shares.other
-            - 1.0)
-            .abs()
-            < 1e-6);
+        assert!(
+            (g[0].shares.scoring + g[0].shares.adjustment + g[0].shares.rescoring + g[0].shares.other - 1.0)
+                .abs()
+                < 1e-6
+        );
     }
 
     fn t_all(t: &CaseTiming) -> Vec<CaseTiming> {

@@ -145,11 +145,13 @@ fn with_nets<R>(model: &Model, f: impl FnOnce(&Nets) -> R) -> Option<R> {
 }
 
 /// `dst (m x n) += lhs (m x k) * rhs (k x n)`, all row-major.
-fn matmul_acc(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], rhs: &[f32], rhs_rs: isize, rhs_cs: isize) {
+/// `rhs` is the slice with its row and column strides.
+fn matmul_acc(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], rhs: (&[f32], isize, isize)) {
     if m == 0 || n == 0 {
         return;
     }
     debug_assert!(dst.len() >= m * n && lhs.len() >= m * k);
+    let (rhs, rhs_rs, rhs_cs) = rhs;
     // Threads only pay off for big products; the composition's are small.
     let threads = if m * n * k >= 1 << 22 {
         candle_core::utils::get_num_threads()
@@ -188,6 +190,37 @@ fn matmul_acc(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], rhs: &
     }
 }
 
+/// tanh of every element: a [13/6] rational approximation on [-7.9, 7.9] (beyond, f32 tanh
+/// is +-1), within 5e-7 of tanh (libm: 3e-8) but vectorisable; libm's call per element
+/// was most of the pass's time.
+#[allow(clippy::excessive_precision)] // the published coefficients, as written there
+fn tanh_in_place(v: &mut [f32]) {
+    const CLAMP: f32 = 7.905_311;
+    const A: [f32; 7] = [
+        4.893_524_5e-3,
+        6.372_619_3e-4,
+        1.485_722_4e-5,
+        5.122_297e-8,
+        -8.604_671_5e-11,
+        2.000_187_9e-13,
+        -2.760_768_5e-16,
+    ];
+    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+    for x in v.iter_mut() {
+        let small = x.abs() < 4e-4;
+        let c = x.clamp(-CLAMP, CLAMP);
+        let x2 = c * c;
+        let mut p = A[6];
+        for a in A[..6].iter().rev() {
+            p = p * x2 + a;
+        }
+        let p = p * c;
+        let q = ((B[3] * x2 + B[2]) * x2 + B[1]) * x2 + B[0];
+        let t = p / q;
+        *x = if small { *x } else { t };
+    }
+}
+
 impl Mlp<'_> {
     fn input(&self) -> usize {
         self.layers[0].input
@@ -204,9 +237,9 @@ impl Mlp<'_> {
             }
             let src = if i == 0 { x } else { &h[..] };
             assert_eq!(src.len(), m * l.input, "layer input size");
-            matmul_acc(m, l.output, l.input, &mut out, src, l.w, l.output as isize, 1);
+            matmul_acc(m, l.output, l.input, &mut out, src, (l.w, l.output as isize, 1));
             if i < last || self.tanh_out {
-                out.iter_mut().for_each(|v| *v = v.tanh());
+                tanh_in_place(&mut out);
             }
             h = out;
         }
@@ -222,7 +255,7 @@ impl Nets<'_> {
             let (k, d) = (self.entries, self.dim);
             let mut dots = vec![0.0f32; m * k];
             // rhs = E^T: row stride 1, column stride d.
-            matmul_acc(m, k, d, &mut dots, z, self.book, 1, d as isize);
+            matmul_acc(m, k, d, &mut dots, z, (self.book, 1, d as isize));
             let mut idx = Vec::with_capacity(m);
             let mut err = Vec::with_capacity(m);
             for (r, row) in dots.chunks_exact(k).enumerate() {
@@ -321,7 +354,11 @@ impl Pass {
                         let c = ids[*child];
                         let p = symparams::encode(h, tree.boxes, id).expect("a symmetry node");
                         let p = norm.norm_sym(&p);
-                        (UpKey::Sym(c, bits(&p)), UpNode::Sym(c, p), 1 + heights[c as usize])
+                        (
+                            UpKey::Sym(c, bits(&p)),
+                            UpNode::Sym(c, p),
+                            1 + heights[c as usize],
+                        )
                     }
                 };
                 let next = up_nodes.len() as u32;
@@ -573,7 +610,8 @@ pub(crate) fn heads(model: &Model, forest: &[TreeRef], snap: bool) -> Option<Hea
         }
         let lb = nets.dec_boxes.forward(&leaf_x, leaf_x.len() / (2 * d));
         let sp = nets.dec_sym_params.forward(&sym_x, sym_x.len() / (2 * d));
-        let arr = |v: &[f32], r: u32, w: usize| -> Vec<f32> { v[r as usize * w..(r as usize + 1) * w].to_vec() };
+        let arr =
+            |v: &[f32], r: u32, w: usize| -> Vec<f32> { v[r as usize * w..(r as usize + 1) * w].to_vec() };
         Heads {
             leaves: leaves
                 .into_iter()
@@ -639,6 +677,22 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
+    #[test]
+    fn fast_tanh_is_within_5e7_of_tanh() {
+        let xs: Vec<f32> = (-200_000..=200_000)
+            .map(|i| i as f32 * 5e-5)
+            .chain([-30.0, 30.0, 1e-6, f32::MIN_POSITIVE])
+            .collect();
+        let mut t = xs.clone();
+        tanh_in_place(&mut t);
+        let mut worst = 0.0f64;
+        for (x, y) in xs.iter().zip(&t) {
+            let exact = (*x as f64).tanh();
+            worst = worst.max((*y as f64 - exact).abs());
+        }
+        assert!(worst < 5e-7, "worst error {worst}");
+    }
+
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() <= 1e-5 * (1.0 + a.abs().max(b.abs()))
     }
@@ -701,8 +755,13 @@ mod tests {
         // Entries spread over the codes, so that snapping picks different ones.
         let forest = refs(&trees);
         let plan = model.plan(&forest).unwrap();
-        let f = model.forward(&plan, super::super::Snap::Off, false, true).unwrap();
-        model.book.init_from(f.internal.as_ref().unwrap(), &mut rng).unwrap();
+        let f = model
+            .forward(&plan, super::super::Snap::Off, false, true)
+            .unwrap();
+        model
+            .book
+            .init_from(f.internal.as_ref().unwrap(), &mut rng)
+            .unwrap();
         same_as_tensors(&model, &forest);
     }
 
@@ -711,7 +770,10 @@ mod tests {
     fn fast_pass_matches_tensors_on_candidate_hierarchies_with_the_chair_model() {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/chair")).unwrap();
         let s = synthetic::random_structured(24, 4);
-        let scale = 1.5 / crate::geom::obb::bounds_of(&s.boxes).map(|(l, h)| (h - l).norm()).unwrap();
+        let scale = 1.5
+            / crate::geom::obb::bounds_of(&s.boxes)
+                .map(|(l, h)| (h - l).norm())
+                .unwrap();
         let boxes: Vec<Obb> = s
             .boxes
             .iter()
@@ -723,14 +785,23 @@ mod tests {
             .collect();
         let h0 = build_hierarchy(&boxes, &BuildOptions::default());
         assert!(h0.type_counts().2 > 0, "the layout has symmetry groups");
-        let errors = model.vq_errors(&boxes, std::slice::from_ref(&h0)).unwrap().remove(0);
+        let errors = model
+            .vq_errors(&boxes, std::slice::from_ref(&h0))
+            .unwrap()
+            .remove(0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let mut hs: Vec<Hierarchy> = vec![h0.clone()];
         for _ in 0..12 {
             let units = select_units(&h0, &errors, 0.6, &mut rng);
             hs.push(random_regroup(&h0, &units, &boxes, 1.5, 8.0, &mut rng));
         }
-        let forest: Vec<TreeRef> = hs.iter().map(|h| TreeRef { boxes: &boxes, hierarchy: h }).collect();
+        let forest: Vec<TreeRef> = hs
+            .iter()
+            .map(|h| TreeRef {
+                boxes: &boxes,
+                hierarchy: h,
+            })
+            .collect();
         same_as_tensors(&model, &forest);
     }
 }

@@ -20,8 +20,8 @@ pub mod timing;
 pub use codebook::{Codebook, Usage};
 pub use config::{Ablations, ModelConfig, Normalizer, BOX_SIZE, SYM_SIZE};
 pub use fold::{Forward, Snap};
-pub use plan::{Plan, TreeRef};
 use plan::check_forest;
+pub use plan::{Plan, TreeRef};
 pub use synth::Synthesized;
 
 use candle_core::{DType, Device, Tensor};
@@ -343,7 +343,11 @@ impl Model {
     }
 
     /// [`Model::synthesis_codes`] through the batched tensor pass.
-    pub(crate) fn synthesis_codes_tensors(&self, forest: &[TreeRef], nodes: &[NodeId]) -> Result<Vec<Vec<f32>>> {
+    pub(crate) fn synthesis_codes_tensors(
+        &self,
+        forest: &[TreeRef],
+        nodes: &[NodeId],
+    ) -> Result<Vec<Vec<f32>>> {
         let plan = self.plan(forest)?;
         let t = self.synthesis_code_tensor(&plan, nodes)?;
         to_f32(&t)?.to_vec2().map_err(ce("codes"))

@@ -63,7 +63,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("cases from {source}, {} thread(s)", args.threads);
     println!(
         "{:<10} {:>5} {:>6} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "group", "cases", "failed", "median s", "min s", "max s", "scoring", "adjust", "rescore", "synth", "other", "vq*"
+        "group",
+        "cases",
+        "failed",
+        "median s",
+        "min s",
+        "max s",
+        "scoring",
+        "adjust",
+        "rescore",
+        "synth",
+        "other",
+        "vq*"
     );
     for g in &groups {
         let s = &g.shares;
@@ -95,7 +106,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             groups: &groups,
             cases: &timings,
         };
-        std::fs::write(p, serde_json::to_string_pretty(&r)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", p.display()))?;
         println!("wrote {}", p.display());
     }
     Ok(())
