@@ -1,8 +1,9 @@
-//! Evaluation: the StructMerge benchmark, ablations, baselines and plausibility measures.
+//! Evaluation: the StructMerge benchmark, ablations, baselines, plausibility measures and speed.
 
 pub mod cross;
 pub mod experiment;
 pub mod merge;
 pub mod plausibility;
 pub mod scorecard;
+pub mod speed;
 pub mod structmerge;

@@ -1,6 +1,7 @@
 //! `scores bench ...`: evaluation jobs writing CSV, JSON and PNG results.
 
 mod cross;
+mod speed;
 mod structmerge;
 
 use clap::Subcommand;
@@ -12,11 +13,14 @@ pub enum BenchCommand {
     /// Cross-shape merges (upper parts of A + lower parts of B) over random pairs: a
     /// plausibility scorecard of the input and of the composed output.
     Cross(cross::Args),
+    /// Time compositions (30 parts; merges of 5 to 8 parts) and the share of each step.
+    Speed(speed::Args),
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Structmerge(a) => structmerge::run(a),
         BenchCommand::Cross(a) => cross::run(a),
+        BenchCommand::Speed(a) => speed::run(a),
     }
 }
