@@ -62,6 +62,8 @@ fn compose(
         overwrite: false,
         any_category: false,
         scale_to: None,
+        parts_db: None,
+        docking: true,
     };
     let (composition, report) = run(&job).unwrap();
     let written = scores::io::load_shape(out.join("composed.json")).unwrap();
@@ -185,6 +187,8 @@ fn foreign_sources_need_any_category() {
         overwrite: false,
         any_category: false,
         scale_to: None,
+        parts_db: None,
+        docking: true,
     };
     let err = run(&job).unwrap_err().to_string();
     assert!(

@@ -78,6 +78,9 @@ pub struct CrossOptions {
     /// Composition settings; each pair composes with `seed + pair index`.
     pub compose: ComposeOptions,
     pub scorecard: ScorecardOptions,
+    /// Dock the composed boxes (the least-squares gap closing `scores compose` runs after the
+    /// optimisation) before scoring the output; `None` scores the optimiser's boxes as they are.
+    pub docking: Option<crate::transfer::docking::DockingOptions>,
 }
 
 impl Default for CrossOptions {
@@ -88,6 +91,7 @@ impl Default for CrossOptions {
             cut: CutRule::Seat,
             compose: ComposeOptions::default(),
             scorecard: ScorecardOptions::default(),
+            docking: None,
         }
     }
 }
@@ -206,6 +210,10 @@ pub fn run_pair(
     let comp = compose(model, &input, &compose_opts).map_err(context)?;
     let mut output = comp.shape;
     output.id = format!("pair{index:03}-output");
+    if let Some(d) = &opts.docking {
+        let mut meshes = vec![None; output.parts.len()];
+        crate::transfer::docking::dock(&mut output, &mut meshes, d, &|_, _| true);
+    }
     let result = PairResult {
         pair: index,
         shape_a: a.id.clone(),

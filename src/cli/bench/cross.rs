@@ -79,6 +79,9 @@ pub struct Args {
     /// Replace the results of an earlier run in the output folder.
     #[arg(long)]
     force: bool,
+    /// Score the optimiser's boxes without the docking step `scores compose` runs after it.
+    #[arg(long)]
+    no_docking: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -136,6 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             contact_tolerance: args.contact_tolerance,
             ground_tolerance: args.ground_tolerance,
         },
+        docking: (!args.no_docking).then(scores::transfer::docking::DockingOptions::default),
     };
     let pairs = pick_pairs(&shapes, &opts);
     anyhow::ensure!(

@@ -35,6 +35,9 @@ pub struct Args {
     /// An ablated model to compare in the iteration experiment: NAME=DIR (repeatable).
     #[arg(long = "ablation")]
     ablations: Vec<String>,
+    /// The GRASS-style global denoising autoencoder baseline (`scores train --baseline global`).
+    #[arg(long)]
+    global_baseline: Option<PathBuf>,
     /// Experiments to run (comma separated).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "noise,distance,iterations,flexible")]
     experiments: Vec<Experiment>,
@@ -102,6 +105,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model,
         });
     }
+    let global = match &args.global_baseline {
+        Some(dir) => Some(
+            scores::compose::baseline::GlobalDae::load(dir)
+                .with_context(|| format!("loading the global baseline {}", dir.display()))?,
+        ),
+        None => None,
+    };
     let base = ComposeOptions {
         iterations: args.iterations,
         eta_threshold: 1.0,
@@ -131,6 +141,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // method list wants without threading lifetimes through the closure.
     let full: &'static Model = Box::leak(Box::new(full));
     let ablated: &'static [Loaded] = Box::leak(ablated.into_boxed_slice());
+    let global: Option<&'static scores::compose::baseline::GlobalDae> = global.map(|g| &*Box::leak(Box::new(g)));
+    // GRASS denoises in one pass over the given hierarchy; the iterative variant gets the same
+    // loop as SCORES without re-synthesis.
+    let one_pass = ComposeOptions {
+        iterations: 1,
+        resample: false,
+        ..scores::compose::baseline::GlobalDae::options(&base)
+    };
     for exp in &args.experiments {
         let te = std::time::Instant::now();
         match exp {
@@ -140,7 +158,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 } else {
                     ("distance", "distance", plan.distance_settings())
                 };
-                let methods = vec![method("input", None, base.clone()), method("SCORES", Some(full), base.clone())];
+                let mut methods = vec![method("input", None, base.clone())];
+                if let Some(g) = global {
+                    methods.push(method("global DAE", Some(g), one_pass.clone()));
+                }
+                methods.push(method("SCORES", Some(full), base.clone()));
                 let ts = trials(&shapes, &suite, args.cases, &settings);
                 eprintln!("{name}: {} trials x {} methods", ts.len(), methods.len());
                 let (records, failures) = run_trials(&methods, &shapes, &ts, args.seed, progress);
@@ -180,6 +202,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ];
                 for a in ablated {
                     methods.push(method(&a.name, Some(&a.model), base.clone()));
+                }
+                if let Some(g) = global {
+                    methods.push(method("global DAE", Some(g), one_pass.clone()));
+                    methods.push(method(
+                        "global DAE, iterated",
+                        Some(g),
+                        scores::compose::baseline::GlobalDae::options(&base),
+                    ));
                 }
                 let settings = vec![(0.0, plan.fixed_setting(Flex::Exact))];
                 let ts = trials(&shapes, &suite, args.cases, &settings);
