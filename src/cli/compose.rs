@@ -26,6 +26,9 @@ pub struct Args {
     /// Hierarchy-inference rounds per iteration (N).
     #[arg(long, default_value_t = 10)]
     rounds: usize,
+    /// Let adjustments leave more boxes floating (the paper's acceptance rule: energy only).
+    #[arg(long)]
+    no_contact_guard: bool,
     /// Keep the initial hierarchy (no hierarchy inference).
     #[arg(long)]
     no_resample: bool,
@@ -76,6 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         iterations: args.iterations,
         eta_threshold: args.eta,
         resample: !args.no_resample,
+        keep_contact: !args.no_contact_guard,
         seed: args.seed,
         ..Default::default()
     };

@@ -65,6 +65,9 @@ pub struct ComposeOptions {
     pub synthesis_gain: f64,
     /// ... and changes the number of boxes (symmetry instances included) by at most this.
     pub synthesis_max_change: usize,
+    /// Refuse adjustments and re-syntheses that leave more boxes out of contact with the
+    /// largest connected group (see [`floating_boxes`]).
+    pub keep_contact: bool,
 }
 
 impl Default for ComposeOptions {
@@ -84,6 +87,7 @@ impl Default for ComposeOptions {
             synthesis_max_parts: 12,
             synthesis_gain: 0.05,
             synthesis_max_change: 1,
+            keep_contact: true,
         }
     }
 }
@@ -136,6 +140,18 @@ pub fn eta(h: &Hierarchy, errors: &[f64], alpha: f64) -> Vec<f64> {
         out[id] = (errors[id] / e_max).powf(alpha) * (depths[id] as f64 / d_max as f64).powf(1.0 - alpha);
     }
     out
+}
+
+/// Contact tolerance of [`floating_boxes`], relative to the shape diagonal.
+pub const CONTACT_TOLERANCE: f64 = 0.02;
+
+/// Boxes (symmetry instances included) outside the largest group of boxes connected by
+/// contact within [`CONTACT_TOLERANCE`] of the diagonal.
+pub fn floating_boxes(shape: &Shape) -> usize {
+    let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    let graph = crate::geom::contact::ContactGraph::build(&boxes, CONTACT_TOLERANCE);
+    let largest = graph.components().iter().map(|c| c.len()).max().unwrap_or(0);
+    boxes.len() - largest
 }
 
 /// Mean node error over the internal nodes of `h` (0 when there are none).
@@ -398,7 +414,10 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         )?;
         apply_adjustment(&mut adjusted, &adj)?;
         let (mut errors, mut after) = total_energy(model, &adjusted)?;
-        if after < energy_hierarchy {
+        // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
+        // more boxes floating is refused (a guard the paper does not have).
+        let keeps_contact = !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(&shape);
+        if after < energy_hierarchy && keeps_contact {
             shape = adjusted;
         } else {
             after = energy_hierarchy;
@@ -431,6 +450,9 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 // collapsing a substructure would also game the mean error).
                 let change = candidate.placed_boxes().len().abs_diff(shape.placed_boxes().len());
                 if change > opts.synthesis_max_change {
+                    continue;
+                }
+                if opts.keep_contact && floating_boxes(&candidate) > floating_boxes(&shape) {
                     continue;
                 }
                 if m < current_mean * (1.0 - opts.synthesis_gain) && best.as_ref().is_none_or(|b| m < b.0) {

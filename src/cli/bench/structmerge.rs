@@ -116,6 +116,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         iterations: args.iterations,
         eta_threshold: 1.0,
         seed: args.seed,
+        // The paper's acceptance rule (energy only); the contact guard is its own method.
+        keep_contact: false,
         ..ComposeOptions::default()
     };
     let progress = std::io::stderr().is_terminal();
@@ -191,6 +193,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let mut methods = vec![
                     method("input", None, base.clone()),
                     method("SCORES", Some(full), base.clone()),
+                    method(
+                        "SCORES + contact guard",
+                        Some(full),
+                        ComposeOptions {
+                            keep_contact: true,
+                            ..base.clone()
+                        },
+                    ),
                     method(
                         "No Hierarchy Resampling",
                         Some(full),
