@@ -37,7 +37,13 @@ fn main() -> anyhow::Result<()> {
             let etas = eta(&h, &errors, 0.3);
             let base = mean_internal_error(&h, &errors);
             let depth = h.depths();
-            let mut line = format!("{} truth {} input {} mean {:.3}:", s.id, p.truth.placed_boxes().len(), p.input.placed_boxes().len(), base);
+            let mut line = format!(
+                "{} truth {} input {} mean {:.3}:",
+                s.id,
+                p.truth.placed_boxes().len(),
+                p.input.placed_boxes().len(),
+                base
+            );
             for id in h.post_order() {
                 if id == h.root || matches!(h.nodes[id], Node::Leaf { .. }) {
                     continue;
@@ -51,13 +57,22 @@ fn main() -> anyhow::Result<()> {
                 let got = match splice_substructure(&mut trial, id, &sub, 0.15 * p.input.diagonal()) {
                     Ok(_) => {
                         let th = trial.hierarchy.clone().unwrap();
-                        let e = model.node_errors(&trial.boxes(), std::slice::from_ref(&th))?.remove(0);
-                        format!("{}b m{:.3}", trial.placed_boxes().len(), mean_internal_error(&th, &e))
+                        let e = model
+                            .node_errors(&trial.boxes(), std::slice::from_ref(&th))?
+                            .remove(0);
+                        format!(
+                            "{}b m{:.3}",
+                            trial.placed_boxes().len(),
+                            mean_internal_error(&th, &e)
+                        )
                     }
                     Err(_) => "err".into(),
                 };
                 let mark = if etas[id] > thr { "*" } else { "" };
-                line += &format!(" [n{id} d{} p{parts} E{:.2} eta{:.2}{mark} -> {got}]", depth[id], errors[id], etas[id]);
+                line += &format!(
+                    " [n{id} d{} p{parts} E{:.2} eta{:.2}{mark} -> {got}]",
+                    depth[id], errors[id], etas[id]
+                );
             }
             println!("{line}");
         }

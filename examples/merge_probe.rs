@@ -31,7 +31,9 @@ fn main() -> anyhow::Result<()> {
         let case = &partitions(&s.id, s.parts.len(), 0)[0];
         let p = prepare(s, case, &setting, 0)?;
         let e = |sh: &scores::structure::Shape| -> anyhow::Result<f64> {
-            Ok(energy(&model.node_errors(&sh.boxes(), std::slice::from_ref(sh.hierarchy.as_ref().unwrap()))?[0]))
+            Ok(energy(
+                &model.node_errors(&sh.boxes(), std::slice::from_ref(sh.hierarchy.as_ref().unwrap()))?[0],
+            ))
         };
         let mut cur = p.input.clone();
         let in_err = score(&cur, &p.truth).error;
@@ -52,6 +54,9 @@ fn main() -> anyhow::Result<()> {
             sums[k] += v / shapes.len() as f64;
         }
     }
-    println!("mean       {:.4}  {:.4}  {:.4}  {:.3}  {:.3}  {:.3}", sums[0], sums[1], sums[2], sums[3], sums[4], sums[5]);
+    println!(
+        "mean       {:.4}  {:.4}  {:.4}  {:.3}  {:.3}  {:.3}",
+        sums[0], sums[1], sums[2], sums[3], sums[4], sums[5]
+    );
     Ok(())
 }

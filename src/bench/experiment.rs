@@ -67,8 +67,17 @@ pub struct Summary {
 
 /// The trials of a suite: `cases_per_shape` partitions of each shape (the suite's first ones),
 /// each under every setting.
-pub fn trials(shapes: &[Shape], suite: &Suite, cases_per_shape: usize, settings: &[(f64, Setting)]) -> Vec<Trial> {
-    let index: BTreeMap<&str, usize> = shapes.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
+pub fn trials(
+    shapes: &[Shape],
+    suite: &Suite,
+    cases_per_shape: usize,
+    settings: &[(f64, Setting)],
+) -> Vec<Trial> {
+    let index: BTreeMap<&str, usize> = shapes
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.id.as_str(), i))
+        .collect();
     let mut per_shape: BTreeMap<usize, usize> = BTreeMap::new();
     let mut out = Vec::new();
     for case in &suite.cases {
@@ -94,7 +103,13 @@ pub fn trials(shapes: &[Shape], suite: &Suite, cases_per_shape: usize, settings:
 
 /// Runs every method on every trial, in parallel. A trial that fails for a method (an error
 /// from the model or the composition) is counted in [`Summary::failed`] and logged.
-pub fn run(methods: &[Method], shapes: &[Shape], trials: &[Trial], seed: u64, progress: bool) -> (Vec<Record>, Vec<(String, f64, String)>) {
+pub fn run(
+    methods: &[Method],
+    shapes: &[Shape],
+    trials: &[Trial],
+    seed: u64,
+    progress: bool,
+) -> (Vec<Record>, Vec<(String, f64, String)>) {
     let jobs: Vec<(usize, usize)> = (0..methods.len())
         .flat_map(|m| (0..trials.len()).map(move |t| (m, t)))
         .collect();
@@ -152,7 +167,11 @@ pub fn run(methods: &[Method], shapes: &[Shape], trials: &[Trial], seed: u64, pr
 pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f64, String)]) -> Vec<Summary> {
     let mut out = Vec::new();
     for name in methods {
-        let mut xs: Vec<f64> = records.iter().filter(|r| &r.method == name).map(|r| r.x).collect();
+        let mut xs: Vec<f64> = records
+            .iter()
+            .filter(|r| &r.method == name)
+            .map(|r| r.x)
+            .collect();
         xs.sort_by(f64::total_cmp);
         xs.dedup();
         for x in xs {
@@ -170,7 +189,11 @@ pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f6
                 .filter(|r| r.outcome.input.error > 0.0)
                 .map(|r| r.outcome.output.error / r.outcome.input.error)
                 .collect();
-            let len = rs.iter().map(|r| r.outcome.per_iteration.len()).max().unwrap_or(0);
+            let len = rs
+                .iter()
+                .map(|r| r.outcome.per_iteration.len())
+                .max()
+                .unwrap_or(0);
             let per_iteration = (0..len)
                 .map(|i| {
                     rs.iter()
@@ -256,12 +279,20 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
     write_file(dir.join(format!("{name}_trials.csv")), t.as_bytes())?;
     write_file(
         dir.join(format!("{name}.json")),
-        serde_json::to_string_pretty(summary).expect("serialises").as_bytes(),
+        serde_json::to_string_pretty(summary)
+            .expect("serialises")
+            .as_bytes(),
     )
 }
 
 /// Line chart of mean output error against x, one series per method.
-pub fn plot_against_x(path: &Path, title: &str, x_label: &str, methods: &[String], summary: &[Summary]) -> Result<()> {
+pub fn plot_against_x(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    methods: &[String],
+    summary: &[Summary],
+) -> Result<()> {
     let mut chart = LineChart::new(title);
     chart.x_label = x_label.into();
     chart.y_label = "mean merge error".into();
@@ -273,7 +304,9 @@ pub fn plot_against_x(path: &Path, title: &str, x_label: &str, methods: &[String
             .collect();
         if !pts.is_empty() {
             let series = Series::new(m.clone(), pts);
-            chart.series.push(if m == "input" { series.dashed() } else { series });
+            chart
+                .series
+                .push(if m == "input" { series.dashed() } else { series });
         }
     }
     chart.save_png(path)
@@ -293,13 +326,24 @@ pub fn plot_iterations(path: &Path, title: &str, summary: &[Summary]) -> Result<
             .map(|(i, &e)| (i as f64, e))
             .collect();
         let series = Series::new(s.method.clone(), pts);
-        chart.series.push(if s.method == "input" { series.dashed() } else { series });
+        chart.series.push(if s.method == "input" {
+            series.dashed()
+        } else {
+            series
+        });
     }
     chart.save_png(path)
 }
 
 /// Grouped bars: one group per x value, one bar per method.
-pub fn plot_bars(path: &Path, title: &str, y_label: &str, methods: &[String], summary: &[Summary], value: &dyn Fn(&Summary) -> f64) -> Result<()> {
+pub fn plot_bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    methods: &[String],
+    summary: &[Summary],
+    value: &dyn Fn(&Summary) -> f64,
+) -> Result<()> {
     let mut xs: Vec<f64> = summary.iter().map(|s| s.x).collect();
     xs.sort_by(f64::total_cmp);
     xs.dedup();
@@ -322,7 +366,12 @@ pub fn plot_bars(path: &Path, title: &str, y_label: &str, methods: &[String], su
 }
 
 /// A markdown table: one row per method, one column per x value, cells "output (ratio)".
-pub fn markdown_table(x_name: &str, methods: &[String], summary: &[Summary], cell: &dyn Fn(&Summary) -> String) -> String {
+pub fn markdown_table(
+    x_name: &str,
+    methods: &[String],
+    summary: &[Summary],
+    cell: &dyn Fn(&Summary) -> String,
+) -> String {
     let mut xs: Vec<f64> = summary.iter().map(|s| s.x).collect();
     xs.sort_by(f64::total_cmp);
     xs.dedup();
@@ -485,7 +534,11 @@ mod tests {
             .map(|i| {
                 let boxes = synthetic::random_chair(i).boxes;
                 let h = build_hierarchy(&boxes, &BuildOptions::default());
-                let s = Shape::new(format!("c{i}"), boxes.into_iter().map(Part::from_obb).collect(), Some(h));
+                let s = Shape::new(
+                    format!("c{i}"),
+                    boxes.into_iter().map(Part::from_obb).collect(),
+                    Some(h),
+                );
                 // Centred, as composition places its sources, so the reference is the truth.
                 let (lo, hi) = s.bounds();
                 let c = (lo + hi) * 0.5;

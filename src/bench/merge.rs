@@ -107,7 +107,10 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
         if p >= shape.parts.len() {
             return Err(Error::invalid(
                 format!("StructMerge case of {}", shape.id),
-                format!("part {p} does not exist (the shape has {} parts)", shape.parts.len()),
+                format!(
+                    "part {p} does not exist (the shape has {} parts)",
+                    shape.parts.len()
+                ),
             ));
         }
     }
@@ -146,7 +149,10 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
             part.obb.center += shift;
         }
     }
-    let h = input.hierarchy.as_mut().expect("assembled shapes have a hierarchy");
+    let h = input
+        .hierarchy
+        .as_mut()
+        .expect("assembled shapes have a hierarchy");
     let groups: Vec<Vec<usize>> = (0..h.nodes.len()).map(|id| h.all_parts(id)).collect();
     for (id, node) in h.nodes.iter_mut().enumerate() {
         if let Node::Sym { symmetry, .. } = node {
@@ -167,7 +173,10 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
         Flex::Redundant(pick) => {
             // Only a part with a leaf of its own, outside the generator of a group with
             // explicit copies, can get a sibling (the copies must keep matching).
-            let h = input.hierarchy.as_ref().expect("assembled shapes have a hierarchy");
+            let h = input
+                .hierarchy
+                .as_ref()
+                .expect("assembled shapes have a hierarchy");
             let parents = h.parents();
             let leaves: Vec<usize> = (0..h.nodes.len())
                 .filter_map(|id| match h.nodes[id] {
@@ -202,15 +211,22 @@ fn pick_part(truth: &Shape, pick: Pick, candidates: &[usize], rng: &mut impl Rng
     let c = candidates.iter().copied();
     match pick {
         Pick::Random => candidates[rng.random_range(0..candidates.len())],
-        Pick::Lowest => c.max_by(|&a, &b| reach(a, false).total_cmp(&reach(b, false))).unwrap_or(0),
-        Pick::Highest => c.max_by(|&a, &b| reach(a, true).total_cmp(&reach(b, true))).unwrap_or(0),
+        Pick::Lowest => c
+            .max_by(|&a, &b| reach(a, false).total_cmp(&reach(b, false)))
+            .unwrap_or(0),
+        Pick::Highest => c
+            .max_by(|&a, &b| reach(a, true).total_cmp(&reach(b, true)))
+            .unwrap_or(0),
     }
 }
 
 /// The input without part `victim`; the hierarchy is the one induced by the other parts.
 fn without_part(input: &Shape, victim: usize) -> Result<Shape> {
     let keep: Vec<usize> = (0..input.parts.len()).filter(|&p| p != victim).collect();
-    let h = input.hierarchy.as_ref().expect("assembled shapes have a hierarchy");
+    let h = input
+        .hierarchy
+        .as_ref()
+        .expect("assembled shapes have a hierarchy");
     let hierarchy = induced_hierarchy(h, &keep)
         .ok_or_else(|| Error::invalid(format!("shape {}", input.id), "no parts left"))?;
     let mut out = Shape::new(
@@ -304,8 +320,16 @@ pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
     }
     // Greedy matching of the leftovers.
     let mut pairs = Vec::new();
-    for (o, ob) in out_boxes.iter().enumerate().filter(|(o, _)| out_match[*o].is_none()) {
-        for (t, tb) in truth_boxes.iter().enumerate().filter(|(t, _)| truth_match[*t].is_none()) {
+    for (o, ob) in out_boxes
+        .iter()
+        .enumerate()
+        .filter(|(o, _)| out_match[*o].is_none())
+    {
+        for (t, tb) in truth_boxes
+            .iter()
+            .enumerate()
+            .filter(|(t, _)| truth_match[*t].is_none())
+        {
             pairs.push((box_error(&ob.obb, &tb.obb), o, t));
         }
     }
@@ -424,7 +448,6 @@ mod tests {
         h
     }
 
-
     /// Seat, back and a leg mirrored into two (implied instance).
     fn chair() -> Shape {
         let seat = Obb::axis_aligned(Vec3::new(0.0, 0.5, 0.0), Vec3::new(1.0, 0.1, 1.0));
@@ -440,7 +463,10 @@ mod tests {
             },
             copies: vec![],
         });
-        let root = h.push(Node::Adj { left: h.root, right: s });
+        let root = h.push(Node::Adj {
+            left: h.root,
+            right: s,
+        });
         h.root = root;
         let parts = [seat, back, leg].map(Part::from_obb).to_vec();
         Shape::new("c", parts, Some(h))
@@ -465,7 +491,10 @@ mod tests {
         let p = prepare(&s, &case(), &exact, 1).unwrap();
         let sc = score(&p.input, &p.truth);
         assert_eq!(sc.error, 0.0);
-        assert_eq!((sc.truth_boxes, sc.output_boxes, sc.missing, sc.extra), (4, 4, 0, 0));
+        assert_eq!(
+            (sc.truth_boxes, sc.output_boxes, sc.missing, sc.extra),
+            (4, 4, 0, 0)
+        );
         // Moving group b by 0.5 diagonals moves both leg instances: each costs (0.5 d)^2 in the
         // centre (the reflected copy moves by the mirrored shift, same length).
         let moved = Setting {

@@ -177,7 +177,9 @@ fn synthesis_candidates(h: &Hierarchy, etas: &[f64], opts: &ComposeOptions) -> V
     let mut c: Vec<NodeId> = h
         .post_order()
         .into_iter()
-        .filter(|&id| id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > opts.eta_threshold)
+        .filter(|&id| {
+            id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > opts.eta_threshold
+        })
         .filter(|&id| (2..=opts.synthesis_max_parts).contains(&h.all_parts(id).len()))
         .filter(|&id| !h.under_explicit_copies(&parents, id))
         .collect();
@@ -443,12 +445,22 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 apply_adjustment(&mut adjusted, &adj)?;
                 let (e_trial, _) = total_energy(model, &trial)?;
                 let (e_adj, _) = total_energy(model, &adjusted)?;
-                let (m_trial, m_adj) = (mean_internal_error(&th, &e_trial), mean_internal_error(&th, &e_adj));
-                let (m, candidate) = if m_adj < m_trial { (m_adj, adjusted) } else { (m_trial, trial) };
+                let (m_trial, m_adj) = (
+                    mean_internal_error(&th, &e_trial),
+                    mean_internal_error(&th, &e_adj),
+                );
+                let (m, candidate) = if m_adj < m_trial {
+                    (m_adj, adjusted)
+                } else {
+                    (m_trial, trial)
+                };
                 // One re-synthesis fixes a part too many or too few; a substructure decoded with
                 // a very different count is the decoder falling back to a generic layout (and
                 // collapsing a substructure would also game the mean error).
-                let change = candidate.placed_boxes().len().abs_diff(shape.placed_boxes().len());
+                let change = candidate
+                    .placed_boxes()
+                    .len()
+                    .abs_diff(shape.placed_boxes().len());
                 if change > opts.synthesis_max_change {
                     continue;
                 }
@@ -591,6 +603,62 @@ mod tests {
             });
         }
         h
+    }
+
+    #[test]
+    fn floating_boxes_counts_boxes_outside_the_largest_contact_group() {
+        let touching = |x: f64| Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::new(1.0, 1.0, 1.0));
+        let parts = [touching(0.0), touching(1.0), touching(2.0), touching(6.0)]
+            .iter()
+            .map(|&b| Part::from_obb(b))
+            .collect();
+        let mut shape = Shape::new("s", parts, Some(chain(4)));
+        assert_eq!(floating_boxes(&shape), 1);
+        shape.parts[3].obb = touching(3.0);
+        assert_eq!(floating_boxes(&shape), 0);
+    }
+
+    #[test]
+    fn synthesis_candidates_respect_size_copies_and_order() {
+        // adj(adj(adj(0, 1), 2), sym(leaf 3, copies [4])), errors rising with the node id.
+        let mut h = chain(3);
+        let l3 = h.push(Node::Leaf { part: 3 });
+        let s = h.push(Node::Sym {
+            child: l3,
+            symmetry: refl(Vec3::x()),
+            copies: vec![4],
+        });
+        h.root = h.push(Node::Adj {
+            left: h.root,
+            right: s,
+        });
+        h.validate(5).unwrap();
+        let etas: Vec<f64> = (0..h.nodes.len()).map(|i| 0.5 + 0.05 * i as f64).collect();
+        let opts = ComposeOptions {
+            eta_threshold: 0.5,
+            synthesis_candidates: 10,
+            ..Default::default()
+        };
+        // Internal non-root nodes: adj(0,1) = 2, adj(.., 2) = 4, sym = 6; largest eta first.
+        assert_eq!(synthesis_candidates(&h, &etas, &opts), vec![6, 4, 2]);
+        let small = ComposeOptions {
+            synthesis_max_parts: 2,
+            synthesis_candidates: 1,
+            ..opts.clone()
+        };
+        assert_eq!(synthesis_candidates(&h, &etas, &small), vec![6]);
+        // Nothing under a group with explicit copies: the group over adj(0, 1) shields it.
+        let mut g = chain(2);
+        let s = g.push(Node::Sym {
+            child: g.root,
+            symmetry: refl(Vec3::x()),
+            copies: vec![2, 3],
+        });
+        let l4 = g.push(Node::Leaf { part: 4 });
+        g.root = g.push(Node::Adj { left: s, right: l4 });
+        g.validate(5).unwrap();
+        let etas = vec![0.9; g.nodes.len()];
+        assert_eq!(synthesis_candidates(&g, &etas, &opts), vec![s]);
     }
 
     #[test]

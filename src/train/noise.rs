@@ -373,7 +373,10 @@ mod tests {
         let mut h = Hierarchy::leaf(0);
         for p in 1..4 {
             let l = h.push(Node::Leaf { part: p });
-            h.root = h.push(Node::Adj { left: h.root, right: l });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
         }
         let tree = Tree { boxes, hierarchy: h };
         let cfg = NoiseConfig {
@@ -397,7 +400,9 @@ mod tests {
             xs.sort_by(f64::total_cmp);
             assert_eq!(xs, vec![0.0, 1.0, 2.0, 3.0]);
             // No box noise: group a stays, group b moves rigidly by at most 0.5.
-            let d: Vec<Vec3> = (0..4).map(|i| noisy.boxes[i].center - clean.boxes[i].center).collect();
+            let d: Vec<Vec3> = (0..4)
+                .map(|i| noisy.boxes[i].center - clean.boxes[i].center)
+                .collect();
             for (i, di) in d.iter().enumerate() {
                 if i < na {
                     assert_eq!(di.norm(), 0.0);
@@ -408,7 +413,16 @@ mod tests {
             }
         }
         assert!(moved_any);
-        assert!(merged(&Tree { boxes: vec![b(0.0)], hierarchy: Hierarchy::leaf(0) }, &cfg, 1.0, &mut rng).is_none());
+        assert!(merged(
+            &Tree {
+                boxes: vec![b(0.0)],
+                hierarchy: Hierarchy::leaf(0)
+            },
+            &cfg,
+            1.0,
+            &mut rng
+        )
+        .is_none());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 use anyhow::{bail, Context};
 use scores::bench::experiment::{
-    markdown_table, plot_against_x, plot_bars, plot_iterations, run as run_trials, summarize, trials, write_tables,
-    Method, Plan, Summary,
+    markdown_table, plot_against_x, plot_bars, plot_iterations, run as run_trials, summarize, trials,
+    write_tables, Method, Plan, Summary,
 };
 use scores::bench::merge::Flex;
 use scores::bench::structmerge::{Suite, MAX_PARTITIONS};
@@ -39,7 +39,12 @@ pub struct Args {
     #[arg(long)]
     global_baseline: Option<PathBuf>,
     /// Experiments to run (comma separated).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "noise,distance,iterations,flexible")]
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "noise,distance,iterations,flexible"
+    )]
     experiments: Vec<Experiment>,
     /// Test shapes to use (0: all).
     #[arg(long, default_value_t = 50)]
@@ -87,13 +92,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         shapes.truncate(args.shapes);
     }
     if shapes.is_empty() {
-        bail!("{}: the test split has no shapes with two or more parts", args.data.display());
+        bail!(
+            "{}: the test split has no shapes with two or more parts",
+            args.data.display()
+        );
     }
     let suite = Suite::generate(shapes.iter().map(|s| (s.id.as_str(), s.parts.len())), args.seed);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     suite.save(args.out.join("suite.json"))?;
 
-    let full = Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let full =
+        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
     let mut ablated = Vec::new();
     for spec in &args.ablations {
         let Some((name, dir)) = spec.split_once('=') else {
@@ -134,16 +143,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.model.display()
     );
     let t0 = std::time::Instant::now();
-    let method = |name: &str, model: Option<&'static (dyn CompositionModel + Sync)>, options: ComposeOptions| Method {
-        name: name.to_string(),
-        model,
-        options,
-    };
+    let method =
+        |name: &str, model: Option<&'static (dyn CompositionModel + Sync)>, options: ComposeOptions| Method {
+            name: name.to_string(),
+            model,
+            options,
+        };
     // Models live until the end of the command; leaking them gives the 'static references the
     // method list wants without threading lifetimes through the closure.
     let full: &'static Model = Box::leak(Box::new(full));
     let ablated: &'static [Loaded] = Box::leak(ablated.into_boxed_slice());
-    let global: Option<&'static scores::compose::baseline::GlobalDae> = global.map(|g| &*Box::leak(Box::new(g)));
+    let global: Option<&'static scores::compose::baseline::GlobalDae> =
+        global.map(|g| &*Box::leak(Box::new(g)));
     // GRASS denoises in one pass over the given hierarchy; the iterative variant gets the same
     // loop as SCORES without re-synthesis.
     let one_pass = ComposeOptions {
@@ -271,9 +282,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                                 },
                             )
                         })
-                        .chain(std::iter::once(method(&format!("{} input", flex.name()), None, base.clone())))
+                        .chain(std::iter::once(method(
+                            &format!("{} input", flex.name()),
+                            None,
+                            base.clone(),
+                        )))
                         .collect();
-                    eprintln!("flexible {}: {} trials x {} thresholds", flex.name(), ts.len(), plan.etas.len());
+                    eprintln!(
+                        "flexible {}: {} trials x {} thresholds",
+                        flex.name(),
+                        ts.len(),
+                        plan.etas.len()
+                    );
                     let (records, failures) = run_trials(&methods, &shapes, &ts, args.seed, progress);
                     let ns: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
                     all_summary.extend(summarize(&ns, &records, &failures));
