@@ -285,6 +285,24 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
     )
 }
 
+/// The series of a method: the input dashed grey, the global baseline in dark grey (dashed
+/// when iterated), so the eight palette colours suffice for SCORES and its ablations.
+fn method_series(name: &str, points: Vec<(f64, f64)>) -> Series {
+    let s = Series::new(name.to_string(), points);
+    if name == "input" {
+        s.color([150, 150, 150]).dashed()
+    } else if name.starts_with("global DAE") {
+        let s = s.color([90, 60, 30]);
+        if name.contains("iterated") {
+            s.dashed()
+        } else {
+            s
+        }
+    } else {
+        s
+    }
+}
+
 /// Line chart of mean output error against x, one series per method.
 pub fn plot_against_x(
     path: &Path,
@@ -303,10 +321,7 @@ pub fn plot_against_x(
             .map(|s| (s.x, s.output_error))
             .collect();
         if !pts.is_empty() {
-            let series = Series::new(m.clone(), pts);
-            chart
-                .series
-                .push(if m == "input" { series.dashed() } else { series });
+            chart.series.push(method_series(m, pts));
         }
     }
     chart.save_png(path)
@@ -325,12 +340,7 @@ pub fn plot_iterations(path: &Path, title: &str, summary: &[Summary]) -> Result<
             .enumerate()
             .map(|(i, &e)| (i as f64, e))
             .collect();
-        let series = Series::new(s.method.clone(), pts);
-        chart.series.push(if s.method == "input" {
-            series.dashed()
-        } else {
-            series
-        });
+        chart.series.push(method_series(&s.method, pts));
     }
     chart.save_png(path)
 }

@@ -1,7 +1,7 @@
 use anyhow::{bail, Context};
 use scores::bench::experiment::{
-    markdown_table, plot_against_x, plot_bars, plot_iterations, run as run_trials, summarize, trials,
-    write_tables, Method, Plan, Summary,
+    markdown_table, plot_against_x, plot_iterations, run as run_trials, summarize, trials, write_tables,
+    Method, Plan, Summary,
 };
 use scores::bench::merge::Flex;
 use scores::bench::structmerge::{Suite, MAX_PARTITIONS};
@@ -301,14 +301,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     names.extend(ns);
                 }
                 write_tables(&args.out, "flexible", &all_summary, &all_records)?;
-                plot_bars(
-                    &args.out.join("flexible.png"),
-                    "Flexible composition: part count restored",
-                    "fraction of merges with the true box count",
-                    &names,
-                    &all_summary,
-                    &|s| s.count_restored,
-                )?;
+                // One group per corruption, one bar per threshold (and the input).
+                let mut chart = scores::plot::BarChart::new("Flexible composition: true box count restored");
+                chart.y_label = "fraction of merges".into();
+                chart.categories = plan.flex_cases.iter().map(|f| f.name()).collect();
+                let labels: Vec<String> = plan
+                    .etas
+                    .iter()
+                    .map(|e| format!("eta={e}"))
+                    .chain(std::iter::once("input".to_string()))
+                    .collect();
+                for label in &labels {
+                    let values = plan
+                        .flex_cases
+                        .iter()
+                        .map(|f| {
+                            all_summary
+                                .iter()
+                                .find(|s| s.method == format!("{} {label}", f.name()))
+                                .map_or(0.0, |s| s.count_restored)
+                        })
+                        .collect();
+                    let name = match label.strip_prefix("eta=") {
+                        Some(eta) => format!("eta_T {eta}"),
+                        None => "input".to_string(),
+                    };
+                    chart.series.push(scores::plot::BarSeries::new(name, values));
+                }
+                chart.save_png(&args.out.join("flexible.png"))?;
                 let _ = write!(
                     report,
                     "## Flexible composition (noise {}, distance {})\n\n\
