@@ -480,14 +480,19 @@ mod tests {
         }
     }
 
-    #[test]
-    fn clean_input_scores_zero_and_noise_costs() {
-        let s = chair();
-        let exact = Setting {
+    /// Neither noise nor displacement.
+    fn exact() -> Setting {
+        Setting {
             noise: 0.0,
             distance: 0.0,
             flex: Flex::Exact,
-        };
+        }
+    }
+
+    #[test]
+    fn clean_input_scores_zero_and_noise_costs() {
+        let s = chair();
+        let exact = exact();
         let p = prepare(&s, &case(), &exact, 1).unwrap();
         let sc = score(&p.input, &p.truth);
         assert_eq!(sc.error, 0.0);
@@ -547,11 +552,7 @@ mod tests {
     #[test]
     fn output_parts_are_matched_by_provenance_then_by_error() {
         let s = chair();
-        let exact = Setting {
-            noise: 0.0,
-            distance: 0.0,
-            flex: Flex::Exact,
-        };
+        let exact = exact();
         let p = prepare(&s, &case(), &exact, 1).unwrap();
         // An output whose seat lost its provenance still matches the seat by box error.
         let mut out = p.input.clone();
