@@ -56,6 +56,12 @@ pub struct Args {
     iterations: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Re-synthesis: nodes tried per iteration (flexible experiment).
+    #[arg(long, default_value_t = ComposeOptions::default().synthesis_candidates)]
+    synthesis_candidates: usize,
+    /// Re-synthesis: most substructures re-synthesised per composition.
+    #[arg(long, default_value_t = ComposeOptions::default().max_resyntheses)]
+    max_resyntheses: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -127,6 +133,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         // The paper's acceptance rule (energy only); the contact guard is its own method.
         keep_contact: false,
+        synthesis_candidates: args.synthesis_candidates,
+        max_resyntheses: args.max_resyntheses,
         ..ComposeOptions::default()
     };
     let progress = std::io::stderr().is_terminal();
