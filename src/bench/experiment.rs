@@ -557,11 +557,7 @@ mod tests {
                     p.obb.center -= c;
                 }
                 if let Some(h) = &mut s.hierarchy {
-                    for n in &mut h.nodes {
-                        if let crate::structure::Node::Sym { symmetry, .. } = n {
-                            *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &-c);
-                        }
-                    }
+                    h.translate_groups(&|_| true, &-c);
                 }
                 s
             })

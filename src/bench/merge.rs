@@ -85,13 +85,8 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
     } else {
         // Instances of a group get indices after the original parts; they join the group of
         // their generator.
-        explicit = shape.with_explicit_instances();
-        let mut origin: Vec<usize> = (0..shape.parts.len()).collect();
-        let mut boxes = shape.boxes();
-        if let Some(h) = &shape.hierarchy {
-            let (_, o) = crate::structure::shape::make_instances_explicit(h, &mut boxes);
-            origin.extend(o);
-        }
+        let origin;
+        (explicit, origin) = shape.with_explicit_instances();
         let in_a: Vec<bool> = (0..shape.parts.len()).map(|p| case.a.contains(&p)).collect();
         let (a, b): (Vec<usize>, Vec<usize>) = (0..explicit.parts.len()).partition(|&p| in_a[origin[p]]);
         (
@@ -149,18 +144,11 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
             part.obb.center += shift;
         }
     }
-    let h = input
+    input
         .hierarchy
         .as_mut()
-        .expect("assembled shapes have a hierarchy");
-    let groups: Vec<Vec<usize>> = (0..h.nodes.len()).map(|id| h.all_parts(id)).collect();
-    for (id, node) in h.nodes.iter_mut().enumerate() {
-        if let Node::Sym { symmetry, .. } = node {
-            if groups[id].iter().all(|&p| in_b[p]) {
-                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
-            }
-        }
-    }
+        .expect("assembled shapes have a hierarchy")
+        .translate_groups(&|p| in_b[p], &shift);
     // Implied instances follow their (noised, moved) generators; explicit copies keep their own
     // noise, as independent parts would.
     match setting.flex {

@@ -188,24 +188,6 @@ fn synthesis_candidates(h: &Hierarchy, etas: &[f64], opts: &ComposeOptions) -> V
     c
 }
 
-/// The top-most internal nodes whose eta exceeds the threshold (nested picks are dropped).
-pub fn nodes_to_resynthesize(h: &Hierarchy, etas: &[f64], threshold: f64) -> Vec<NodeId> {
-    if threshold >= 1.0 {
-        return vec![];
-    }
-    let mut out = Vec::new();
-    let mut stack = vec![h.root];
-    while let Some(id) = stack.pop() {
-        if id != h.root && !matches!(h.nodes[id], Node::Leaf { .. }) && etas[id] > threshold {
-            out.push(id);
-            continue;
-        }
-        stack.extend(h.nodes[id].children());
-    }
-    out.sort();
-    out
-}
-
 /// Applies an adjustment to the shape: leaves take their new box, symmetry nodes their new
 /// group, and explicit copies are regenerated from their generator parts so groups stay
 /// consistent (inner groups first, so a nested group copies already regenerated boxes).
@@ -418,8 +400,9 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         let (mut errors, mut after) = total_energy(model, &adjusted)?;
         // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
         // more boxes floating is refused (a guard the paper does not have).
-        let keeps_contact = !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(&shape);
-        if after < energy_hierarchy && keeps_contact {
+        // Checked only when the energy dropped (the contact graph is the costlier test).
+        let keeps_contact = || !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(&shape);
+        if after < energy_hierarchy && keeps_contact() {
             shape = adjusted;
         } else {
             after = energy_hierarchy;
@@ -431,6 +414,12 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             let etas = eta(&h, &errors, opts.alpha);
             let current_mean = mean_internal_error(&h, &errors);
             let reach = opts.match_distance * shape.diagonal();
+            let current_boxes = shape.placed_boxes().len();
+            let current_floating = if opts.keep_contact {
+                floating_boxes(&shape)
+            } else {
+                0
+            };
             let mut best: Option<(f64, Shape, Vec<Part>)> = None;
             for node in synthesis_candidates(&h, &etas, opts) {
                 let sub = model.synthesize(&shape.boxes(), &h, node)?;
@@ -457,14 +446,11 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 // One re-synthesis fixes a part too many or too few; a substructure decoded with
                 // a very different count is the decoder falling back to a generic layout (and
                 // collapsing a substructure would also game the mean error).
-                let change = candidate
-                    .placed_boxes()
-                    .len()
-                    .abs_diff(shape.placed_boxes().len());
+                let change = candidate.placed_boxes().len().abs_diff(current_boxes);
                 if change > opts.synthesis_max_change {
                     continue;
                 }
-                if opts.keep_contact && floating_boxes(&candidate) > floating_boxes(&shape) {
+                if opts.keep_contact && floating_boxes(&candidate) > current_floating {
                     continue;
                 }
                 if m < current_mean * (1.0 - opts.synthesis_gain) && best.as_ref().is_none_or(|b| m < b.0) {
@@ -672,8 +658,13 @@ mod tests {
         let d_max: f64 = 3.0;
         let e_max = errors[h.root];
         assert!((e[2] - (2.0 / e_max).powf(0.3) * (2.0 / d_max).powf(0.7)).abs() < 1e-12);
-        assert!(nodes_to_resynthesize(&h, &e, 1.0).is_empty());
-        assert_eq!(nodes_to_resynthesize(&h, &vec![0.9; h.nodes.len()], 0.7), vec![4]);
+        // eta never exceeds 1: eta_T = 1 is exact composition.
+        let exact = ComposeOptions {
+            eta_threshold: 1.0,
+            ..Default::default()
+        };
+        assert!(synthesis_candidates(&h, &e, &exact).is_empty());
+        assert!(e.iter().all(|&x| x <= 1.0));
     }
 
     #[test]

@@ -415,6 +415,20 @@ impl Hierarchy {
         out.push(node)
     }
 
+    /// Translates the symmetry group of every symmetry node whose parts ([`Hierarchy::all_parts`])
+    /// all satisfy `moved`: the groups that move with those parts' boxes (the caller moves the
+    /// boxes).
+    pub fn translate_groups(&mut self, moved: &dyn Fn(usize) -> bool, shift: &crate::geom::Vec3) {
+        let whole: Vec<bool> = (0..self.nodes.len())
+            .map(|id| matches!(self.nodes[id], Node::Sym { .. }) && self.all_parts(id).into_iter().all(moved))
+            .collect();
+        for (node, whole) in self.nodes.iter_mut().zip(whole) {
+            if let (Node::Sym { symmetry, .. }, true) = (node, whole) {
+                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), shift);
+            }
+        }
+    }
+
     /// Whether a symmetry group with explicit copies lies strictly above `id` (`parents` from
     /// [`Hierarchy::parents`]): editing parts there would change the group's generator, which
     /// its copies must match.

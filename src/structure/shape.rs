@@ -186,10 +186,11 @@ impl Shape {
 
     /// The same shape with every implied symmetry instance made a part of its own (a copy of
     /// its generator part, without provenance), so that single instances can be removed or
-    /// moved.
-    pub fn with_explicit_instances(&self) -> Shape {
+    /// moved; and for every part of the new shape the original part it comes from.
+    pub fn with_explicit_instances(&self) -> (Shape, Vec<usize>) {
+        let mut from: Vec<usize> = (0..self.parts.len()).collect();
         let Some(h) = &self.hierarchy else {
-            return self.clone();
+            return (self.clone(), from);
         };
         let mut boxes = self.boxes();
         let (h, origin) = make_instances_explicit(h, &mut boxes);
@@ -200,12 +201,14 @@ impl Shape {
             p.provenance = None;
             parts.push(p);
         }
-        Shape {
+        from.extend(origin);
+        let shape = Shape {
             id: self.id.clone(),
             category: self.category.clone(),
             parts,
             hierarchy: Some(h),
-        }
+        };
+        (shape, from)
     }
 
     /// Axis-aligned bounds of all placed boxes.

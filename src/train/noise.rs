@@ -181,15 +181,8 @@ pub fn merged(tree: &Tree, cfg: &NoiseConfig, scale: f64, rng: &mut impl Rng) ->
             bx.center += shift;
         }
     }
-    let h = &mut noisy.hierarchy;
-    let groups: Vec<Vec<usize>> = (0..h.nodes.len()).map(|id| h.all_parts(id)).collect();
-    for (id, node) in h.nodes.iter_mut().enumerate() {
-        if let Node::Sym { symmetry, .. } = node {
-            if groups[id].iter().all(|&p| p >= a.len()) {
-                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), &shift);
-            }
-        }
-    }
+    let na = a.len();
+    noisy.hierarchy.translate_groups(&|p| p >= na, &shift);
     Some((clean, noisy))
 }
 

@@ -151,18 +151,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.model.display()
     );
     let t0 = std::time::Instant::now();
-    let method =
-        |name: &str, model: Option<&'static (dyn CompositionModel + Sync)>, options: ComposeOptions| Method {
-            name: name.to_string(),
-            model,
-            options,
-        };
-    // Models live until the end of the command; leaking them gives the 'static references the
-    // method list wants without threading lifetimes through the closure.
-    let full: &'static Model = Box::leak(Box::new(full));
-    let ablated: &'static [Loaded] = Box::leak(ablated.into_boxed_slice());
-    let global: Option<&'static scores::compose::baseline::GlobalDae> =
-        global.map(|g| &*Box::leak(Box::new(g)));
+    let full = &full;
+    let ablated = &ablated[..];
+    let global = global.as_ref();
     // GRASS denoises in one pass over the given hierarchy; the iterative variant gets the same
     // loop as SCORES without re-synthesis.
     let one_pass = ComposeOptions {
@@ -373,6 +364,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     scores::error::write_file(args.out.join("results.md"), report.as_bytes())?;
     print!("{report}");
     Ok(())
+}
+
+fn method<'a>(
+    name: &str,
+    model: Option<&'a (dyn CompositionModel + Sync)>,
+    options: ComposeOptions,
+) -> Method<'a> {
+    Method {
+        name: name.to_string(),
+        model,
+        options,
+    }
 }
 
 fn cell(s: &Summary) -> String {
