@@ -431,6 +431,7 @@ impl Default for Plan {
             fixed_distance: 0.2,
             etas: vec![1.0, 0.9, 0.7, 0.5],
             flex_cases: vec![
+                Flex::Exact,
                 Flex::Missing(Pick::Lowest),
                 Flex::Missing(Pick::Random),
                 Flex::Redundant(Pick::Highest),

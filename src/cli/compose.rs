@@ -29,6 +29,10 @@ pub struct Args {
     /// Let adjustments leave more boxes floating (the paper's acceptance rule: energy only).
     #[arg(long)]
     no_contact_guard: bool,
+    /// Add and remove parts only through the generative decoder (no symmetry completion or
+    /// duplicate removal).
+    #[arg(long)]
+    no_structural_edits: bool,
     /// Keep the initial hierarchy (no hierarchy inference).
     #[arg(long)]
     no_resample: bool,
@@ -80,6 +84,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eta_threshold: args.eta,
         resample: !args.no_resample,
         keep_contact: !args.no_contact_guard,
+        structural_edits: !args.no_structural_edits,
         seed: args.seed,
         ..Default::default()
     };

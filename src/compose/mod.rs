@@ -2,6 +2,7 @@
 //! inference and substructure adjustment under the learned substructure prior.
 
 pub mod baseline;
+pub mod edits;
 pub mod init;
 pub mod network;
 pub mod optimize;

@@ -68,6 +68,12 @@ pub struct ComposeOptions {
     /// Refuse adjustments and re-syntheses that leave more boxes out of contact with the
     /// largest connected group (see [`floating_boxes`]).
     pub keep_contact: bool,
+    /// Also try structural edits ([`super::edits`]: complete a symmetry with one hole, remove
+    /// a duplicate) whose evidence passes `eta_threshold`, before decoded substructures.
+    pub structural_edits: bool,
+    /// A symmetry completion is kept unless it raises the mean internal node error by more
+    /// than this fraction.
+    pub edit_tolerance: f64,
 }
 
 impl Default for ComposeOptions {
@@ -80,7 +86,7 @@ impl Default for ComposeOptions {
             resample_options: ResampleOptions::default(),
             tolerance: 1e-4,
             match_distance: 0.15,
-            max_resyntheses: 2,
+            max_resyntheses: 1,
             seed: 0,
             keep_history: false,
             synthesis_candidates: 4,
@@ -88,6 +94,8 @@ impl Default for ComposeOptions {
             synthesis_gain: 0.05,
             synthesis_max_change: 1,
             keep_contact: true,
+            structural_edits: true,
+            edit_tolerance: 0.1,
         }
     }
 }
@@ -118,6 +126,8 @@ pub struct Composition {
     pub initial_energy: f64,
     /// The shape after each iteration, when [`ComposeOptions::keep_history`] is set.
     pub history: Vec<Shape>,
+    /// Every kept re-synthesis or structural edit, in words.
+    pub changes: Vec<String>,
 }
 
 /// eta(S_n) = (E_n / E_max)^alpha * (d_n / d_max)^(1 - alpha) for every internal node (0 at
@@ -338,6 +348,20 @@ pub fn splice_substructure(
     Ok((removed, added))
 }
 
+/// A re-synthesis or structural edit under consideration.
+struct Candidate {
+    shape: Shape,
+    /// Input parts it removes.
+    removed: Vec<Part>,
+    /// What it does, for [`Composition::changes`].
+    what: String,
+    /// It is kept only if its mean internal node error stays below this.
+    bar: f64,
+    /// A structural edit (tried in order, first acceptable one kept) rather than a decoded
+    /// substructure (best one kept).
+    edit: bool,
+}
+
 fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>, f64)> {
     let h = shape
         .hierarchy
@@ -353,8 +377,9 @@ fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>
 /// Runs the optimisation on an assembled input shape (parts + initial hierarchy).
 ///
 /// Each iteration: hierarchy inference (never raises the energy), then local adjustment, kept
-/// only if it lowers the energy, then re-synthesis of at most one substructure whose eta exceeds
-/// the threshold (at most `max_resyntheses` in all). Stops when the energy falls by less than
+/// only if it lowers the energy, then at most one structural change (at most `max_resyntheses`
+/// in all): a structural edit whose evidence exceeds the threshold, or else a re-synthesis of a
+/// substructure whose eta does. Stops when the energy falls by less than
 /// `tolerance` (relative) in an iteration without re-synthesis, or after `iterations`.
 pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
     input.validate()?;
@@ -376,6 +401,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     let (_, initial_energy) = total_energy(model, &shape)?;
     let mut current = initial_energy;
     let mut removed = Vec::new();
+    let mut changes = Vec::new();
     let mut resyntheses = 0;
     let mut log = Vec::new();
     let mut history = Vec::new();
@@ -420,19 +446,67 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             } else {
                 0
             };
-            let mut best: Option<(f64, Shape, Vec<Part>)> = None;
+            // Structural edits first, best supported first: the first one the checks accept is
+            // kept. Only when none is, decoded substructures compete on their mean error.
+            let mut candidates: Vec<Candidate> = Vec::new();
+            if opts.structural_edits {
+                let mut edits: Vec<_> = super::edits::propose(&shape, reach)
+                    .into_iter()
+                    .filter(|e| e.evidence > opts.eta_threshold)
+                    .collect();
+                edits.sort_by(|a, b| b.evidence.total_cmp(&a.evidence));
+                for edit in edits {
+                    let Ok(trial) = super::edits::apply(&shape, &edit) else {
+                        continue;
+                    };
+                    let (removed, what, bar) = match edit.kind {
+                        // A twin is the geometry's own verdict; the prior is not asked.
+                        super::edits::EditKind::Remove { part } => (
+                            vec![shape.parts[part].clone()],
+                            format!("removed part {part} (a duplicate)"),
+                            f64::INFINITY,
+                        ),
+                        super::edits::EditKind::Complete { symmetry, .. } => (
+                            vec![],
+                            format!("added a part completing a {} symmetry", symmetry.kind_name()),
+                            // (At least a hair above, so a perfect shape can still grow.)
+                            current_mean * (1.0 + opts.edit_tolerance) + 1e-12,
+                        ),
+                    };
+                    candidates.push(Candidate {
+                        shape: trial,
+                        removed,
+                        what: format!("{what}, evidence {:.2}", edit.evidence),
+                        bar,
+                        edit: true,
+                    });
+                }
+            }
             for node in synthesis_candidates(&h, &etas, opts) {
                 let sub = model.synthesize(&shape.boxes(), &h, node)?;
                 let mut trial = shape.clone();
-                let Ok((r, _)) = splice_substructure(&mut trial, node, &sub, reach) else {
-                    continue;
-                };
+                if let Ok((removed, _)) = splice_substructure(&mut trial, node, &sub, reach) {
+                    candidates.push(Candidate {
+                        shape: trial,
+                        removed,
+                        what: format!("re-synthesised node {node} (eta {:.2})", etas[node]),
+                        // A decoded substructure must earn its place.
+                        bar: current_mean * (1.0 - opts.synthesis_gain),
+                        edit: false,
+                    });
+                }
+            }
+            let mut best: Option<(f64, Shape, Vec<Part>, String)> = None;
+            for c in candidates {
+                if c.edit && best.is_some() {
+                    break;
+                }
                 // The new substructure gets one adjustment pass, as the rest already had.
-                let th = trial.hierarchy.clone().expect("has hierarchy");
-                let adj = model.adjust(&trial.boxes(), &th)?;
-                let mut adjusted = trial.clone();
+                let th = c.shape.hierarchy.clone().expect("has hierarchy");
+                let adj = model.adjust(&c.shape.boxes(), &th)?;
+                let mut adjusted = c.shape.clone();
                 apply_adjustment(&mut adjusted, &adj)?;
-                let (e_trial, _) = total_energy(model, &trial)?;
+                let (e_trial, _) = total_energy(model, &c.shape)?;
                 let (e_adj, _) = total_energy(model, &adjusted)?;
                 let (m_trial, m_adj) = (
                     mean_internal_error(&th, &e_trial),
@@ -441,7 +515,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 let (m, candidate) = if m_adj < m_trial {
                     (m_adj, adjusted)
                 } else {
-                    (m_trial, trial)
+                    (m_trial, c.shape)
                 };
                 // One re-synthesis fixes a part too many or too few; a substructure decoded with
                 // a very different count is the decoder falling back to a generic layout (and
@@ -453,13 +527,14 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 if opts.keep_contact && floating_boxes(&candidate) > current_floating {
                     continue;
                 }
-                if m < current_mean * (1.0 - opts.synthesis_gain) && best.as_ref().is_none_or(|b| m < b.0) {
-                    best = Some((m, candidate, r));
+                if m < c.bar && (c.edit || best.as_ref().is_none_or(|b| m < b.0)) {
+                    best = Some((m, candidate, c.removed, c.what));
                 }
             }
-            // Re-synthesis is kept only when it makes the substructures more plausible on
-            // average (the mean, not the sum, so adding a part is not penalised for its nodes).
-            if let Some((_, s, r)) = best {
+            // A decoded substructure is judged by the mean, not the sum, of the node errors, so
+            // adding a part is not penalised for its nodes.
+            if let Some((_, s, r, what)) = best {
+                changes.push(format!("iteration {iteration}: {what}"));
                 shape = s;
                 removed.extend(r);
                 resyntheses += 1;
@@ -500,6 +575,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         log,
         initial_energy,
         history,
+        changes,
     })
 }
 
@@ -589,6 +665,89 @@ mod tests {
             });
         }
         h
+    }
+
+    /// A seat on legs at the given (x, z) corners; every part a leaf of a chain.
+    fn stool(legs: &[(f64, f64)]) -> Shape {
+        let mut parts = vec![Part::from_obb(Obb::axis_aligned(
+            Vec3::new(0.0, 0.55, 0.0),
+            Vec3::new(0.6, 0.1, 0.6),
+        ))];
+        parts.extend(legs.iter().map(|&(x, z)| {
+            Part::from_obb(Obb::axis_aligned(
+                Vec3::new(x, 0.25, z),
+                Vec3::new(0.06, 0.5, 0.06),
+            ))
+        }));
+        let n = parts.len();
+        Shape::new("stool", parts, Some(chain(n)))
+    }
+
+    const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+
+    #[test]
+    fn below_eta_one_a_missing_leg_comes_back_and_at_one_it_does_not() {
+        let oracle = Oracle {
+            truth: stool(&CORNERS).boxes(),
+        };
+        let input = stool(&CORNERS[..3]);
+        let opts = ComposeOptions {
+            eta_threshold: 0.7,
+            synthesis_candidates: 0,
+            ..ComposeOptions::default()
+        };
+        let out = compose(&oracle, &input, &opts).unwrap();
+        assert_eq!(out.shape.placed_boxes().len(), 5, "{:?}", out.changes);
+        assert_eq!(out.added.len(), 1);
+        let new = out.shape.parts[out.added[0]].obb;
+        assert!(new.corner_distance(&stool(&CORNERS).parts[4].obb) < 1e-6);
+        assert!(out.removed.is_empty());
+        assert_eq!(out.changes.len(), 1);
+        assert!(out.changes[0].contains("reflect"), "{:?}", out.changes);
+        let exact = compose(
+            &oracle,
+            &input,
+            &ComposeOptions {
+                eta_threshold: 1.0,
+                ..opts.clone()
+            },
+        )
+        .unwrap();
+        assert_eq!(exact.shape.placed_boxes().len(), 4);
+        assert!(exact.changes.is_empty());
+    }
+
+    #[test]
+    fn below_eta_one_a_duplicated_part_is_removed() {
+        let oracle = Oracle {
+            truth: stool(&CORNERS).boxes(),
+        };
+        let mut input = stool(&CORNERS);
+        let mut dup = input.parts[0].clone();
+        dup.obb.center += Vec3::new(0.03, 0.0, 0.01);
+        input.parts.push(dup);
+        input.hierarchy = Some(chain(6));
+        let opts = ComposeOptions {
+            eta_threshold: 0.7,
+            synthesis_candidates: 0,
+            ..ComposeOptions::default()
+        };
+        let out = compose(&oracle, &input, &opts).unwrap();
+        assert_eq!(out.shape.placed_boxes().len(), 5, "{:?}", out.changes);
+        assert_eq!(out.removed.len(), 1);
+        assert!(out.removed[0].obb.corner_distance(&stool(&CORNERS).parts[0].obb) < 0.1);
+        assert!(out.added.is_empty());
+        // Without structural edits nothing asks for the removal.
+        let plain = compose(
+            &oracle,
+            &input,
+            &ComposeOptions {
+                structural_edits: false,
+                ..opts.clone()
+            },
+        )
+        .unwrap();
+        assert_eq!(plain.shape.placed_boxes().len(), 6);
     }
 
     #[test]

@@ -70,6 +70,8 @@ pub struct ComposeReport {
     pub output_parts: usize,
     pub added: Vec<PartReport>,
     pub removed: Vec<PartReport>,
+    /// Every kept re-synthesis or structural edit, in words (why parts were added or removed).
+    pub changes: Vec<String>,
     pub initial_energy: f64,
     pub final_energy: f64,
     pub iterations: usize,
@@ -288,6 +290,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         removed: (0..removed_shape.parts.len())
             .map(|i| part_report(&removed_shape, i))
             .collect(),
+        changes: composition.changes.clone(),
         initial_energy: composition.initial_energy,
         final_energy: composition
             .log

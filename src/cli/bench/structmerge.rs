@@ -62,6 +62,12 @@ pub struct Args {
     /// Re-synthesis: most substructures re-synthesised per composition.
     #[arg(long, default_value_t = ComposeOptions::default().max_resyntheses)]
     max_resyntheses: usize,
+    /// Structural edits: how much a kept edit may raise the mean internal node error.
+    #[arg(long, default_value_t = ComposeOptions::default().edit_tolerance)]
+    edit_tolerance: f64,
+    /// Structural edits off (the generative decoder alone adds and removes parts).
+    #[arg(long)]
+    no_edits: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -135,6 +141,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_contact: false,
         synthesis_candidates: args.synthesis_candidates,
         max_resyntheses: args.max_resyntheses,
+        edit_tolerance: args.edit_tolerance,
+        structural_edits: !args.no_edits,
         ..ComposeOptions::default()
     };
     let progress = std::io::stderr().is_terminal();
@@ -275,8 +283,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                             method(
                                 &format!("{} eta={eta}", flex.name()),
                                 Some(full),
+                                // As `scores compose` runs: adding and removing parts
+                                // under the contact guard.
                                 ComposeOptions {
                                     eta_threshold: eta,
+                                    keep_contact: true,
                                     ..base.clone()
                                 },
                             )

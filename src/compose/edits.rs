@@ -1,0 +1,714 @@
+//! Structural edits proposed from the shape's own evidence, as re-synthesis candidates beside
+//! the generative decoder: a part whose mirror image across one of the shape's reflection planes
+//! is missing gets that image added, and a part that nearly coincides with another is proposed
+//! for removal. The prior decides (see `optimize::compose`): an edit is kept under the same rule
+//! as a decoded substructure. The generative decoder re-lays out a whole substructure from one
+//! code, which rarely keeps the other parts where they were; these edits change one part and
+//! leave the rest alone.
+
+use super::init::induced_hierarchy;
+use crate::error::{Error, Result};
+use crate::geom::contact::overlap_volume;
+use crate::geom::{Obb, Symmetry, Vec3};
+use crate::structure::{Hierarchy, Node, NodeId, Part, Shape};
+
+/// One proposed edit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EditKind {
+    /// Remove this part (it nearly coincides with another box).
+    Remove { part: usize },
+    /// Add instance 1 of `symmetry` (a reflection, or one step of a rotation) applied to
+    /// placed box `source` (an index into [`Shape::placed_boxes`]): the missing member of a
+    /// symmetric arrangement.
+    Complete { source: usize, symmetry: Symmetry },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Edit {
+    pub kind: EditKind,
+    /// How strongly the shape asks for the edit, in [0, 1]: for a completion, the share of the
+    /// boxes (all of them for a reflection, those at the orbit's height for a rotation) that
+    /// the symmetry maps onto boxes once the part is added (1 = the part was the only hole);
+    /// for a removal, one minus its [`dissimilarity`] to its twin. Composition tries an edit
+    /// when this exceeds its threshold (eta_T).
+    pub evidence: f64,
+}
+
+/// How far apart two boxes are, relative to the larger one's diagonal (0 = the same box).
+pub fn dissimilarity(a: &Obb, b: &Obb) -> f64 {
+    a.corner_distance(b) / a.diagonal().max(b.diagonal()).max(1e-12)
+}
+
+/// Share of `b`'s volume inside `a` or of `a`'s inside `b`, whichever is larger.
+fn overlap_ratio(a: &Obb, b: &Obb) -> f64 {
+    overlap_volume(a, b) / a.volume().min(b.volume()).max(1e-12)
+}
+
+/// Twins: boxes this close ([`dissimilarity`]) are the same part placed twice.
+pub const TWIN_DISSIMILARITY: f64 = 0.3;
+
+/// A part this close to another box ([`dissimilarity`]) is proposed for removal: the same part
+/// placed twice, not two neighbouring parts alike in shape (those differ by 0.15 and more; duplicates after noise and adjustment by 0.04 to 0.08).
+pub const DUPLICATE_DISSIMILARITY: f64 = 0.15;
+
+/// A mirror image that overlaps an existing box by more than this share is not a missing part.
+pub const MIRROR_MAX_OVERLAP: f64 = 0.3;
+
+/// Whether `image` stands where box `o` is: within `reach` (corner distance) and a twin of it
+/// ([`dissimilarity`] under [`TWIN_DISSIMILARITY`]; thin parts close together are not twins).
+fn lands_on(image: &Obb, o: &Obb, reach: f64) -> bool {
+    let d = image.corner_distance(o);
+    d < reach && d < TWIN_DISSIMILARITY * image.diagonal().max(o.diagonal())
+}
+
+/// Share of `boxes` that `plane` maps onto a box ([`lands_on`]).
+pub fn coverage(boxes: &[Obb], plane: &Symmetry, reach: f64) -> f64 {
+    let matched = boxes
+        .iter()
+        .filter(|b| {
+            let m = plane.apply(b, 1);
+            boxes.iter().any(|o| lands_on(&m, o, reach))
+        })
+        .count();
+    matched as f64 / boxes.len().max(1) as f64
+}
+
+/// The reflection planes a shape offers: for each candidate normal (those of the hierarchy's
+/// reflection groups, and x and z, y being up), the offset that maps most boxes onto boxes
+/// within `reach`, tried at the midpoints of pairs of boxes of about the same size and at the
+/// centres of single boxes. Fitting the offset rather than taking the centre of the bounds
+/// keeps the plane right when a part is missing on one side or a group has drifted.
+pub fn reflection_planes(shape: &Shape, reach: f64) -> Vec<Symmetry> {
+    let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    let diag = shape.diagonal().max(1e-12);
+    let mut normals: Vec<Vec3> = vec![Vec3::x(), Vec3::z()];
+    if let Some(h) = &shape.hierarchy {
+        for id in h.post_order() {
+            if let Node::Sym {
+                symmetry: Symmetry::Reflect { normal, .. },
+                ..
+            } = h.nodes[id]
+            {
+                if !normals.iter().any(|m| m.dot(&normal).abs() > 0.99) {
+                    normals.push(normal);
+                }
+            }
+        }
+    }
+    let sorted = |b: &Obb| {
+        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
+        l.sort_by(f64::total_cmp);
+        l
+    };
+    let alike = |a: &Obb, b: &Obb| {
+        let (x, y) = (sorted(a), sorted(b));
+        (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
+    };
+    let mut out = Vec::new();
+    for n in normals {
+        let mut offsets: Vec<f64> = Vec::new();
+        for (i, a) in boxes.iter().enumerate() {
+            offsets.push(n.dot(&a.center));
+            for b in &boxes[i + 1..] {
+                if alike(a, b) {
+                    offsets.push(n.dot(&(a.center + b.center)) * 0.5);
+                }
+            }
+        }
+        offsets.sort_by(f64::total_cmp);
+        offsets.dedup_by(|a, b| (*a - *b).abs() < 0.005 * diag);
+        let mut best: Option<(f64, Symmetry)> = None;
+        for d in offsets {
+            let plane = Symmetry::Reflect {
+                normal: n,
+                point: n * d,
+            };
+            let c = coverage(&boxes, &plane, reach);
+            if best.as_ref().is_none_or(|b| c > b.0) {
+                best = Some((c, plane));
+            }
+        }
+        out.extend(best.map(|b| b.1));
+    }
+    out
+}
+
+/// Parts whose leaf can be removed or wrapped: not under a group with explicit copies (its
+/// copies must keep matching the generator) and not the generator of a group with implied
+/// instances (that would change the whole group).
+fn editable(h: &Hierarchy, parents: &[Option<NodeId>], leaf: NodeId) -> bool {
+    !h.under_explicit_copies(parents, leaf)
+        && !matches!(parents[leaf].map(|p| &h.nodes[p]), Some(Node::Sym { .. }))
+}
+
+fn leaf_of(h: &Hierarchy, part: usize) -> Option<NodeId> {
+    let parents = h.parents();
+    (0..h.nodes.len()).find(|&id| {
+        matches!(h.nodes[id], Node::Leaf { part: p } if p == part) && (id == h.root || parents[id].is_some())
+    })
+}
+
+/// Edits the shape's geometry asks for. `reach` (an absolute distance, compared with
+/// [`Obb::corner_distance`]) is how close a mirror image must come to a box to count as that box.
+pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
+    let Some(h) = &shape.hierarchy else {
+        return Vec::new();
+    };
+    let parents = h.parents();
+    let placed: Vec<(usize, Obb)> = shape.placed_boxes().iter().map(|b| (b.part, b.obb)).collect();
+    let mut out = Vec::new();
+    // Removals: an editable part with a twin among the other boxes.
+    for id in h.post_order() {
+        let Node::Leaf { part } = h.nodes[id] else {
+            continue;
+        };
+        if !editable(h, &parents, id) {
+            continue;
+        }
+        let b = shape.parts[part].obb;
+        let twin = placed
+            .iter()
+            .filter(|&&(q, _)| q != part)
+            .map(|(_, o)| dissimilarity(&b, o))
+            .fold(f64::INFINITY, f64::min);
+        if twin < DUPLICATE_DISSIMILARITY {
+            out.push(Edit {
+                kind: EditKind::Remove { part },
+                evidence: 1.0 - twin,
+            });
+        }
+    }
+    // Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image
+    // lands in free space.
+    let offer = |out: &mut Vec<Edit>, source: usize, symmetry: Symmetry, evidence: f64| {
+        let m = symmetry.apply(&placed[source].1, 1);
+        let crowded = placed.iter().any(|(_, o)| {
+            overlap_ratio(&m, o) > MIRROR_MAX_OVERLAP || dissimilarity(&m, o) < TWIN_DISSIMILARITY
+        });
+        // Two sources mapping to the same spot make one proposal, the better supported.
+        let seen = out.iter_mut().find(|e| match &e.kind {
+            EditKind::Complete {
+                source: s,
+                symmetry: p,
+            } => p.apply(&placed[*s].1, 1).corner_distance(&m) < reach,
+            _ => false,
+        });
+        match seen {
+            Some(e) if e.evidence < evidence => {
+                *e = Edit {
+                    kind: EditKind::Complete { source, symmetry },
+                    evidence,
+                }
+            }
+            Some(_) => {}
+            None if !crowded => out.push(Edit {
+                kind: EditKind::Complete { source, symmetry },
+                evidence,
+            }),
+            None => {}
+        }
+    };
+    let boxes: Vec<Obb> = placed.iter().map(|(_, b)| *b).collect();
+    for plane in reflection_planes(shape, reach) {
+        let matched: Vec<bool> = boxes
+            .iter()
+            .map(|b| {
+                let m = plane.apply(b, 1);
+                boxes.iter().any(|o| lands_on(&m, o, reach))
+            })
+            .collect();
+        // Share of the boxes the plane maps onto boxes once the image is added (the source
+        // and its image then match): 1 when the part was the only hole in the symmetry.
+        let hits = matched.iter().filter(|&&m| m).count();
+        let coverage = ((hits + 2) as f64 / (boxes.len() + 1) as f64).min(1.0);
+        for source in (0..boxes.len()).filter(|&i| !matched[i]) {
+            offer(&mut out, source, plane, coverage);
+        }
+    }
+    for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
+        offer(&mut out, source, symmetry, evidence);
+    }
+    out
+}
+
+/// Rotational arrangements with one member missing (the legs of a swivel base): alike boxes at
+/// the same height and distance from a vertical axis, spaced by multiples of 2 pi / k, with k - 1
+/// of the k slots filled and each member's rotation by one step landing on the next. The axis is
+/// tried through the centre of every box and of the bounds. Returns (source, one-step rotation
+/// that takes the source into the empty slot, evidence).
+fn orbit_gaps(boxes: &[Obb], reach: f64) -> Vec<(usize, Symmetry, f64)> {
+    let Some((lo, hi)) = crate::geom::obb::bounds_of(boxes) else {
+        return Vec::new();
+    };
+    let diag = (hi - lo).norm().max(1e-12);
+    let mut axes: Vec<Vec3> = boxes.iter().map(|b| b.center).collect();
+    axes.push((lo + hi) * 0.5);
+    let mut unique: Vec<Vec3> = Vec::new();
+    for a in axes {
+        if !unique
+            .iter()
+            .any(|u| ((u.x - a.x).powi(2) + (u.z - a.z).powi(2)).sqrt() < 0.02 * diag)
+        {
+            unique.push(a);
+        }
+    }
+    let sorted = |b: &Obb| {
+        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
+        l.sort_by(f64::total_cmp);
+        l
+    };
+    let alike = |a: &Obb, b: &Obb| {
+        let (x, y) = (sorted(a), sorted(b));
+        (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
+    };
+    let mut out = Vec::new();
+    for axis in unique {
+        let polar: Vec<(f64, f64)> = boxes
+            .iter()
+            .map(|b| {
+                let (dx, dz) = (b.center.x - axis.x, b.center.z - axis.z);
+                ((dx * dx + dz * dz).sqrt(), dz.atan2(dx))
+            })
+            .collect();
+        let mut grouped = vec![false; boxes.len()];
+        for i in 0..boxes.len() {
+            if grouped[i] || polar[i].0 < 0.05 * diag {
+                continue;
+            }
+            let members: Vec<usize> = (0..boxes.len())
+                .filter(|&j| {
+                    !grouped[j]
+                        && alike(&boxes[i], &boxes[j])
+                        && (polar[j].0 - polar[i].0).abs() < 0.15 * polar[i].0 + 0.02 * diag
+                        && (boxes[j].center.y - boxes[i].center.y).abs() < 0.05 * diag
+                })
+                .collect();
+            for &j in &members {
+                grouped[j] = true;
+            }
+            if members.len() < 2 {
+                continue;
+            }
+            let mut by_angle = members.clone();
+            by_angle.sort_by(|&a, &b| polar[a].1.total_cmp(&polar[b].1));
+            let m = by_angle.len();
+            let gaps: Vec<f64> = (0..m)
+                .map(|t| {
+                    let (a, b) = (polar[by_angle[t]].1, polar[by_angle[(t + 1) % m]].1);
+                    let g = b - a;
+                    if t + 1 == m {
+                        g + std::f64::consts::TAU
+                    } else {
+                        g
+                    }
+                })
+                .collect();
+            let step = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+            let k = (std::f64::consts::TAU / step).round() as usize;
+            if !(3..=8).contains(&k) || k != m + 1 {
+                continue;
+            }
+            let unit = std::f64::consts::TAU / k as f64;
+            let tol = 12f64.to_radians();
+            let slots: Vec<usize> = gaps.iter().map(|g| (g / unit).round() as usize).collect();
+            if slots.iter().sum::<usize>() != k
+                || gaps
+                    .iter()
+                    .zip(&slots)
+                    .any(|(g, &n)| (g - n as f64 * unit).abs() > tol)
+            {
+                continue;
+            }
+            let Some(hole) = slots.iter().position(|&n| n == 2) else {
+                continue;
+            };
+            // The turn that takes a member to the next one by angle (the sign of the rotation
+            // about +y is fixed by trying both directions on the first pair).
+            let rotation = |sign: f64| Symmetry::Rotate {
+                axis: Vec3::y() * sign,
+                point: Vec3::new(axis.x, 0.0, axis.z),
+                count: k as u32,
+            };
+            let next = |t: usize| by_angle[(t + 1) % m];
+            let consistent = |r: &Symmetry| {
+                (0..m)
+                    .filter(|&t| t != hole)
+                    .all(|t| lands_on(&r.apply(&boxes[by_angle[t]], 1), &boxes[next(t)], reach))
+            };
+            let Some(turn) = [1.0, -1.0].into_iter().map(rotation).find(|r| consistent(r)) else {
+                continue;
+            };
+            // Share of the boxes at the orbit's height that the turn maps onto boxes once the
+            // slot is filled (the k members, and boxes it leaves in place such as a column).
+            let (ylo, yhi) = members.iter().fold((f64::MAX, f64::MIN), |(a, b), &j| {
+                (a.min(boxes[j].center.y), b.max(boxes[j].center.y))
+            });
+            let band: Vec<usize> = (0..boxes.len())
+                .filter(|&j| boxes[j].center.y >= ylo - 0.05 * diag && boxes[j].center.y <= yhi + 0.05 * diag)
+                .collect();
+            let still = band
+                .iter()
+                .filter(|&&j| !members.contains(&j) && lands_on(&turn.apply(&boxes[j], 1), &boxes[j], reach))
+                .count();
+            let evidence = (k + still) as f64 / (band.len() + 1) as f64;
+            out.push((by_angle[hole], turn, evidence.min(1.0)));
+        }
+    }
+    out
+}
+
+/// The shape with `edit` made. A removed part's hierarchy is the one the other parts induce.
+/// A mirrored editable part becomes the generator of a new reflection group whose explicit copy
+/// is the new part; any other completion (a rotation step, a source that is a copy, an implied
+/// instance or a part inside a group) gets the new part as a sibling of the source's leaf or
+/// of the outermost group it belongs to. The new part has no provenance (it is
+/// synthesised) and no mesh (geometry is retrieved for it).
+pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
+    let h = shape
+        .hierarchy
+        .as_ref()
+        .ok_or_else(|| Error::invalid("composition", "shape has no hierarchy"))?;
+    let mut out = match edit.kind {
+        EditKind::Remove { part } => {
+            let keep: Vec<usize> = (0..shape.parts.len()).filter(|&p| p != part).collect();
+            let hierarchy = induced_hierarchy(h, &keep)
+                .ok_or_else(|| Error::invalid("structural edit", "no parts left"))?;
+            let mut s = shape.clone();
+            s.parts = keep.iter().map(|&p| shape.parts[p].clone()).collect();
+            s.hierarchy = Some(hierarchy);
+            s
+        }
+        EditKind::Complete {
+            source,
+            symmetry: plane,
+        } => {
+            let placed = shape.placed_boxes();
+            let from = placed
+                .get(source)
+                .ok_or_else(|| Error::invalid("structural edit", format!("no placed box {source}")))?;
+            let part = from.part;
+            let mut s = shape.clone();
+            let original = &shape.parts[part];
+            s.parts.push(Part {
+                obb: plane.apply(&from.obb, 1),
+                label: original.label.clone(),
+                mesh: None,
+                provenance: None,
+            });
+            let copy = s.parts.len() - 1;
+            let parents = h.parents();
+            let mut nh = h.clone();
+            // The part's own leaf, or (for a copy) the group holding it.
+            let mut at = match leaf_of(h, part) {
+                Some(leaf) => leaf,
+                None => (0..h.nodes.len())
+                    .find(|&id| matches!(&h.nodes[id], Node::Sym { copies, .. } if copies.contains(&part)))
+                    .ok_or_else(|| {
+                        Error::invalid("structural edit", format!("part {part} is not in the hierarchy"))
+                    })?,
+            };
+            // A reflection of a part with a leaf of its own becomes a group of two (a rotation
+            // step cannot: its group would need every instance).
+            let reflect = matches!(plane, Symmetry::Reflect { .. });
+            if reflect
+                && from.instance == 0
+                && matches!(h.nodes[at], Node::Leaf { .. })
+                && editable(h, &parents, at)
+            {
+                let moved = nh.push(Node::Leaf { part });
+                nh.nodes[at] = Node::Sym {
+                    child: moved,
+                    symmetry: plane,
+                    copies: vec![copy],
+                };
+            } else {
+                // Climb to the outermost group the source belongs to.
+                let mut up = parents[at];
+                while let Some(p) = up {
+                    if matches!(h.nodes[p], Node::Sym { .. }) || h.under_explicit_copies(&parents, p) {
+                        at = p;
+                        up = parents[p];
+                    } else {
+                        break;
+                    }
+                }
+                if matches!(h.nodes[at], Node::Leaf { .. }) && h.under_explicit_copies(&parents, at) {
+                    return Err(Error::invalid("structural edit", "no place for the new part"));
+                }
+                let moved = nh.push(nh.nodes[at].clone());
+                let leaf = nh.push(Node::Leaf { part: copy });
+                nh.nodes[at] = Node::Adj {
+                    left: moved,
+                    right: leaf,
+                };
+            }
+            s.hierarchy = Some(nh.compacted());
+            s
+        }
+    };
+    out.id = shape.id.clone();
+    out.validate()?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn leg(x: f64, z: f64) -> Obb {
+        Obb::axis_aligned(Vec3::new(x, 0.25, z), Vec3::new(0.06, 0.5, 0.06))
+    }
+
+    /// A seat on legs at the given (x, z) positions, every part a leaf of a chain.
+    fn stool(legs: &[(f64, f64)]) -> Shape {
+        let mut parts = vec![Part::from_obb(Obb::axis_aligned(
+            Vec3::new(0.0, 0.55, 0.0),
+            Vec3::new(0.6, 0.1, 0.6),
+        ))];
+        parts.extend(legs.iter().map(|&(x, z)| Part::from_obb(leg(x, z))));
+        let mut h = Hierarchy::leaf(0);
+        for p in 1..parts.len() {
+            let l = h.push(Node::Leaf { part: p });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
+        }
+        Shape::new("stool", parts, Some(h))
+    }
+
+    const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+
+    #[test]
+    fn a_missing_leg_is_proposed_as_the_mirror_of_its_neighbour() {
+        let s = stool(&CORNERS[..3]);
+        let edits = propose(&s, 0.1);
+        let placed = s.placed_boxes();
+        let mirrors: Vec<(Obb, f64)> = edits
+            .iter()
+            .filter_map(|e| match e.kind {
+                EditKind::Complete {
+                    source,
+                    symmetry: plane,
+                } => Some((plane.apply(&placed[source].obb, 1), e.evidence)),
+                _ => None,
+            })
+            .collect();
+        // Across x (from the back-left leg) and across z (from the front-right one) lead to the
+        // same corner: one proposal; with it the symmetry is complete.
+        assert_eq!(mirrors.len(), 1, "{edits:?}");
+        assert!(mirrors[0].0.corner_distance(&leg(0.25, 0.25)) < 1e-9);
+        assert!((mirrors[0].1 - 1.0).abs() < 1e-12);
+        let complete = stool(&CORNERS);
+        assert!(propose(&complete, 0.1).is_empty());
+    }
+
+    #[test]
+    fn the_fitted_plane_follows_a_shape_off_centre() {
+        // A stool moved off the origin, missing a leg: the planes pass through its middle.
+        let mut s = stool(&CORNERS[..3]);
+        for p in &mut s.parts {
+            p.obb.center += Vec3::new(0.4, 0.0, -0.3);
+        }
+        let planes = reflection_planes(&s, 0.1);
+        let offset = |n: Vec3| {
+            planes.iter().find_map(|p| match p {
+                Symmetry::Reflect { normal, point } if normal.dot(&n).abs() > 0.99 => Some(n.dot(point)),
+                _ => None,
+            })
+        };
+        assert!((offset(Vec3::x()).unwrap() - 0.4).abs() < 1e-9);
+        assert!((offset(Vec3::z()).unwrap() + 0.3).abs() < 1e-9);
+    }
+
+    /// A swivel base: a column and `k` legs around it, leg `skip` left out.
+    fn swivel(k: usize, skip: usize) -> Shape {
+        let mut parts = vec![Part::from_obb(Obb::axis_aligned(
+            Vec3::new(0.0, 0.4, 0.0),
+            Vec3::new(0.08, 0.5, 0.08),
+        ))];
+        for i in (0..k).filter(|&i| i != skip) {
+            let a = std::f64::consts::TAU * i as f64 / k as f64;
+            let dir = Vec3::new(a.cos(), 0.0, a.sin());
+            let side = Vec3::y().cross(&dir);
+            parts.push(Part::from_obb(Obb::from_frame(
+                dir * 0.3 + Vec3::new(0.0, 0.1, 0.0),
+                Vec3::new(0.45, 0.05, 0.06),
+                dir,
+                side,
+            )));
+        }
+        let mut h = Hierarchy::leaf(0);
+        for p in 1..parts.len() {
+            let l = h.push(Node::Leaf { part: p });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
+        }
+        Shape::new("swivel", parts, Some(h))
+    }
+
+    #[test]
+    fn a_missing_leg_of_a_swivel_base_is_proposed_as_one_more_turn() {
+        for k in [3, 5] {
+            let s = swivel(k, 1);
+            let full = swivel(k, usize::MAX);
+            let missing = full.parts[2].obb;
+            let placed = s.placed_boxes();
+            let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
+            let gaps = orbit_gaps(&boxes, 0.1);
+            assert_eq!(gaps.len(), 1, "k = {k}: {gaps:?}");
+            let (source, turn, evidence) = gaps[0];
+            assert!(matches!(turn, Symmetry::Rotate { count, .. } if count == k as u32));
+            assert!(turn.apply(&boxes[source], 1).corner_distance(&missing) < 1e-6);
+            // The legs and the column: that level is all symmetric once the leg is back.
+            assert!(evidence > 0.7, "{evidence}");
+            // Composition gets one proposal for the spot (a reflection may reach it too).
+            let at_spot = propose(&s, 0.1)
+                .iter()
+                .filter(|e| match e.kind {
+                    EditKind::Complete { source, symmetry } => {
+                        symmetry.apply(&placed[source].obb, 1).corner_distance(&missing) < 1e-6
+                    }
+                    _ => false,
+                })
+                .count();
+            assert_eq!(at_spot, 1);
+            // A complete base asks for nothing.
+            let full_boxes: Vec<Obb> = full.placed_boxes().iter().map(|b| b.obb).collect();
+            assert!(orbit_gaps(&full_boxes, 0.1).is_empty());
+        }
+    }
+
+    #[test]
+    fn a_mirror_is_not_proposed_where_a_box_already_is() {
+        // The fourth leg is there but far off its mirror position, next to the third.
+        let s = stool(&[CORNERS[0], CORNERS[1], CORNERS[2], (-0.17, 0.25)]);
+        let placed = s.placed_boxes();
+        for e in propose(&s, 0.05) {
+            if let EditKind::Complete {
+                source,
+                symmetry: plane,
+            } = e.kind
+            {
+                let m = plane.apply(&placed[source].obb, 1);
+                assert!(
+                    placed
+                        .iter()
+                        .all(|b| overlap_ratio(&m, &b.obb) <= MIRROR_MAX_OVERLAP),
+                    "{e:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn applying_a_mirror_adds_a_reflection_group_with_a_new_part() {
+        let s = stool(&CORNERS[..3]);
+        let edit = propose(&s, 0.1)
+            .into_iter()
+            .find(|e| matches!(e.kind, EditKind::Complete { .. }))
+            .unwrap();
+        let out = apply(&s, &edit).unwrap();
+        assert_eq!(out.parts.len(), 5);
+        assert!(out.parts[4].provenance.is_none());
+        assert!(out.parts[4].obb.corner_distance(&leg(0.25, 0.25)) < 1e-9);
+        let h = out.hierarchy.as_ref().unwrap();
+        assert_eq!(h.type_counts().2, 1);
+        assert_eq!(out.placed_boxes().len(), 5);
+        // The old parts keep their boxes.
+        for p in 0..4 {
+            assert_eq!(out.parts[p].obb, s.parts[p].obb);
+        }
+    }
+
+    #[test]
+    fn mirroring_a_copy_adds_the_new_part_beside_its_group() {
+        // Two legs as a reflection group with an explicit copy, and a third leg alone.
+        let mut s = stool(&CORNERS[..3]);
+        let h = s.hierarchy.as_mut().unwrap();
+        // Chain: ((((seat, l1), l2), l3)): make (l1, l2) a group with l2 an explicit copy.
+        let plane = Symmetry::Reflect {
+            normal: Vec3::x(),
+            point: Vec3::zeros(),
+        };
+        let mut g = Hierarchy::leaf(1);
+        g.root = g.push(Node::Sym {
+            child: 0,
+            symmetry: plane,
+            copies: vec![2],
+        });
+        let mut top = Hierarchy::leaf(0);
+        let gid = g.graft_into(g.root, &mut top, &|p| p);
+        top.root = top.push(Node::Adj { left: 0, right: gid });
+        let l3 = top.push(Node::Leaf { part: 3 });
+        top.root = top.push(Node::Adj {
+            left: top.root,
+            right: l3,
+        });
+        *h = top;
+        s.validate().unwrap();
+        let placed = s.placed_boxes();
+        // Mirror the copy (front-right leg) across z: the missing back-right corner.
+        let source = placed.iter().position(|b| b.part == 2).unwrap();
+        let out = apply(
+            &s,
+            &Edit {
+                kind: EditKind::Complete {
+                    source,
+                    symmetry: Symmetry::Reflect {
+                        normal: Vec3::z(),
+                        point: Vec3::zeros(),
+                    },
+                },
+                evidence: 0.75,
+            },
+        )
+        .unwrap();
+        assert_eq!(out.parts.len(), 5);
+        assert!(out.parts[4].obb.corner_distance(&leg(0.25, 0.25)) < 1e-9);
+        // The group is untouched, the new leaf sits beside it.
+        let h = out.hierarchy.as_ref().unwrap();
+        let parents = h.parents();
+        let new_leaf = (0..h.nodes.len())
+            .find(|&i| matches!(h.nodes[i], Node::Leaf { part: 4 }))
+            .unwrap();
+        let parent = parents[new_leaf].unwrap();
+        assert!(h.nodes[parent]
+            .children()
+            .any(|c| matches!(h.nodes[c], Node::Sym { .. })));
+    }
+
+    #[test]
+    fn a_duplicate_is_proposed_for_removal_and_removing_it_keeps_the_rest() {
+        let mut s = stool(&CORNERS);
+        let mut dup = s.parts[0].clone();
+        dup.obb.center += Vec3::new(0.02, 0.0, 0.01);
+        s.parts.push(dup);
+        let h = s.hierarchy.as_mut().unwrap();
+        let l = h.push(Node::Leaf { part: 5 });
+        h.root = h.push(Node::Adj {
+            left: h.root,
+            right: l,
+        });
+        let removals: Vec<usize> = propose(&s, 0.1)
+            .iter()
+            .filter_map(|e| match e.kind {
+                EditKind::Remove { part } => Some(part),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(removals, vec![0, 5]);
+        let out = apply(
+            &s,
+            &Edit {
+                kind: EditKind::Remove { part: 5 },
+                evidence: 1.0,
+            },
+        )
+        .unwrap();
+        assert_eq!(out.parts.len(), 5);
+        assert_eq!(out.parts[..], stool(&CORNERS).parts[..]);
+    }
+}
