@@ -41,6 +41,10 @@ pub fn dissimilarity(a: &Obb, b: &Obb) -> f64 {
 
 /// Share of `b`'s volume inside `a` or of `a`'s inside `b`, whichever is larger.
 fn overlap_ratio(a: &Obb, b: &Obb) -> f64 {
+    // Bounding spheres apart: no overlap, without clipping polyhedra.
+    if (a.center - b.center).norm() > 0.5 * (a.diagonal() + b.diagonal()) {
+        return 0.0;
+    }
     overlap_volume(a, b) / a.volume().min(b.volume()).max(1e-12)
 }
 
@@ -51,14 +55,23 @@ pub const TWIN_DISSIMILARITY: f64 = 0.3;
 /// placed twice, not two neighbouring parts alike in shape (those differ by 0.15 and more; duplicates after noise and adjustment by 0.04 to 0.08).
 pub const DUPLICATE_DISSIMILARITY: f64 = 0.15;
 
+/// Plane offsets scored per candidate normal (the most voted ones).
+const MAX_PLANE_OFFSETS: usize = 6;
+
 /// A mirror image that overlaps an existing box by more than this share is not a missing part.
 pub const MIRROR_MAX_OVERLAP: f64 = 0.3;
 
 /// Whether `image` stands where box `o` is: within `reach` (corner distance) and a twin of it
 /// ([`dissimilarity`] under [`TWIN_DISSIMILARITY`]; thin parts close together are not twins).
 fn lands_on(image: &Obb, o: &Obb, reach: f64) -> bool {
-    let d = image.corner_distance(o);
-    d < reach && d < TWIN_DISSIMILARITY * image.diagonal().max(o.diagonal())
+    let limit = reach.min(TWIN_DISSIMILARITY * image.diagonal().max(o.diagonal()));
+    // Corners within `limit` of each other put the bounding boxes' faces within `limit` too:
+    // an exact, cheap rejection before the corner distance.
+    let ((alo, ahi), (blo, bhi)) = (image.aabb(), o.aabb());
+    if (alo - blo).amax() >= limit || (ahi - bhi).amax() >= limit {
+        return false;
+    }
+    image.corner_distance(o) < limit
 }
 
 /// Share of `boxes` that `plane` maps onto a box ([`lands_on`]).
@@ -71,6 +84,18 @@ pub fn coverage(boxes: &[Obb], plane: &Symmetry, reach: f64) -> f64 {
         })
         .count();
     matched as f64 / boxes.len().max(1) as f64
+}
+
+/// Boxes of about the same size (side lengths sorted, each within 30% plus 2% of `diag`):
+/// candidates for being copies of one part.
+fn alike(a: &Obb, b: &Obb, diag: f64) -> bool {
+    let sorted = |b: &Obb| {
+        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
+        l.sort_by(f64::total_cmp);
+        l
+    };
+    let (x, y) = (sorted(a), sorted(b));
+    (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
 }
 
 /// The reflection planes a shape offers: for each candidate normal (those of the hierarchy's
@@ -95,28 +120,36 @@ pub fn reflection_planes(shape: &Shape, reach: f64) -> Vec<Symmetry> {
             }
         }
     }
-    let sorted = |b: &Obb| {
-        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
-        l.sort_by(f64::total_cmp);
-        l
-    };
-    let alike = |a: &Obb, b: &Obb| {
-        let (x, y) = (sorted(a), sorted(b));
-        (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
-    };
+    let alike = |a: &Obb, b: &Obb| alike(a, b, diag);
     let mut out = Vec::new();
     for n in normals {
-        let mut offsets: Vec<f64> = Vec::new();
+        // Each box on the plane, and each pair of alike boxes mirrored by it, votes for an
+        // offset; only the most voted offsets are scored (scoring is quadratic in the boxes).
+        let mut votes: Vec<f64> = Vec::new();
         for (i, a) in boxes.iter().enumerate() {
-            offsets.push(n.dot(&a.center));
+            votes.push(n.dot(&a.center));
             for b in &boxes[i + 1..] {
                 if alike(a, b) {
-                    offsets.push(n.dot(&(a.center + b.center)) * 0.5);
+                    votes.push(n.dot(&(a.center + b.center)) * 0.5);
                 }
             }
         }
-        offsets.sort_by(f64::total_cmp);
-        offsets.dedup_by(|a, b| (*a - *b).abs() < 0.005 * diag);
+        votes.sort_by(f64::total_cmp);
+        let width = 0.01 * diag;
+        let mut clusters: Vec<(usize, f64)> = Vec::new();
+        let mut start = 0;
+        while start < votes.len() {
+            let mut end = start;
+            while end + 1 < votes.len() && votes[end + 1] - votes[start] < width {
+                end += 1;
+            }
+            let members = &votes[start..=end];
+            clusters.push((members.len(), members.iter().sum::<f64>() / members.len() as f64));
+            start = end + 1;
+        }
+        clusters.sort_by(|a, b| b.0.cmp(&a.0));
+        clusters.truncate(MAX_PLANE_OFFSETS);
+        let offsets: Vec<f64> = clusters.into_iter().map(|c| c.1).collect();
         let mut best: Option<(f64, Symmetry)> = None;
         for d in offsets {
             let plane = Symmetry::Reflect {
@@ -209,20 +242,30 @@ pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
         }
     };
     let boxes: Vec<Obb> = placed.iter().map(|(_, b)| *b).collect();
-    for plane in reflection_planes(shape, reach) {
-        let matched: Vec<bool> = boxes
-            .iter()
-            .map(|b| {
-                let m = plane.apply(b, 1);
-                boxes.iter().any(|o| lands_on(&m, o, reach))
-            })
-            .collect();
+    let planes: Vec<(Symmetry, Vec<bool>)> = reflection_planes(shape, reach)
+        .into_iter()
+        .map(|plane| {
+            let matched = boxes
+                .iter()
+                .map(|b| {
+                    let m = plane.apply(b, 1);
+                    boxes.iter().any(|o| lands_on(&m, o, reach))
+                })
+                .collect();
+            (plane, matched)
+        })
+        .collect();
+    // Only the shape's own symmetry is completed: the plane that already maps the most boxes
+    // onto boxes. (A chair is nearly front-back symmetric too, all but its back; completing
+    // that plane would put a second back in front.)
+    let hits = |m: &[bool]| m.iter().filter(|&&x| x).count();
+    let most = planes.iter().map(|(_, m)| hits(m)).max().unwrap_or(0);
+    for (plane, matched) in planes.iter().filter(|(_, m)| hits(m) == most) {
         // Share of the boxes the plane maps onto boxes once the image is added (the source
         // and its image then match): 1 when the part was the only hole in the symmetry.
-        let hits = matched.iter().filter(|&&m| m).count();
-        let coverage = ((hits + 2) as f64 / (boxes.len() + 1) as f64).min(1.0);
+        let coverage = ((most + 2) as f64 / (boxes.len() + 1) as f64).min(1.0);
         for source in (0..boxes.len()).filter(|&i| !matched[i]) {
-            offer(&mut out, source, plane, coverage);
+            offer(&mut out, source, *plane, coverage);
         }
     }
     for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
@@ -252,15 +295,7 @@ fn orbit_gaps(boxes: &[Obb], reach: f64) -> Vec<(usize, Symmetry, f64)> {
             unique.push(a);
         }
     }
-    let sorted = |b: &Obb| {
-        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
-        l.sort_by(f64::total_cmp);
-        l
-    };
-    let alike = |a: &Obb, b: &Obb| {
-        let (x, y) = (sorted(a), sorted(b));
-        (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
-    };
+    let alike = |a: &Obb, b: &Obb| alike(a, b, diag);
     let mut out = Vec::new();
     for axis in unique {
         let polar: Vec<(f64, f64)> = boxes
@@ -579,6 +614,38 @@ mod tests {
             let full_boxes: Vec<Obb> = full.placed_boxes().iter().map(|b| b.obb).collect();
             assert!(orbit_gaps(&full_boxes, 0.1).is_empty());
         }
+    }
+
+    #[test]
+    fn only_the_shape_s_own_symmetry_is_completed() {
+        // A chair: front-back symmetric in everything but its back. No second back in front.
+        let chair = |legs: &[(f64, f64)]| {
+            let mut s = stool(legs);
+            s.parts.push(Part::from_obb(Obb::axis_aligned(
+                Vec3::new(-0.28, 0.9, 0.0),
+                Vec3::new(0.04, 0.6, 0.6),
+            )));
+            let n = s.parts.len();
+            let h = s.hierarchy.as_mut().unwrap();
+            let l = h.push(Node::Leaf { part: n - 1 });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
+            s
+        };
+        assert!(propose(&chair(&CORNERS), 0.1).is_empty());
+        let s = chair(&CORNERS[..3]);
+        let placed = s.placed_boxes();
+        let images: Vec<Obb> = propose(&s, 0.1)
+            .iter()
+            .filter_map(|e| match e.kind {
+                EditKind::Complete { source, symmetry } => Some(symmetry.apply(&placed[source].obb, 1)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(images.len(), 1, "{images:?}");
+        assert!(images[0].corner_distance(&leg(0.25, 0.25)) < 1e-9);
     }
 
     #[test]
