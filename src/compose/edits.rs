@@ -147,7 +147,7 @@ pub fn reflection_planes(shape: &Shape, reach: f64) -> Vec<Symmetry> {
             clusters.push((members.len(), members.iter().sum::<f64>() / members.len() as f64));
             start = end + 1;
         }
-        clusters.sort_by(|a, b| b.0.cmp(&a.0));
+        clusters.sort_by_key(|c| std::cmp::Reverse(c.0));
         clusters.truncate(MAX_PLANE_OFFSETS);
         let offsets: Vec<f64> = clusters.into_iter().map(|c| c.1).collect();
         let mut best: Option<(f64, Symmetry)> = None;
