@@ -37,6 +37,7 @@ fn bench_query(c: &mut Criterion) {
         .map(|shape| SourceGeometry {
             shape,
             folder: Some(dir.path()),
+            rotation: nalgebra::Matrix3::identity(),
         })
         .collect();
     let opts = DatabaseOptions::default();

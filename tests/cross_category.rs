@@ -64,6 +64,8 @@ fn compose(
         scale_to: None,
         parts_db: None,
         docking: true,
+        rotations: vec![],
+        auto_orient: false,
     };
     let (composition, report) = run(&job).unwrap();
     let written = scores::io::load_shape(out.join("composed.json")).unwrap();
@@ -189,6 +191,8 @@ fn foreign_sources_need_any_category() {
         scale_to: None,
         parts_db: None,
         docking: true,
+        rotations: vec![],
+        auto_orient: false,
     };
     let err = run(&job).unwrap_err().to_string();
     assert!(

@@ -206,10 +206,12 @@ fn retrieval_picks_the_obvious_part_and_fits_it_to_the_box() {
             SourceGeometry {
                 shape: &a,
                 folder: Some(&db_dir),
+                rotation: nalgebra::Matrix3::identity(),
             },
             SourceGeometry {
                 shape: &b,
                 folder: Some(&db_dir),
+                rotation: nalgebra::Matrix3::identity(),
             },
         ],
         "hand-built",
@@ -271,6 +273,7 @@ fn retrieval_without_meshes_leaves_boxes_and_says_why() {
         &[SourceGeometry {
             shape: &src,
             folder: None,
+            rotation: nalgebra::Matrix3::identity(),
         }],
         "sources",
         None,

@@ -59,6 +59,8 @@ fn job(
         scale_to: None,
         parts_db,
         docking,
+        rotations: vec![],
+        auto_orient: false,
     }
 }
 
@@ -138,4 +140,58 @@ fn compose_fills_synthesized_boxes_and_docks_parts() {
     assert!(r2.docking.is_none());
     let undocked = load_shape(out2.join("composed.json")).unwrap();
     assert_eq!(undocked.boxes(), c2.shape.boxes());
+}
+
+/// The synthetic chair turned by `degrees` about the up axis, meshes included.
+fn turned_chair_with_meshes(dir: &Path, id: &str, degrees: f64) -> Shape {
+    let r =
+        *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), degrees.to_radians()).matrix();
+    let mut s = chair_with_meshes(dir, id);
+    for (k, p) in s.parts.iter_mut().enumerate() {
+        p.obb = p.obb.transformed(&r, &nalgebra::Vector3::zeros());
+        let file = dir.join(format!("{id}/part_{k}.obj"));
+        let mut m4 = nalgebra::Matrix4::identity();
+        m4.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        let mesh = load_part_mesh(&file).unwrap().transformed(&m4);
+        write_obj(&file, &mesh).unwrap();
+    }
+    s
+}
+
+#[test]
+fn auto_orientation_turns_sources_the_same_way_and_meshes_turn_with_them() {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair/config.json");
+    if !model.exists() {
+        eprintln!("skipping: no model at {}", model.display());
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let src_dir = tmp.path().join("src");
+    let mut degrees = Vec::new();
+    for (id, turn) in [("plain", 0.0), ("turned", 90.0)] {
+        let s = turned_chair_with_meshes(&src_dir, id, turn);
+        save_shape(&s, src_dir.join(format!("{id}.json"))).unwrap();
+        let sources = vec![SourceSpec {
+            path: src_dir.join(format!("{id}.json")),
+            parts: None,
+        }];
+        let out = tmp.path().join(format!("out-{id}"));
+        let mut j = job(&out, sources, None, false, 1.0);
+        j.auto_orient = true;
+        let (_, report) = run(&j).unwrap();
+        degrees.push(report.orientation_degrees[0]);
+        // Every mesh lies in its composed box: it turned with its source, not relabelled.
+        let composed = load_shape(out.join("composed.json")).unwrap();
+        for p in &composed.parts {
+            let mesh = load_part_mesh(&out.join(p.mesh.as_ref().unwrap())).unwrap();
+            let tol = 0.05 * p.obb.diagonal();
+            assert!(
+                mesh.positions.iter().all(|v| p.obb.contains(v, tol)),
+                "{id}: {:?}",
+                p.obb
+            );
+        }
+    }
+    // Both chairs end up facing the same way: the turned one is turned 90 degrees less.
+    assert_eq!((degrees[1] + 90.0) % 360.0, degrees[0] % 360.0, "{degrees:?}");
 }

@@ -115,12 +115,14 @@ pub fn prepare(shape: &Shape, case: &Case, setting: &Setting, seed: u64) -> Resu
             parts: Some(case.a.clone()),
             offset: Vec3::zeros(),
             scale: 1.0,
+            rotation: nalgebra::Matrix3::identity(),
         },
         Source {
             shape,
             parts: Some(case.b.clone()),
             offset: Vec3::zeros(),
             scale: 1.0,
+            rotation: nalgebra::Matrix3::identity(),
         },
     ];
     let assembly = assemble(&sources)?;

@@ -319,6 +319,7 @@ pub fn compose30_from_chairs(chairs: &[Shape], iterations: usize) -> Result<Spee
             parts: Some((0..k).collect()),
             offset: Vec3::new(0.9 * i as f64, 0.0, 0.0),
             scale: 1.0,
+            rotation: nalgebra::Matrix3::identity(),
         });
     }
     if left > 0 {
@@ -348,6 +349,7 @@ pub fn compose30_synthetic(iterations: usize) -> Result<SpeedCase> {
         parts: None,
         offset: Vec3::zeros(),
         scale: 1.5 / raw.diagonal().max(1e-12),
+        rotation: nalgebra::Matrix3::identity(),
     };
     let shape = assemble(&[src])?.shape;
     Ok(SpeedCase {
@@ -376,12 +378,14 @@ pub fn merges_from_chairs(chairs: &[Shape], count: usize, iterations: usize) -> 
                 parts: Some(case.a.clone()),
                 offset: Vec3::zeros(),
                 scale: 1.0,
+                rotation: nalgebra::Matrix3::identity(),
             },
             Source {
                 shape: s,
                 parts: Some(case.b.clone()),
                 offset: shift,
                 scale: 1.0,
+                rotation: nalgebra::Matrix3::identity(),
             },
         ];
         let input = assemble(&sources)?.shape;

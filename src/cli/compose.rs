@@ -1,6 +1,6 @@
 use scores::compose::optimize::ComposeOptions;
 use scores::compose::pipeline::{run as run_job, ComposeJob};
-use scores::compose::spec::{parse_offset, parse_source};
+use scores::compose::spec::{parse_offset, parse_rotation, parse_source};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -14,6 +14,14 @@ pub struct Args {
     /// Extra offset of a source after centroid alignment: NAME=dx,dy,dz (sources are a, b, c...).
     #[arg(long = "offset")]
     offsets: Vec<String>,
+    /// Rotation of a source about its centroid: NAME=AXIS:DEGREES, e.g. b=y:90. Repeatable.
+    #[arg(long = "rotate")]
+    rotations: Vec<String>,
+    /// Turn each source without --rotate about the up axis (y) by the multiple of 90 degrees in
+    /// which the model finds it most plausible (for datasets that face another way than the
+    /// model's training data, such as PSB).
+    #[arg(long)]
+    auto_orient: bool,
     /// Re-synthesis threshold (1 = exact composition: never add or remove parts).
     #[arg(long, default_value_t = 0.7)]
     eta: f64,
@@ -79,6 +87,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .iter()
         .map(|s| parse_offset(s, sources.len()))
         .collect::<Result<Vec<_>, _>>()?;
+    let rotations = args
+        .rotations
+        .iter()
+        .map(|s| parse_rotation(s, sources.len()))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut options = ComposeOptions {
         iterations: args.iterations,
         eta_threshold: args.eta,
@@ -101,6 +114,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         scale_to: args.scale_to,
         parts_db: args.parts_db,
         docking: !args.no_docking,
+        rotations,
+        auto_orient: args.auto_orient,
     };
     let (_, report) = run_job(&job)?;
     println!(

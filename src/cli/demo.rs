@@ -46,7 +46,14 @@ fn upper_and_lower(shape: &Shape) -> (Vec<usize>, Vec<usize>) {
     (0..shape.parts.len()).partition(|&i| shape.parts[i].obb.center.y >= mid)
 }
 
-fn compose_pair(args: &Args, name: &str, a: &Path, b: &Path, scale_to: Option<f64>) -> anyhow::Result<()> {
+fn compose_pair(
+    args: &Args,
+    name: &str,
+    a: &Path,
+    b: &Path,
+    scale_to: Option<f64>,
+    auto_orient: bool,
+) -> anyhow::Result<()> {
     let (sa, sb) = (io::load_shape(a)?, io::load_shape(b)?);
     let (upper, _) = upper_and_lower(&sa);
     let (_, lower) = upper_and_lower(&sb);
@@ -70,12 +77,23 @@ fn compose_pair(args: &Args, name: &str, a: &Path, b: &Path, scale_to: Option<f6
         scale_to,
         parts_db: None,
         docking: true,
+        rotations: vec![],
+        auto_orient,
     };
     let (_, r) = compose_job(&job)?;
     println!(
         "{name}: upper parts of {} + lower parts of {}: {} -> {} parts, {} iterations, energy {:.3} -> {:.3}, {:.2} s",
         sa.id, sb.id, r.input_parts, r.output_parts, r.iterations, r.initial_energy, r.final_energy, r.seconds
     );
+    if auto_orient {
+        println!(
+            "  sources turned about the up axis by {:?} degrees",
+            r.orientation_degrees
+        );
+    }
+    for c in &r.changes {
+        println!("  {c}");
+    }
     println!("  {}", job.out_dir.join("before_after.png").display());
     Ok(())
 }
@@ -99,6 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &grass_dir.join(&tests[0].file),
         &grass_dir.join(&tests[1].file),
         None,
+        false,
     )?;
 
     let psb_dir = args.out.join("data/psb");
@@ -110,13 +129,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .take(2)
         .collect();
     anyhow::ensure!(chairs.len() == 2, "the PSB data has fewer than two chairs");
-    // PSB chairs are about 2 units across, GRASS chairs (the model's training data) about 1.5.
+    // PSB chairs are about 2 units across, GRASS chairs (the model's training data) about 1.5,
+    // and they face every which way: the model turns each to where it finds it most plausible.
     compose_pair(
         &args,
         "psb-merge",
         &psb_dir.join(&chairs[0].file),
         &psb_dir.join(&chairs[1].file),
         Some(1.5),
+        true,
     )?;
     Ok(())
 }

@@ -55,6 +55,10 @@ pub const TWIN_DISSIMILARITY: f64 = 0.3;
 /// placed twice, not two neighbouring parts alike in shape (those differ by 0.15 and more; duplicates after noise and adjustment by 0.04 to 0.08).
 pub const DUPLICATE_DISSIMILARITY: f64 = 0.15;
 
+/// A completed part must be at least this far (centre to centre, relative to the shape
+/// diagonal) from every part like it.
+pub const SLOT_SPACING: f64 = 0.12;
+
 /// Plane offsets scored per candidate normal (the most voted ones).
 const MAX_PLANE_OFFSETS: usize = 6;
 
@@ -211,12 +215,17 @@ pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
             });
         }
     }
+    let diag = shape.diagonal();
     // Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image
     // lands in free space.
     let offer = |out: &mut Vec<Edit>, source: usize, symmetry: Symmetry, evidence: f64| {
         let m = symmetry.apply(&placed[source].1, 1);
+        // The slot must be free: nothing overlapping much, no twin, and no part like it close
+        // by (a missing leg's slot is a leg spacing away from the other legs).
         let crowded = placed.iter().any(|(_, o)| {
-            overlap_ratio(&m, o) > MIRROR_MAX_OVERLAP || dissimilarity(&m, o) < TWIN_DISSIMILARITY
+            overlap_ratio(&m, o) > MIRROR_MAX_OVERLAP
+                || dissimilarity(&m, o) < TWIN_DISSIMILARITY
+                || ((m.center - o.center).norm() < SLOT_SPACING * diag && alike(&m, o, diag))
         });
         // Two sources mapping to the same spot make one proposal, the better supported.
         let seen = out.iter_mut().find(|e| match &e.kind {

@@ -5,15 +5,18 @@ use crate::error::{Error, Result};
 use crate::geom::{Obb, Vec3};
 use crate::structure::builder::{build_hierarchy, BuildOptions};
 use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
+use nalgebra::Matrix3;
 
-/// One source of a composition: a shape, the parts taken from it (all when `None`), a uniform
-/// scale about its centroid and an extra offset applied after centroid alignment.
+/// One source of a composition: a shape, the parts taken from it (all when `None`), a rotation
+/// and a uniform scale about its centroid, and an extra offset applied after centroid alignment.
 #[derive(Debug, Clone)]
 pub struct Source<'a> {
     pub shape: &'a Shape,
     pub parts: Option<Vec<usize>>,
     pub offset: Vec3,
     pub scale: f64,
+    /// A rotation (orthogonal, determinant 1) about the centroid.
+    pub rotation: Matrix3<f64>,
 }
 
 impl<'a> Source<'a> {
@@ -24,6 +27,7 @@ impl<'a> Source<'a> {
             parts: None,
             offset: Vec3::zeros(),
             scale: 1.0,
+            rotation: Matrix3::identity(),
         }
     }
 }
@@ -175,17 +179,28 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
                 format!("scale {} must be positive", src.scale),
             ));
         }
-        // x -> scale * (x - centroid) + offset
+        let r = &src.rotation;
+        if !(r.iter().all(|x| x.is_finite())
+            && (r.transpose() * r - Matrix3::identity()).amax() < 1e-6
+            && (r.determinant() - 1.0).abs() < 1e-6)
+        {
+            return Err(Error::invalid(
+                format!("source {} ({})", si + 1, shape.id),
+                "the rotation is not a rotation matrix",
+            ));
+        }
+        // x -> scale * R (x - centroid) + offset
         let c = centroid(shape);
-        let linear = nalgebra::Matrix3::identity() * src.scale;
-        let shift = src.offset - c * src.scale;
+        let linear = r * src.scale;
+        let shift = src.offset - linear * c;
         let base = parts.len();
         for &p in &chosen {
             let mut part: Part = shape.parts[p].clone();
+            let turned = part.obb.transformed(r, &Vec3::zeros());
             part.obb = Obb {
-                center: part.obb.center * src.scale + shift,
+                center: linear * part.obb.center + shift,
                 lengths: part.obb.lengths * src.scale,
-                axes: part.obb.axes,
+                axes: turned.axes,
             };
             part.provenance = Some(Provenance {
                 shape: shape.id.clone(),
@@ -349,12 +364,14 @@ mod tests {
                 parts: Some(vec![0, 1]),
                 offset: Vec3::zeros(),
                 scale: 1.0,
+                rotation: Matrix3::identity(),
             },
             Source {
                 shape: &b,
                 parts: Some(vec![2, 3]),
                 offset: Vec3::new(0.0, 1.0, 0.0),
                 scale: 2.0,
+                rotation: Matrix3::identity(),
             },
         ])
         .unwrap();
@@ -378,14 +395,39 @@ mod tests {
     }
 
     #[test]
+    fn a_turned_source_turns_its_boxes_and_symmetries_about_its_centroid() {
+        let a = source();
+        let r = *nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), std::f64::consts::FRAC_PI_2).matrix();
+        let asm = assemble(&[Source {
+            rotation: r,
+            ..Source::whole(&a)
+        }])
+        .unwrap();
+        let plain = assemble(&[Source::whole(&a)]).unwrap();
+        for (t, p) in asm.shape.parts.iter().zip(&plain.shape.parts) {
+            // Centroid-aligned boxes turn about the origin.
+            assert!(t.obb.corner_distance(&p.obb.transformed(&r, &Vec3::zeros())) < 1e-9);
+        }
+        let h = asm.shape.hierarchy.as_ref().unwrap();
+        if let Node::Sym { symmetry, .. } = h.nodes.iter().find(|n| matches!(n, Node::Sym { .. })).unwrap() {
+            let moved = symmetry.apply(&asm.shape.parts[2].obb, 1);
+            assert!(moved.corner_distance(&asm.shape.parts[3].obb) < 1e-9);
+        }
+        let bad = assemble(&[Source {
+            rotation: Matrix3::identity() * 2.0,
+            ..Source::whole(&a)
+        }]);
+        assert!(bad.unwrap_err().to_string().contains("not a rotation"));
+    }
+
+    #[test]
     fn bad_selections_are_refused() {
         let a = source();
         let err = |parts: Vec<usize>| {
             assemble(&[Source {
                 shape: &a,
                 parts: Some(parts),
-                offset: Vec3::zeros(),
-                scale: 1.0,
+                ..Source::whole(&a)
             }])
             .unwrap_err()
             .to_string()

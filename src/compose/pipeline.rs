@@ -4,6 +4,7 @@
 use super::init::{assemble, Source};
 use super::optimize::{compose, ComposeOptions, Composition};
 use super::spec::SourceSpec;
+use crate::compose::resample::{energy, NodeScorer};
 use crate::error::{write_file, Error, Result};
 use crate::geom::Vec3;
 use crate::io::export::{export_shape, ExportOptions};
@@ -18,6 +19,7 @@ use crate::transfer::{
     dock_mesh_files, retrieve_meshes, transfer_meshes, DockingOptions, DockingReport, PartDatabase,
     RetrievalOptions, RetrievalReport, SourceGeometry, TransferReport,
 };
+use nalgebra::Matrix3;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -53,6 +55,12 @@ pub struct ComposeJob {
     pub parts_db: Option<PathBuf>,
     /// Close small gaps between adjacent parts by least squares after the meshes are placed.
     pub docking: bool,
+    /// Rotation of a source about its centroid (index into `sources`), before the offset.
+    pub rotations: Vec<(usize, Matrix3<f64>)>,
+    /// Turn every source without a rotation of its own about the up axis (y) by the multiple of
+    /// 90 degrees in which the model finds it most plausible (datasets differ in which way
+    /// their shapes face; the prior was trained facing one way).
+    pub auto_orient: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -72,6 +80,8 @@ pub struct ComposeReport {
     pub removed: Vec<PartReport>,
     /// Every kept re-synthesis or structural edit, in words (why parts were added or removed).
     pub changes: Vec<String>,
+    /// Degrees each source was turned about the up axis by `auto_orient` (0 for the others).
+    pub orientation_degrees: Vec<f64>,
     pub initial_energy: f64,
     pub final_energy: f64,
     pub iterations: usize,
@@ -108,6 +118,32 @@ fn check_output_folder(job: &ComposeJob) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// The turn about the up axis (0, 90, 180 or 270 degrees) under which the model gives `shape`
+/// (scaled by `scale`, with its own hierarchy) the lowest energy.
+pub fn orient_by_prior(model: &Model, shape: &Shape, scale: f64) -> Result<(Matrix3<f64>, f64)> {
+    let mut best: Option<(f64, Matrix3<f64>, f64)> = None;
+    for k in 0..4 {
+        let degrees = 90.0 * k as f64;
+        let r = *nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), degrees.to_radians()).matrix();
+        let placed = assemble(&[Source {
+            scale,
+            rotation: r,
+            ..Source::whole(shape)
+        }])?
+        .shape;
+        let h = placed
+            .hierarchy
+            .as_ref()
+            .expect("assembled shapes have a hierarchy");
+        let e = energy(&model.node_errors(&placed.boxes(), std::slice::from_ref(h))?[0]);
+        if best.as_ref().is_none_or(|b| e < b.0) {
+            best = Some((e, r, degrees));
+        }
+    }
+    let (_, r, degrees) = best.expect("four orientations tried");
+    Ok((r, degrees))
 }
 
 /// Loads, composes and writes everything; returns the composition and its report.
@@ -157,6 +193,28 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             ));
         }
     }
+    let scale_of = |shape: &Shape| job.scale_to.map_or(1.0, |d| d / shape.diagonal().max(1e-12));
+    let mut rotations: Vec<Matrix3<f64>> = Vec::with_capacity(shapes.len());
+    let mut orientation_degrees = Vec::with_capacity(shapes.len());
+    for (i, shape) in shapes.iter().enumerate() {
+        let given: Vec<&Matrix3<f64>> = job
+            .rotations
+            .iter()
+            .filter(|(k, _)| *k == i)
+            .map(|(_, r)| r)
+            .collect();
+        if !given.is_empty() {
+            rotations.push(given.into_iter().fold(Matrix3::identity(), |acc, r| r * acc));
+            orientation_degrees.push(0.0);
+        } else if job.auto_orient {
+            let (r, degrees) = orient_by_prior(&model, shape, scale_of(shape))?;
+            rotations.push(r);
+            orientation_degrees.push(degrees);
+        } else {
+            rotations.push(Matrix3::identity());
+            orientation_degrees.push(0.0);
+        }
+    }
     let sources: Vec<Source> = shapes
         .iter()
         .zip(&job.sources)
@@ -165,7 +223,8 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             shape,
             parts: spec.parts.clone(),
             offset: job.offsets.iter().filter(|(k, _)| *k == i).map(|(_, v)| *v).sum(),
-            scale: job.scale_to.map_or(1.0, |d| d / shape.diagonal().max(1e-12)),
+            scale: scale_of(shape),
+            rotation: rotations[i],
         })
         .collect();
     let assembly = assemble(&sources).map_err(|e| match e {
@@ -187,9 +246,11 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
     let geometry: Vec<SourceGeometry> = shapes
         .iter()
         .zip(&folders)
-        .map(|(shape, folder)| SourceGeometry {
+        .zip(&rotations)
+        .map(|((shape, folder), r)| SourceGeometry {
             shape,
             folder: folder.as_deref(),
+            rotation: *r,
         })
         .collect();
     let mut result = composition.shape.clone();
@@ -291,6 +352,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             .map(|i| part_report(&removed_shape, i))
             .collect(),
         changes: composition.changes.clone(),
+        orientation_degrees,
         initial_energy: composition.initial_energy,
         final_energy: composition
             .log

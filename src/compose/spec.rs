@@ -84,9 +84,59 @@ pub fn parse_offset(spec: &str, sources: usize) -> Result<(usize, Vec3)> {
     Ok((idx, Vec3::new(xs[0], xs[1], xs[2])))
 }
 
+/// `name=axis:degrees` (axis x, y or z): a rotation of one source about its centroid.
+pub fn parse_rotation(spec: &str, sources: usize) -> Result<(usize, nalgebra::Matrix3<f64>)> {
+    let bad = |m: String| Error::invalid(format!("--rotate {spec:?}"), m);
+    let (name, v) = spec
+        .split_once('=')
+        .ok_or_else(|| bad("expected NAME=AXIS:DEGREES, e.g. b=y:90".into()))?;
+    let idx = source_index(name).ok_or_else(|| {
+        bad(format!(
+            "{name:?} is not a source name (a, b, c... or 1, 2, 3...)"
+        ))
+    })?;
+    if idx >= sources {
+        return Err(bad(format!("there is no source {name} (there are {sources})")));
+    }
+    let (axis, deg) = v
+        .split_once(':')
+        .ok_or_else(|| bad("expected AXIS:DEGREES after '='".into()))?;
+    let axis = match axis.trim() {
+        "x" | "X" => Vec3::x_axis(),
+        "y" | "Y" => Vec3::y_axis(),
+        "z" | "Z" => Vec3::z_axis(),
+        other => return Err(bad(format!("{other:?} is not an axis (x, y or z)"))),
+    };
+    let deg: f64 = deg
+        .trim()
+        .parse()
+        .ok()
+        .filter(|d: &f64| d.is_finite())
+        .ok_or_else(|| bad(format!("{deg:?} is not a finite number of degrees")))?;
+    Ok((
+        idx,
+        *nalgebra::Rotation3::from_axis_angle(&axis, deg.to_radians()).matrix(),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rotations_parse() {
+        let (i, r) = parse_rotation("b=y:90", 2).unwrap();
+        assert_eq!(i, 1);
+        // A quarter turn about y takes x to -z.
+        assert!((r * Vec3::x() - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!(parse_rotation("c=y:90", 2)
+            .unwrap_err()
+            .to_string()
+            .contains("no source c"));
+        assert!(parse_rotation("a=w:90", 2).is_err());
+        assert!(parse_rotation("a=y:nan", 2).is_err());
+        assert!(parse_rotation("a=y", 2).is_err());
+    }
 
     #[test]
     fn sources_parse() {

@@ -8,17 +8,19 @@ pub use docking::{dock, dock_mesh_files, DockingOptions, DockingReport};
 pub use retrieval::{retrieve_meshes, PartDatabase, RetrievalOptions, RetrievalReport};
 
 use crate::error::{Error, Result};
-use crate::geom::Mesh;
+use crate::geom::{Mesh, Vec3};
 use crate::io::export::load_part_mesh;
 use crate::io::obj::write_obj;
 use crate::structure::Shape;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// A source shape and the folder its mesh paths are relative to.
+/// A source shape, the folder its mesh paths are relative to, and the rotation the composition
+/// applied to it (its meshes turn with it).
 pub struct SourceGeometry<'a> {
     pub shape: &'a Shape,
     pub folder: Option<&'a Path>,
+    pub rotation: nalgebra::Matrix3<f64>,
 }
 
 /// What mesh transfer did.
@@ -66,7 +68,10 @@ pub fn transfer_meshes(
             .map(|f| f.join(rel))
             .unwrap_or_else(|| PathBuf::from(rel));
         let mesh: Mesh = load_part_mesh(&path)?;
-        let target = part.obb.relabeled_like(&src_part.obb);
+        // The composed box is written with the axis labels nearest the source box's axes as
+        // the source was turned, so the mesh turns with its source and is not re-labelled.
+        let reference = src_part.obb.transformed(&src.rotation, &Vec3::zeros());
+        let target = part.obb.relabeled_like(&reference);
         let moved = mesh.transformed(&src_part.obb.affine_to(&target));
         let name = format!("meshes/part_{i}.obj");
         let file = out_dir.join(&name);
@@ -115,6 +120,7 @@ mod tests {
             &[SourceGeometry {
                 shape: &source,
                 folder: Some(&src_dir),
+                rotation: nalgebra::Matrix3::identity(),
             }],
             &dir.path().join("out"),
         )
@@ -136,5 +142,52 @@ mod tests {
         let (mlo, mhi) = mesh.bounds().unwrap();
         assert!(((mhi - mlo).x - 2.0).abs() < 1e-9);
         assert!(composed.parts[1].mesh.is_none());
+    }
+
+    #[test]
+    fn a_turned_source_turns_its_meshes() {
+        let dir = tempfile::tempdir().unwrap();
+        // A long, thin box along x and a mesh triangle near its +x end only.
+        let src_box = Obb::axis_aligned(Vec3::zeros(), Vec3::new(2.0, 0.5, 0.5));
+        let tip = vec![
+            Vec3::new(0.9, 0.0, 0.0),
+            Vec3::new(0.8, 0.2, 0.0),
+            Vec3::new(0.8, 0.0, 0.2),
+        ];
+        let mesh = Mesh::new(tip.clone(), vec![[0, 1, 2]]).unwrap();
+        write_obj(dir.path().join("src/bar.obj"), &mesh).unwrap();
+        let mut part = Part::from_obb(src_box);
+        part.mesh = Some("bar.obj".into());
+        let source = Shape::new("a", vec![part], None);
+        // The source was turned a quarter about y (x -> -z) and composition kept the box.
+        let r = *nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), std::f64::consts::FRAC_PI_2).matrix();
+        let mut out = Part::from_obb(src_box.transformed(&r, &Vec3::zeros()));
+        out.provenance = Some(Provenance {
+            shape: "a".into(),
+            part: 0,
+        });
+        let mut composed = Shape::new("c", vec![out], None);
+        let src_dir = dir.path().join("src");
+        transfer_meshes(
+            &mut composed,
+            &[SourceGeometry {
+                shape: &source,
+                folder: Some(&src_dir),
+                rotation: r,
+            }],
+            &dir.path().join("out"),
+        )
+        .unwrap();
+        let moved = load_part_mesh(
+            &dir.path()
+                .join("out")
+                .join(composed.parts[0].mesh.as_ref().unwrap()),
+        )
+        .unwrap();
+        // The tip went where the turn takes it (the far -z end), not to the +z end a relabelled
+        // box would map it to.
+        for (v, w) in moved.positions.iter().zip(&tip) {
+            assert!((v - r * w).norm() < 1e-9, "{v} vs {}", r * w);
+        }
     }
 }

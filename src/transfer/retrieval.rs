@@ -329,6 +329,7 @@ impl PartDatabase {
             .map(|(shape, f)| SourceGeometry {
                 shape,
                 folder: f.as_deref(),
+                rotation: nalgebra::Matrix3::identity(),
             })
             .collect();
         Self::from_shapes(&geometry, dir.display().to_string(), model, opts)
