@@ -9,7 +9,10 @@ use std::collections::BTreeMap;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    anyhow::ensure!(args.len() >= 3, "usage: orient_check <dataset> <model> [shapes] [diagonal]");
+    anyhow::ensure!(
+        args.len() >= 3,
+        "usage: orient_check <dataset> <model> [shapes] [diagonal]"
+    );
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let n: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(100);
