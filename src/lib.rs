@@ -4,6 +4,7 @@
 //! [`model`] turns forests of hierarchies into batched tensors, [`train`] fits it, and later
 //! stages (compose, transfer, bench, apps) only know the stages above them.
 
+pub mod apps;
 pub mod bench;
 pub mod compose;
 pub mod error;

@@ -3,6 +3,7 @@
 mod bench;
 mod compose;
 mod demo;
+mod evolve;
 mod export;
 mod import;
 mod info;
@@ -39,6 +40,8 @@ enum Command {
     Demo(demo::Args),
     /// Compose a shape from parts of several source shapes.
     Compose(compose::Args),
+    /// Set evolution: grow a population of shapes by crossover and composition.
+    Evolve(evolve::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
     Train(train::Args),
     /// Benchmarks: evaluation jobs writing CSV, JSON and PNG results.
@@ -73,6 +76,7 @@ pub fn run() -> i32 {
         Command::Train(a) => train::run(a),
         Command::Compose(a) => compose::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Evolve(a) => evolve::run(a),
         Command::Bench(c) => bench::run(c),
     };
     match result {

@@ -1,0 +1,3 @@
+//! Applications built on composition.
+
+pub mod evolve;
