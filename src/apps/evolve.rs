@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone)]
 pub struct EvolveOptions {
-    /// Children tried per generation.
+    /// Crossovers per generation (two children each).
     pub offspring: usize,
     pub seed: u64,
     pub compose: ComposeOptions,
@@ -145,13 +145,14 @@ impl Population {
     }
 
     /// Runs one generation: `opts.offspring` crossovers of random pairs of the members the
-    /// generation starts with; accepted children join the population (and are parents from the
-    /// next generation on).
+    /// generation starts with, each giving two children (A with B's piece, B with A's);
+    /// accepted children join the population (and are parents from the next generation on).
     pub fn evolve(&mut self, model: &dyn CompositionModel, opts: &EvolveOptions) -> Result<Vec<Attempt>> {
         let generation = self.generations + 1;
         let mut rng =
             ChaCha8Rng::seed_from_u64(opts.seed ^ (generation as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut attempts = Vec::with_capacity(opts.offspring);
+        let mut attempts = Vec::with_capacity(2 * opts.offspring);
+        let mut born: Vec<Member> = Vec::new();
         // Parents come from the population as the generation starts.
         let n = self.members.len();
         for k in 0..opts.offspring {
@@ -161,81 +162,117 @@ impl Population {
                 ib += 1;
             }
             let (a, b) = (&self.members[ia].shape, &self.members[ib].shape);
-            let id = format!("g{generation}-{k}");
             let Some(cross) = crossover(a, b, &mut rng) else {
-                attempts.push(refused(generation, &id, a, b, "no substructure to swap"));
+                attempts.push(refused(
+                    generation,
+                    &format!("g{generation}-{k}a"),
+                    a,
+                    b,
+                    "no substructure to swap",
+                ));
                 continue;
             };
-            let sources = [
-                Source {
-                    parts: Some(cross.keep_a.clone()),
-                    ..Source::whole(a)
-                },
-                Source {
-                    parts: Some(cross.take_b.clone()),
-                    offset: cross.offset_b,
-                    ..Source::whole(b)
-                },
+            // The swap makes two composition tasks (as in the paper): A with B's piece, and B
+            // with A's piece.
+            let keep_b: Vec<usize> = (0..b.parts.len()).filter(|p| !cross.take_b.contains(p)).collect();
+            let tasks = [
+                (
+                    a,
+                    b,
+                    &cross.keep_a,
+                    &cross.replaced,
+                    &cross.take_b,
+                    cross.offset_b,
+                    "a",
+                ),
+                (
+                    b,
+                    a,
+                    &keep_b,
+                    &cross.take_b,
+                    &cross.replaced,
+                    -cross.offset_b,
+                    "b",
+                ),
             ];
-            let input = assemble(&sources)?.shape;
-            let c = compose(
-                model,
-                &input,
-                &ComposeOptions {
-                    seed: opts
-                        .compose
-                        .seed
-                        .wrapping_add(generation as u64 * 1000 + k as u64),
-                    ..opts.compose.clone()
-                },
-            )?;
-            let mut child = c.shape;
-            child.id = id.clone();
-            child.category = a.category.clone();
-            let err = mean_error(model, &child)?;
-            let floating = floating_boxes(&child);
-            let placed: Vec<Obb> = child.placed_boxes().iter().map(|p| p.obb).collect();
-            let stands = crate::bench::plausibility::support_with(&placed, 0.03).stands;
-            let distance = self
-                .members
-                .iter()
-                .map(|m| shape_distance(&child, &m.shape))
-                .fold(f64::INFINITY, f64::min);
-            let reason = if err > self.bar {
-                format!("implausible (mean node error {err:.3} > {:.3})", self.bar)
-            } else if floating > opts.max_floating {
-                format!("{floating} boxes float")
-            } else if opts.must_stand && !stands {
-                "does not stand".to_string()
-            } else if distance < opts.novelty {
-                format!("not new (distance {distance:.3} to the population)")
-            } else {
-                String::new()
-            };
-            let accepted = reason.is_empty();
-            attempts.push(Attempt {
-                generation,
-                child: id,
-                parent_a: a.id.clone(),
-                parent_b: b.id.clone(),
-                replaced: cross.replaced,
-                inserted: cross.take_b,
-                mean_error: Some(err),
-                floating,
-                distance_to_population: Some(distance),
-                accepted,
-                reason,
-            });
-            if accepted {
-                let parents = vec![a.id.clone(), b.id.clone()];
-                self.members.push(Member {
-                    shape: child,
+            for (t, (host, donor, keep, replaced, take, offset, tag)) in tasks.into_iter().enumerate() {
+                let id = format!("g{generation}-{k}{tag}");
+                if keep.is_empty() {
+                    attempts.push(refused(generation, &id, host, donor, "nothing of the host left"));
+                    continue;
+                }
+                let input = assemble(&[
+                    Source {
+                        parts: Some(keep.clone()),
+                        ..Source::whole(host)
+                    },
+                    Source {
+                        parts: Some(take.clone()),
+                        offset,
+                        ..Source::whole(donor)
+                    },
+                ])?
+                .shape;
+                let c = compose(
+                    model,
+                    &input,
+                    &ComposeOptions {
+                        seed: opts
+                            .compose
+                            .seed
+                            .wrapping_add(generation as u64 * 1000 + 2 * k as u64 + t as u64),
+                        ..opts.compose.clone()
+                    },
+                )?;
+                let mut child = c.shape;
+                child.id = id.clone();
+                child.category = host.category.clone();
+                let err = mean_error(model, &child)?;
+                let floating = floating_boxes(&child);
+                let placed: Vec<Obb> = child.placed_boxes().iter().map(|p| p.obb).collect();
+                let stands = crate::bench::plausibility::support_with(&placed, 0.03).stands;
+                let distance = self
+                    .members
+                    .iter()
+                    .chain(&born)
+                    .map(|m| shape_distance(&child, &m.shape))
+                    .fold(f64::INFINITY, f64::min);
+                let reason = if err > self.bar {
+                    format!("implausible (mean node error {err:.3} > {:.3})", self.bar)
+                } else if floating > opts.max_floating {
+                    format!("{floating} boxes float")
+                } else if opts.must_stand && !stands {
+                    "does not stand".to_string()
+                } else if distance < opts.novelty {
+                    format!("not new (distance {distance:.3} to the population)")
+                } else {
+                    String::new()
+                };
+                let accepted = reason.is_empty();
+                attempts.push(Attempt {
                     generation,
-                    parents,
-                    mean_error: err,
+                    child: id,
+                    parent_a: host.id.clone(),
+                    parent_b: donor.id.clone(),
+                    replaced: replaced.clone(),
+                    inserted: take.clone(),
+                    mean_error: Some(err),
+                    floating,
+                    distance_to_population: Some(distance),
+                    accepted,
+                    reason,
                 });
+                if accepted {
+                    born.push(Member {
+                        shape: child,
+                        generation,
+                        parents: vec![host.id.clone(), donor.id.clone()],
+                        mean_error: err,
+                    });
+                }
             }
         }
+        self.members.extend(born);
         self.generations = generation;
         Ok(attempts)
     }
@@ -607,7 +644,7 @@ mod tests {
         };
         let (p1, a1) = run();
         let (_, a2) = run();
-        assert_eq!(a1.len(), 10);
+        assert!(a1.len() >= 10 && a1.len() <= 20);
         assert_eq!(
             a1.iter()
                 .map(|a| (a.child.clone(), a.parent_a.clone(), a.accepted))
@@ -635,6 +672,17 @@ mod tests {
         let mut p = p1;
         let a3 = p.evolve(&Still, &opts).unwrap();
         assert!(a3.iter().all(|a| a.generation == 2 && a.child.starts_with("g2-")));
+        // Both children of a swap are tried: the second has the roles of its parents swapped.
+        let pairs: Vec<(&Attempt, &Attempt)> = a1
+            .windows(2)
+            .filter(|w| w[0].child.ends_with('a') && w[1].child.ends_with('b'))
+            .map(|w| (&w[0], &w[1]))
+            .collect();
+        assert!(!pairs.is_empty());
+        for (x, y) in pairs {
+            assert_eq!((&x.parent_a, &x.parent_b), (&y.parent_b, &y.parent_a));
+            assert_eq!((&x.replaced, &x.inserted), (&y.inserted, &y.replaced));
+        }
         assert_eq!(p.generations, 2);
     }
 }

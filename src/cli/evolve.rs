@@ -28,7 +28,7 @@ pub struct Args {
     /// Generations to reach (with --resume, counted from the start).
     #[arg(long, default_value_t = 3)]
     generations: usize,
-    /// Crossovers tried per generation.
+    /// Crossovers per generation (each gives two children).
     #[arg(long, default_value_t = 12)]
     offspring: usize,
     /// Re-synthesis threshold of the compositions.
