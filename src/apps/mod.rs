@@ -1,3 +1,4 @@
-//! Applications built on composition.
+//! Applications built on composition: set evolution by crossover, scan completion.
 
 pub mod evolve;
+pub mod scan;

@@ -1,6 +1,7 @@
 //! The `scores` command line: a thin layer of argument parsing over library calls.
 
 mod bench;
+mod complete;
 mod compose;
 mod demo;
 mod evolve;
@@ -40,6 +41,8 @@ enum Command {
     Demo(demo::Args),
     /// Compose a shape from parts of several source shapes.
     Compose(compose::Args),
+    /// Scan completion: fit boxes to a segmented point scan and compose them.
+    Complete(complete::Args),
     /// Set evolution: grow a population of shapes by crossover and composition.
     Evolve(evolve::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
@@ -77,6 +80,7 @@ pub fn run() -> i32 {
         Command::Compose(a) => compose::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Evolve(a) => evolve::run(a),
+        Command::Complete(a) => complete::run(a),
         Command::Bench(c) => bench::run(c),
     };
     match result {

@@ -45,6 +45,9 @@ pub struct ComposeOptions {
     pub alpha: f64,
     /// Run hierarchy inference each iteration (off: "No Hierarchy Resampling" ablation).
     pub resample: bool,
+    /// Run local adjustment (off: boxes stay where they are, e.g. boxes fitted to a scan;
+    /// only structural changes and re-synthesised substructures alter the shape).
+    pub adjust: bool,
     pub resample_options: ResampleOptions,
     /// Stop when an iteration lowers the energy by less than this fraction.
     pub tolerance: f64,
@@ -83,6 +86,7 @@ impl Default for ComposeOptions {
             eta_threshold: 0.7,
             alpha: 0.3,
             resample: true,
+            adjust: true,
             resample_options: ResampleOptions::default(),
             tolerance: 1e-4,
             match_distance: 0.15,
@@ -418,11 +422,13 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         }
         let t1 = std::time::Instant::now();
         let mut adjusted = shape.clone();
-        let adj = model.adjust(
-            &adjusted.boxes(),
-            adjusted.hierarchy.as_ref().expect("has hierarchy"),
-        )?;
-        apply_adjustment(&mut adjusted, &adj)?;
+        if opts.adjust {
+            let adj = model.adjust(
+                &adjusted.boxes(),
+                adjusted.hierarchy.as_ref().expect("has hierarchy"),
+            )?;
+            apply_adjustment(&mut adjusted, &adj)?;
+        }
         let (mut errors, mut after) = total_energy(model, &adjusted)?;
         // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
         // more boxes floating is refused (a guard the paper does not have).
@@ -503,9 +509,11 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 }
                 // The new substructure gets one adjustment pass, as the rest already had.
                 let th = c.shape.hierarchy.clone().expect("has hierarchy");
-                let adj = model.adjust(&c.shape.boxes(), &th)?;
                 let mut adjusted = c.shape.clone();
-                apply_adjustment(&mut adjusted, &adj)?;
+                if opts.adjust {
+                    let adj = model.adjust(&c.shape.boxes(), &th)?;
+                    apply_adjustment(&mut adjusted, &adj)?;
+                }
                 let (e_trial, _) = total_energy(model, &c.shape)?;
                 let (e_adj, _) = total_energy(model, &adjusted)?;
                 let (m_trial, m_adj) = (

@@ -1,6 +1,7 @@
 //! `scores bench ...`: evaluation jobs writing CSV, JSON and PNG results.
 
 mod cross;
+mod scan;
 mod speed;
 mod structmerge;
 
@@ -13,6 +14,8 @@ pub enum BenchCommand {
     /// Cross-shape merges (upper parts of A + lower parts of B) over random pairs: a
     /// plausibility scorecard of the input and of the composed output.
     Cross(cross::Args),
+    /// Scan completion: synthetic scans of test shapes with the lowest box unscanned.
+    Scan(scan::Args),
     /// Time compositions (30 parts; merges of 5 to 8 parts) and the share of each step.
     Speed(speed::Args),
 }
@@ -22,5 +25,6 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Structmerge(a) => structmerge::run(a),
         BenchCommand::Cross(a) => cross::run(a),
         BenchCommand::Speed(a) => speed::run(a),
+        BenchCommand::Scan(a) => scan::run(a),
     }
 }

@@ -1,0 +1,147 @@
+//! `scores complete`: scan completion. Fits a box to each segment of a labelled point scan,
+//! then composes the boxes like `scores compose` does with one source.
+
+use anyhow::Context;
+use scores::apps::scan::{boxes_from_scan, read_scan};
+use scores::compose::optimize::ComposeOptions;
+use scores::compose::pipeline::{run as run_job, ComposeJob};
+use scores::compose::spec::SourceSpec;
+use scores::io::save_shape;
+use scores::model::Model;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scan: a text file of `x y z label` lines (label = segment).
+    #[arg(long)]
+    scan: PathBuf,
+    /// Trained model folder.
+    #[arg(long, default_value = "models/chair")]
+    model: PathBuf,
+    /// Category of the scanned shape (the model's when omitted).
+    #[arg(long)]
+    category: Option<String>,
+    /// Segments with fewer points are left out.
+    #[arg(long, default_value_t = 20)]
+    min_points: usize,
+    /// Re-synthesis threshold (1 = only rectify the fitted boxes, never add or remove parts).
+    #[arg(long, default_value_t = 0.7)]
+    eta: f64,
+    #[arg(long, default_value_t = 20)]
+    iterations: usize,
+    /// Scale the fitted boxes so their bounding diagonal has this length (the model's data's).
+    #[arg(long)]
+    scale_to: Option<f64>,
+    /// Turn the scan about the up axis to where the model finds it most plausible.
+    #[arg(long)]
+    auto_orient: bool,
+    /// Dataset folder whose part meshes fill the boxes (none: boxes only).
+    #[arg(long)]
+    parts_db: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Let local adjustment move the scanned boxes too (the paper's rectification; on synthetic
+    /// scans it moves accurate boxes away, see docs/results.md).
+    #[arg(long)]
+    rectify: bool,
+    /// Re-synthesis candidates from the decoder per iteration (0: structural edits only).
+    #[arg(long, default_value_t = 0)]
+    synthesis_candidates: usize,
+    /// Output folder: scan_boxes.json (the fitted boxes) and what `scores compose` writes.
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Replace the results of an earlier run in the output folder.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.eta.is_finite() && args.eta >= 0.0,
+        "--eta must be a number >= 0"
+    );
+    let scan = read_scan(&args.scan)?;
+    let id = args
+        .scan
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scan".into());
+    let (mut boxes, skipped) = boxes_from_scan(&scan, &id, args.min_points)
+        .with_context(|| format!("fitting boxes to {}", args.scan.display()))?;
+    let category = match args.category {
+        Some(c) => Some(c),
+        None => Model::load(&args.model)
+            .with_context(|| format!("loading the model {}", args.model.display()))?
+            .config
+            .category
+            .clone(),
+    };
+    boxes.category = category;
+    let fitted = args.out.join("scan_boxes.json");
+    if fitted.exists() && !args.force {
+        anyhow::bail!(
+            "{} holds results of an earlier run; choose another folder or pass --force",
+            args.out.display()
+        );
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    save_shape(&boxes, &fitted)?;
+    println!(
+        "{} points, {} segments -> {} boxes{}",
+        scan.points.len(),
+        boxes.parts.len() + skipped.len(),
+        boxes.parts.len(),
+        if skipped.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (segments {skipped:?} have fewer than {} points)",
+                args.min_points
+            )
+        }
+    );
+    // Composition centres its sources; the offset puts the result back in the scan's frame.
+    let (lo, hi) = boxes.bounds();
+    let job = ComposeJob {
+        model_dir: args.model,
+        sources: vec![SourceSpec {
+            path: fitted,
+            parts: None,
+        }],
+        offsets: if args.scale_to.is_none() {
+            vec![(0, (lo + hi) * 0.5)]
+        } else {
+            vec![]
+        },
+        options: ComposeOptions {
+            eta_threshold: args.eta,
+            iterations: args.iterations,
+            seed: args.seed,
+            adjust: args.rectify,
+            synthesis_candidates: args.synthesis_candidates,
+            ..Default::default()
+        },
+        out_dir: args.out.clone(),
+        overwrite: args.force,
+        any_category: false,
+        scale_to: args.scale_to,
+        parts_db: args.parts_db,
+        docking: true,
+        rotations: vec![],
+        auto_orient: args.auto_orient,
+    };
+    let (_, report) = run_job(&job)?;
+    println!(
+        "completed {} boxes into {} parts ({} added, {} removed) in {} iterations; results in {}",
+        report.input_parts,
+        report.output_parts,
+        report.added.len(),
+        report.removed.len(),
+        report.iterations,
+        args.out.display()
+    );
+    for c in &report.changes {
+        println!("  {c}");
+    }
+    Ok(())
+}
