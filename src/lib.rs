@@ -13,6 +13,7 @@ pub mod io;
 pub mod model;
 pub mod plot;
 pub mod render;
+pub mod server;
 pub mod structure;
 pub mod train;
 pub mod transfer;

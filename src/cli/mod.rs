@@ -9,6 +9,7 @@ mod export;
 mod import;
 mod info;
 mod render;
+mod serve;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -43,6 +44,8 @@ enum Command {
     Compose(compose::Args),
     /// Scan completion: fit boxes to a segmented point scan and compose them.
     Complete(complete::Args),
+    /// The interactive tool: a local web page to compose parts of two shapes.
+    Serve(serve::Args),
     /// Set evolution: grow a population of shapes by crossover and composition.
     Evolve(evolve::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
@@ -81,6 +84,7 @@ pub fn run() -> i32 {
         Command::Demo(a) => demo::run(a),
         Command::Evolve(a) => evolve::run(a),
         Command::Complete(a) => complete::run(a),
+        Command::Serve(a) => serve::run(a),
         Command::Bench(c) => bench::run(c),
     };
     match result {

@@ -1,0 +1,45 @@
+//! `scores serve`: the interactive tool, a local web page for composing parts of two shapes.
+
+use anyhow::Context;
+use scores::io::{DatasetIndex, Split};
+use scores::model::Model;
+use scores::server::{serve, State};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset folder (index.json) whose shapes the page offers.
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, default_value = "models/chair")]
+    model: PathBuf,
+    /// Split offered: test, train or all.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Most shapes offered.
+    #[arg(long, default_value_t = 200)]
+    shapes: usize,
+    /// Address to listen on (only this machine by default).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: String,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let model =
+        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
+    let split = match args.split.as_str() {
+        "test" => Some(Split::Test),
+        "train" => Some(Split::Train),
+        "all" => None,
+        other => anyhow::bail!("--split must be test, train or all, not {other:?}"),
+    };
+    let mut shapes = index.load_shapes(&args.data, split)?;
+    shapes.retain(|s| s.parts.len() >= 2 && s.hierarchy.is_some());
+    shapes.truncate(args.shapes);
+    let n = shapes.len();
+    let state = State::new(model, shapes)?;
+    println!("serving {n} shapes on http://{} (Ctrl-C to stop)", args.addr);
+    serve(state, &args.addr)?;
+    Ok(())
+}

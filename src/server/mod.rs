@@ -1,0 +1,502 @@
+//! The interactive tool: a local web page to pick parts of two shapes, compose them and look at
+//! the result. [`respond`] answers one request (so it is tested without sockets); [`serve`] runs
+//! it behind a small HTTP server bound to the address given (127.0.0.1 by default in the CLI).
+
+use crate::compose::init::{assemble, Source};
+use crate::compose::optimize::{compose, ComposeOptions};
+use crate::error::{Error, Result};
+use crate::geom::Vec3;
+use crate::model::Model;
+use crate::render::{
+    encode_png, palette_color, part_colors, render_items, ColorBy, RenderItem, RenderOptions, View,
+};
+use crate::structure::Shape;
+use serde::Deserialize;
+use std::collections::{HashMap, VecDeque};
+use std::sync::Mutex;
+
+/// Results kept for download (oldest dropped first).
+const KEPT_RESULTS: usize = 32;
+
+/// A kept result: its number, the before/after picture (PNG bytes) and the composed shape (JSON).
+struct Kept {
+    n: u64,
+    png: Vec<u8>,
+    json: String,
+}
+
+/// The latest results and the last number given out.
+#[derive(Default)]
+struct Results {
+    last: u64,
+    kept: VecDeque<Kept>,
+}
+
+/// What the server holds: the model, the shapes on offer and the latest results.
+pub struct State {
+    model: Model,
+    shapes: Vec<Shape>,
+    by_id: HashMap<String, usize>,
+    results: Mutex<Results>,
+}
+
+impl State {
+    pub fn new(model: Model, shapes: Vec<Shape>) -> Result<State> {
+        if shapes.is_empty() {
+            return Err(Error::invalid("server", "no shapes to offer"));
+        }
+        let by_id = shapes
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (s.id.clone(), i))
+            .collect();
+        Ok(State {
+            model,
+            shapes,
+            by_id,
+            results: Mutex::new(Results::default()),
+        })
+    }
+
+    fn shape(&self, id: &str) -> std::result::Result<&Shape, Reply> {
+        self.by_id
+            .get(id)
+            .map(|&i| &self.shapes[i])
+            .ok_or_else(|| Reply::error(404, &format!("no shape {id:?}")))
+    }
+}
+
+/// An HTTP answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    pub status: u16,
+    pub content_type: &'static str,
+    pub body: Vec<u8>,
+}
+
+impl Reply {
+    fn json(value: &serde_json::Value) -> Reply {
+        Reply {
+            status: 200,
+            content_type: "application/json",
+            body: value.to_string().into_bytes(),
+        }
+    }
+
+    fn error(status: u16, message: &str) -> Reply {
+        Reply {
+            status,
+            content_type: "application/json",
+            body: serde_json::json!({ "error": message }).to_string().into_bytes(),
+        }
+    }
+
+    fn png(bytes: Vec<u8>) -> Reply {
+        Reply {
+            status: 200,
+            content_type: "image/png",
+            body: bytes,
+        }
+    }
+}
+
+/// A composition request from the page.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ComposeRequest {
+    a: String,
+    a_parts: Vec<usize>,
+    b: String,
+    b_parts: Vec<usize>,
+    #[serde(default = "default_eta")]
+    eta: f64,
+    #[serde(default)]
+    offset_b: [f64; 3],
+    #[serde(default = "default_iterations")]
+    iterations: usize,
+}
+
+fn default_eta() -> f64 {
+    0.7
+}
+
+fn default_iterations() -> usize {
+    20
+}
+
+fn hex(c: [u8; 3]) -> String {
+    format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
+}
+
+fn picture(items: &[RenderItem], views: Vec<View>, w: u32, h: u32) -> Result<Vec<u8>> {
+    let opts = RenderOptions {
+        panel_width: w,
+        panel_height: h,
+        views,
+        captions: true,
+        supersample: 2,
+        ..Default::default()
+    };
+    encode_png(&render_items(items, &opts)?)
+}
+
+/// Answers one request: `GET /`, `GET /api/shapes`, `GET /api/shape/<id>.png|.json`,
+/// `POST /api/compose`, `GET /api/result/<n>.png|.json`.
+pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
+    let path = url.split('?').next().unwrap_or(url);
+    match (method, path) {
+        ("GET", "/") => Reply {
+            status: 200,
+            content_type: "text/html; charset=utf-8",
+            body: PAGE.as_bytes().to_vec(),
+        },
+        ("GET", "/api/shapes") => Reply::json(&serde_json::Value::Array(
+            state
+                .shapes
+                .iter()
+                .map(|s| serde_json::json!({"id": s.id, "parts": s.parts.len(), "category": s.category}))
+                .collect(),
+        )),
+        ("GET", p) if p.starts_with("/api/shape/") => {
+            let name = &p["/api/shape/".len()..];
+            let (id, ext) = match name.rsplit_once('.') {
+                Some(x) => x,
+                None => return Reply::error(404, "expected .png or .json"),
+            };
+            let shape = match state.shape(id) {
+                Ok(s) => s,
+                Err(r) => return r,
+            };
+            match ext {
+                "json" => Reply::json(&serde_json::json!({
+                    "id": shape.id,
+                    "parts": shape.parts.iter().enumerate().map(|(i, p)| serde_json::json!({
+                        "index": i,
+                        "color": hex(palette_color(i)),
+                        "label": p.label,
+                        "size": [p.obb.lengths.x, p.obb.lengths.y, p.obb.lengths.z],
+                    })).collect::<Vec<_>>(),
+                })),
+                "png" => {
+                    let mut item = RenderItem::new(shape, None);
+                    item.colors = Some(part_colors(shape, &ColorBy::Part));
+                    item.caption = Some(shape.id.clone());
+                    match picture(&[item], vec![View::ThreeQuarter], 320, 280) {
+                        Ok(b) => Reply::png(b),
+                        Err(e) => Reply::error(500, &e.to_string()),
+                    }
+                }
+                _ => Reply::error(404, "expected .png or .json"),
+            }
+        }
+        ("POST", "/api/compose") => match compose_request(state, body) {
+            Ok(v) => Reply::json(&v),
+            Err(e) => Reply::error(400, &e.to_string()),
+        },
+        ("GET", p) if p.starts_with("/api/result/") => {
+            let name = &p["/api/result/".len()..];
+            let Some((n, ext)) = name.rsplit_once('.') else {
+                return Reply::error(404, "expected .png or .json");
+            };
+            let Ok(n) = n.parse::<u64>() else {
+                return Reply::error(404, "no such result");
+            };
+            let results = state.results.lock().expect("results lock");
+            match results.kept.iter().find(|r| r.n == n) {
+                Some(k) if ext == "png" => Reply::png(k.png.clone()),
+                Some(k) if ext == "json" => Reply {
+                    status: 200,
+                    content_type: "application/json",
+                    body: k.json.clone().into_bytes(),
+                },
+                _ => Reply::error(404, "no such result (only the latest are kept)"),
+            }
+        }
+        ("GET", _) => Reply::error(404, &format!("no page {path}")),
+        _ => Reply::error(405, &format!("{method} is not supported here")),
+    }
+}
+
+fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
+    let req: ComposeRequest = serde_json::from_slice(body)
+        .map_err(|e| Error::invalid("compose request", format!("not a valid request: {e}")))?;
+    if !(req.eta.is_finite() && req.eta >= 0.0) {
+        return Err(Error::invalid("compose request", "eta must be a number >= 0"));
+    }
+    if !(1..=100).contains(&req.iterations) {
+        return Err(Error::invalid("compose request", "iterations must be 1 to 100"));
+    }
+    if req.offset_b.iter().any(|x| !x.is_finite()) {
+        return Err(Error::invalid("compose request", "offset_b must be finite"));
+    }
+    let get = |id: &str| {
+        state
+            .by_id
+            .get(id)
+            .map(|&i| &state.shapes[i])
+            .ok_or_else(|| Error::invalid("compose request", format!("no shape {id:?}")))
+    };
+    let (a, b) = (get(&req.a)?, get(&req.b)?);
+    // The same shape twice: give the second its own id so provenance stays apart.
+    let b_own;
+    let b = if a.id == b.id {
+        b_own = Shape {
+            id: format!("{}#2", b.id),
+            ..b.clone()
+        };
+        &b_own
+    } else {
+        b
+    };
+    let sources = [
+        Source {
+            parts: Some(req.a_parts.clone()),
+            ..Source::whole(a)
+        },
+        Source {
+            parts: Some(req.b_parts.clone()),
+            offset: Vec3::new(req.offset_b[0], req.offset_b[1], req.offset_b[2]),
+            ..Source::whole(b)
+        },
+    ];
+    let input = assemble(&sources)?.shape;
+    let start = std::time::Instant::now();
+    let c = compose(
+        &state.model,
+        &input,
+        &ComposeOptions {
+            eta_threshold: req.eta,
+            iterations: req.iterations,
+            ..Default::default()
+        },
+    )?;
+    let seconds = start.elapsed().as_secs_f64();
+    let by = ColorBy::Provenance {
+        sources: vec![a.id.clone(), b.id.clone()],
+    };
+    let mut before = RenderItem::new(&input, None);
+    before.colors = Some(part_colors(&input, &by));
+    before.caption = Some("input".into());
+    let mut after = RenderItem::new(&c.shape, None);
+    after.colors = Some(part_colors(&c.shape, &by));
+    after.caption = Some("composed".into());
+    let png = picture(&[before, after], vec![View::ThreeQuarter, View::Front], 420, 340)?;
+    let shape_json = serde_json::to_string_pretty(&c.shape)
+        .map_err(|e| Error::invalid("composed shape", e.to_string()))?;
+    let mut results = state.results.lock().expect("results lock");
+    results.last += 1;
+    let n = results.last;
+    results.kept.push_back(Kept {
+        n,
+        png,
+        json: shape_json,
+    });
+    while results.kept.len() > KEPT_RESULTS {
+        results.kept.pop_front();
+    }
+    Ok(serde_json::json!({
+        "picture": format!("/api/result/{n}.png"),
+        "shape": format!("/api/result/{n}.json"),
+        "input_parts": input.parts.len(),
+        "output_parts": c.shape.parts.len(),
+        "added": c.added,
+        "removed": c.removed.len(),
+        "changes": c.changes,
+        "initial_energy": c.initial_energy,
+        "final_energy": c.log.last().map(|l| l.energy).unwrap_or(c.initial_energy),
+        "iterations": c.log.len(),
+        "seconds": seconds,
+    }))
+}
+
+/// Serves [`respond`] on `addr` (e.g. "127.0.0.1:8080") until the process ends.
+pub fn serve(state: State, addr: &str) -> Result<()> {
+    let server = tiny_http::Server::http(addr)
+        .map_err(|e| Error::invalid(format!("address {addr}"), format!("cannot listen: {e}")))?;
+    for mut request in server.incoming_requests() {
+        let mut body = Vec::new();
+        if std::io::Read::read_to_end(&mut request.as_reader(), &mut body).is_err() {
+            continue;
+        }
+        let method = request.method().as_str().to_string();
+        let reply = respond(&state, &method, request.url(), &body);
+        let header = tiny_http::Header::from_bytes(&b"Content-Type"[..], reply.content_type.as_bytes())
+            .expect("valid header");
+        let response = tiny_http::Response::from_data(reply.body)
+            .with_status_code(reply.status)
+            .with_header(header);
+        if let Err(e) = request.respond(response) {
+            tracing::warn!("answering a request failed: {e}");
+        }
+    }
+    Ok(())
+}
+
+const PAGE: &str = r##"<!doctype html>
+<html><head><meta charset="utf-8"><title>scores: compose parts of two shapes</title>
+<style>
+body { font-family: sans-serif; margin: 1em 2em; color: #222; }
+.row { display: flex; gap: 2em; flex-wrap: wrap; }
+.src { border: 1px solid #ccc; padding: 0.8em; border-radius: 6px; }
+.src h2 { margin: 0 0 0.4em 0; font-size: 1.1em; }
+.parts label { display: inline-block; margin: 2px 6px 2px 0; }
+.sw { display: inline-block; width: 0.9em; height: 0.9em; vertical-align: middle; border: 1px solid #555; }
+#result img { max-width: 100%; }
+pre { background: #f5f5f5; padding: 0.6em; }
+</style></head>
+<body>
+<h1>Compose parts of two shapes</h1>
+<p>Pick a shape for each source, tick the parts to take (colours match the picture), and compose.
+Source A is drawn red in the result, B green, synthesised parts blue.</p>
+<div class="row">
+  <div class="src" id="srcA"><h2>Source A</h2><select></select><div><img width="320" height="280"></div><div class="parts"></div></div>
+  <div class="src" id="srcB"><h2>Source B</h2><select></select><div><img width="320" height="280"></div><div class="parts"></div></div>
+</div>
+<p>eta_T <input id="eta" type="number" value="0.7" min="0" max="1" step="0.05">
+ (1 = exact composition) &nbsp; offset of B: <input id="off" value="0,0,0" size="10">
+ <button id="go">Compose</button> <span id="status"></span></p>
+<div id="result"></div>
+<script>
+async function getJson(url, opts) { const r = await fetch(url, opts); const j = await r.json(); if (!r.ok) throw new Error(j.error || r.status); return j; }
+async function fill(box, id, half) {
+  box.querySelector('img').src = '/api/shape/' + encodeURIComponent(id) + '.png';
+  const s = await getJson('/api/shape/' + encodeURIComponent(id) + '.json');
+  const parts = box.querySelector('.parts'); parts.innerHTML = '';
+  const ys = s.parts.map(p => p.index);
+  s.parts.forEach(p => {
+    const l = document.createElement('label');
+    const c = document.createElement('input'); c.type = 'checkbox'; c.value = p.index;
+    c.checked = half === 'upper' ? p.index < Math.ceil(s.parts.length / 2) : p.index >= Math.ceil(s.parts.length / 2);
+    const sw = document.createElement('span'); sw.className = 'sw'; sw.style.background = p.color;
+    l.append(c, sw, ' ' + p.index + (p.label ? ' ' + p.label : '')); parts.append(l);
+  });
+}
+function chosen(box) { return [...box.querySelectorAll('.parts input:checked')].map(c => +c.value); }
+(async () => {
+  const shapes = await getJson('/api/shapes');
+  for (const [name, pick, half] of [['srcA', 0, 'upper'], ['srcB', 1, 'lower']]) {
+    const box = document.getElementById(name); const sel = box.querySelector('select');
+    shapes.forEach(s => { const o = document.createElement('option'); o.value = s.id; o.text = s.id + ' (' + s.parts + ' parts)'; sel.append(o); });
+    sel.value = shapes[Math.min(pick, shapes.length - 1)].id;
+    sel.onchange = () => fill(box, sel.value, half);
+    await fill(box, sel.value, half);
+  }
+})();
+document.getElementById('go').onclick = async () => {
+  const st = document.getElementById('status'); st.textContent = 'composing...';
+  const A = document.getElementById('srcA'), B = document.getElementById('srcB');
+  const body = { a: A.querySelector('select').value, a_parts: chosen(A), b: B.querySelector('select').value, b_parts: chosen(B),
+    eta: +document.getElementById('eta').value, offset_b: document.getElementById('off').value.split(',').map(Number) };
+  try {
+    const r = await getJson('/api/compose', { method: 'POST', body: JSON.stringify(body) });
+    st.textContent = '';
+    document.getElementById('result').innerHTML = '<img src="' + r.picture + '"><pre>' +
+      r.input_parts + ' parts -> ' + r.output_parts + ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) +
+      ', ' + r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s\n' + r.changes.join('\n') +
+      '</pre><a href="' + r.shape + '" download="composed.json">composed.json</a>';
+  } catch (e) { st.textContent = 'error: ' + e.message; }
+};
+</script>
+</body></html>
+"##;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structure::builder::{build_hierarchy, BuildOptions};
+    use crate::structure::synthetic::random_chair;
+    use crate::structure::Part;
+
+    fn state() -> Option<State> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
+        let model = Model::load(&dir).ok()?;
+        let shapes = (0..3)
+            .map(|i| {
+                let boxes = random_chair(i).boxes;
+                let h = build_hierarchy(&boxes, &BuildOptions::default());
+                Shape::new(
+                    format!("c{i}"),
+                    boxes.iter().map(|b| Part::from_obb(*b)).collect(),
+                    Some(h),
+                )
+            })
+            .collect();
+        Some(State::new(model, shapes).unwrap())
+    }
+
+    fn json(r: &Reply) -> serde_json::Value {
+        serde_json::from_slice(&r.body).unwrap()
+    }
+
+    #[test]
+    fn the_page_the_shape_list_and_shape_pictures() {
+        let Some(s) = state() else {
+            eprintln!("skipping: no model");
+            return;
+        };
+        let page = respond(&s, "GET", "/", b"");
+        assert_eq!(page.status, 200);
+        assert!(String::from_utf8(page.body).unwrap().contains("/api/compose"));
+        let list = json(&respond(&s, "GET", "/api/shapes", b""));
+        assert_eq!(list.as_array().unwrap().len(), 3);
+        assert_eq!(list[1]["id"], "c1");
+        let png = respond(&s, "GET", "/api/shape/c0.png", b"");
+        assert_eq!((png.status, png.content_type), (200, "image/png"));
+        assert_eq!(&png.body[..4], b"\x89PNG");
+        let parts = json(&respond(&s, "GET", "/api/shape/c0.json", b""));
+        assert_eq!(parts["parts"][0]["color"].as_str().unwrap().len(), 7);
+        assert_eq!(respond(&s, "GET", "/api/shape/nope.png", b"").status, 404);
+        assert_eq!(respond(&s, "GET", "/elsewhere", b"").status, 404);
+        assert_eq!(respond(&s, "DELETE", "/", b"").status, 405);
+    }
+
+    #[test]
+    fn compose_requests_run_and_their_results_download() {
+        let Some(s) = state() else {
+            eprintln!("skipping: no model");
+            return;
+        };
+        let req = br#"{"a": "c0", "a_parts": [0, 1], "b": "c1", "b_parts": [2, 3, 4, 5], "eta": 1.0, "iterations": 3}"#;
+        let r = respond(&s, "POST", "/api/compose", req);
+        assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+        let v = json(&r);
+        assert_eq!(v["input_parts"], 6);
+        assert_eq!(v["output_parts"], 6);
+        let pic = respond(&s, "GET", v["picture"].as_str().unwrap(), b"");
+        assert_eq!(&pic.body[..4], b"\x89PNG");
+        let shape: Shape =
+            serde_json::from_slice(&respond(&s, "GET", v["shape"].as_str().unwrap(), b"").body).unwrap();
+        assert_eq!(shape.parts.len(), 6);
+        // Provenance names both sources.
+        assert!(shape
+            .parts
+            .iter()
+            .any(|p| p.provenance.as_ref().unwrap().shape == "c1"));
+        // Bad requests say what is wrong.
+        for (bad, what) in [
+            (
+                &br#"{"a": "zz", "a_parts": [0], "b": "c1", "b_parts": [1]}"#[..],
+                "no shape",
+            ),
+            (
+                br#"{"a": "c0", "a_parts": [99], "b": "c1", "b_parts": [1]}"#,
+                "does not exist",
+            ),
+            (br#"{"a": "c0""#, "not a valid request"),
+            (
+                br#"{"a": "c0", "a_parts": [0], "b": "c1", "b_parts": [1], "eta": -1}"#,
+                "eta",
+            ),
+            (
+                br#"{"a": "c0", "a_parts": [0], "b": "c1", "b_parts": [1], "colour": 1}"#,
+                "unknown field",
+            ),
+        ] {
+            let r = respond(&s, "POST", "/api/compose", bad);
+            assert_eq!(r.status, 400);
+            let m = json(&r)["error"].as_str().unwrap().to_string();
+            assert!(m.contains(what), "{m}");
+        }
+        assert_eq!(respond(&s, "GET", "/api/result/999.png", b"").status, 404);
+    }
+}
