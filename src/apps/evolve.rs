@@ -407,7 +407,7 @@ pub fn shape_distance(a: &Shape, b: &Shape) -> f64 {
 /// A picture of accepted children: one row each, parent A (red), parent B (green) and the child
 /// coloured by where its parts came from (synthesised parts blue).
 pub fn gallery(population: &Population, attempts: &[&Attempt]) -> Result<crate::render::RgbImage> {
-    use crate::render::{part_colors, render_items, ColorBy, RenderItem, RenderOptions, RgbImage, View};
+    use crate::render::{grid, part_colors, render_items, ColorBy, RenderItem, RenderOptions, View};
     if attempts.is_empty() {
         return Err(Error::invalid("gallery", "no children to draw"));
     }
@@ -427,7 +427,7 @@ pub fn gallery(population: &Population, attempts: &[&Attempt]) -> Result<crate::
         supersample: 2,
         ..Default::default()
     };
-    let mut rows = Vec::with_capacity(attempts.len());
+    let mut tiles = Vec::with_capacity(3 * attempts.len());
     for at in attempts {
         let (a, b, c) = (find(&at.parent_a)?, find(&at.parent_b)?, find(&at.child)?);
         let by = ColorBy::Provenance {
@@ -442,7 +442,6 @@ pub fn gallery(population: &Population, attempts: &[&Attempt]) -> Result<crate::
             s
         };
         let (pa, pb) = (plain(a), plain(b));
-        let mut items = Vec::new();
         for (shape, caption) in [
             (&pa, format!("A {}", a.id)),
             (&pb, format!("B {}", b.id)),
@@ -454,21 +453,10 @@ pub fn gallery(population: &Population, attempts: &[&Attempt]) -> Result<crate::
             let mut item = RenderItem::new(shape, None);
             item.colors = Some(part_colors(shape, &by));
             item.caption = Some(caption);
-            items.push(render_items(&[item], &opts)?);
+            tiles.push(render_items(&[item], &opts)?);
         }
-        let (w, h) = (items[0].width, items[0].height);
-        let mut row = RgbImage::filled(w * 3, h, [255, 255, 255]);
-        for (i, t) in items.iter().enumerate() {
-            row.blit(t, i as u32 * w, 0);
-        }
-        rows.push(row);
     }
-    let (w, h) = (rows[0].width, rows[0].height);
-    let mut out = RgbImage::filled(w, h * rows.len() as u32, [255, 255, 255]);
-    for (i, r) in rows.iter().enumerate() {
-        out.blit(r, 0, i as u32 * h);
-    }
-    Ok(out)
+    Ok(grid(&tiles, 3).expect("at least one child"))
 }
 
 /// The attempts as CSV.

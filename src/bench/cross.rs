@@ -559,14 +559,7 @@ pub fn picture_grid(outcomes: &[&PairOutcome], per_row: usize) -> Result<RgbImag
             render_items(&[before, after], &opts)
         })
         .collect::<Result<_>>()?;
-    let per_row = per_row.clamp(1, tiles.len());
-    let (tw, th) = (tiles[0].width, tiles[0].height);
-    let rows = tiles.len().div_ceil(per_row) as u32;
-    let mut out = RgbImage::filled(tw * per_row as u32, th * rows, [255, 255, 255]);
-    for (i, t) in tiles.iter().enumerate() {
-        out.blit(t, (i % per_row) as u32 * tw, (i / per_row) as u32 * th);
-    }
-    Ok(out)
+    Ok(crate::render::grid(&tiles, per_row).expect("outcomes is not empty"))
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use scores::apps::evolve::{attempts_csv, gallery, Attempt, EvolveOptions, Population};
 use scores::compose::optimize::ComposeOptions;
 use scores::error::write_file;
-use scores::io::{save_shape, DatasetIndex, Split};
+use scores::io::{save_shape, DatasetIndex};
 use scores::model::Model;
 use scores::render::save_png;
 use std::io::IsTerminal;
@@ -178,12 +178,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 fn found(args: &Args, model: &Model, opts: &EvolveOptions) -> anyhow::Result<Population> {
     let index = DatasetIndex::load(&args.data)
         .with_context(|| format!("loading the dataset {}", args.data.display()))?;
-    let split = match args.split.as_str() {
-        "test" => Some(Split::Test),
-        "train" => Some(Split::Train),
-        "all" => None,
-        other => anyhow::bail!("--split must be test, train or all, not {other:?}"),
-    };
+    let split = super::split_arg(&args.split)?;
     let mut shapes = index.load_shapes(&args.data, split)?;
     if let Some(cat) = &model.config.category {
         shapes.retain(|s| s.category.as_deref().is_none_or(|c| c == cat));

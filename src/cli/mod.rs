@@ -55,6 +55,16 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
+/// `--split` of commands that take shapes from a dataset: test, train or all (`None`).
+fn split_arg(s: &str) -> anyhow::Result<Option<scores::io::Split>> {
+    Ok(match s {
+        "test" => Some(scores::io::Split::Test),
+        "train" => Some(scores::io::Split::Train),
+        "all" => None,
+        other => anyhow::bail!("--split must be test, train or all, not {other:?}"),
+    })
+}
+
 /// Runs the CLI and returns the process exit code.
 pub fn run() -> i32 {
     let cli = match Cli::try_parse() {

@@ -1,7 +1,7 @@
 //! `scores serve`: the interactive tool, a local web page for composing parts of two shapes.
 
 use anyhow::Context;
-use scores::io::{DatasetIndex, Split};
+use scores::io::DatasetIndex;
 use scores::model::Model;
 use scores::server::{serve, State};
 use std::path::PathBuf;
@@ -28,12 +28,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model =
         Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
-    let split = match args.split.as_str() {
-        "test" => Some(Split::Test),
-        "train" => Some(Split::Train),
-        "all" => None,
-        other => anyhow::bail!("--split must be test, train or all, not {other:?}"),
-    };
+    let split = super::split_arg(&args.split)?;
     let mut shapes = index.load_shapes(&args.data, split)?;
     shapes.retain(|s| s.parts.len() >= 2 && s.hierarchy.is_some());
     shapes.truncate(args.shapes);

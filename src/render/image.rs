@@ -52,6 +52,20 @@ impl RgbImage {
     }
 }
 
+/// Pictures of one size laid out left to right, `per_row` a row, top to bottom (white gaps
+/// where the last row is short). `None` for no pictures.
+pub fn grid(tiles: &[RgbImage], per_row: usize) -> Option<RgbImage> {
+    let first = tiles.first()?;
+    let per_row = per_row.clamp(1, tiles.len());
+    let (w, h) = (first.width, first.height);
+    let rows = tiles.len().div_ceil(per_row) as u32;
+    let mut out = RgbImage::filled(w * per_row as u32, h * rows, [255, 255, 255]);
+    for (i, t) in tiles.iter().enumerate() {
+        out.blit(t, (i % per_row) as u32 * w, (i / per_row) as u32 * h);
+    }
+    Some(out)
+}
+
 /// The PNG file bytes of a picture.
 pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();

@@ -14,7 +14,7 @@ mod text;
 
 pub use camera::{Camera, Front, View};
 pub use demo::sample_chair;
-pub use image::{encode_png, save_png, RgbImage};
+pub use image::{encode_png, grid, save_png, RgbImage};
 pub use palette::{palette_color, part_colors, ColorBy, NO_SOURCE_COLOR, PALETTE, SOURCE_COLORS};
 pub use scene::{Geometry, Scene, IMPLIED_LIGHTEN};
 

@@ -9,7 +9,7 @@ use scores::compose::optimize::ComposeOptions;
 use scores::error::write_file;
 use scores::io::{DatasetIndex, Split};
 use scores::model::Model;
-use scores::render::{render_items, save_png, RenderItem, RenderOptions, RgbImage, View};
+use scores::render::{grid, render_items, save_png, RenderItem, RenderOptions, View};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -156,26 +156,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             supersample: 2,
             ..Default::default()
         };
-        let mut rows = Vec::new();
+        let mut tiles = Vec::new();
         for (truth, fitted, output) in &pictures {
-            let mut tiles = Vec::new();
             for (s, cap) in [(truth, "truth"), (fitted, "scan boxes"), (output, "completed")] {
                 let mut item = RenderItem::new(s, None);
                 item.caption = Some(format!("{} {cap}", truth.id));
                 tiles.push(render_items(&[item], &ropts)?);
             }
-            let (w, h) = (tiles[0].width, tiles[0].height);
-            let mut row = RgbImage::filled(3 * w, h, [255, 255, 255]);
-            for (k, t) in tiles.iter().enumerate() {
-                row.blit(t, k as u32 * w, 0);
-            }
-            rows.push(row);
         }
-        let (w, h) = (rows[0].width, rows[0].height);
-        let mut img = RgbImage::filled(w, h * rows.len() as u32, [255, 255, 255]);
-        for (k, r) in rows.iter().enumerate() {
-            img.blit(r, 0, k as u32 * h);
-        }
+        let img = grid(&tiles, 3).expect("pictures");
         save_png(&img, &args.out.join("scan.png"))?;
     }
     println!(
