@@ -85,3 +85,21 @@ pub fn save_png(image: &RgbImage, path: &Path) -> Result<()> {
     let bytes = encode_png(image).map_err(|e| e.in_file(path))?;
     write_file(path, &bytes)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_lays_tiles_out_in_rows() {
+        let tiles: Vec<RgbImage> = (0..3u8).map(|k| RgbImage::filled(2, 1, [k, k, k])).collect();
+        let g = grid(&tiles, 2).unwrap();
+        assert_eq!((g.width, g.height), (4, 2));
+        assert_eq!(g.get(0, 0), [0, 0, 0]);
+        assert_eq!(g.get(2, 0), [1, 1, 1]);
+        assert_eq!(g.get(1, 1), [2, 2, 2]);
+        // The short last row is padded white.
+        assert_eq!(g.get(3, 1), [255, 255, 255]);
+        assert!(grid(&[], 3).is_none());
+    }
+}
