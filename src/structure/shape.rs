@@ -4,6 +4,7 @@ use super::hierarchy::{Hierarchy, Node, NodeId};
 use crate::error::{Error, Result};
 use crate::geom::obb::bounds_of;
 use crate::geom::{Obb, Vec3};
+use nalgebra::{Matrix3, Matrix4};
 use serde::{Deserialize, Serialize};
 
 /// Where a part came from.
@@ -58,6 +59,68 @@ pub struct PlacedBox {
     pub obb: Obb,
     pub part: usize,
     pub instance: u32,
+}
+
+/// One placed copy of a part: the part's own box (`instance == 0`) or an implied symmetry copy,
+/// with the map taking the part's own geometry to this copy: `x -> linear * x + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Instance {
+    pub part: usize,
+    pub instance: u32,
+    pub obb: Obb,
+    pub linear: Matrix3<f64>,
+    pub offset: Vec3,
+}
+
+impl Instance {
+    /// Whether this copy is implied by a symmetry group rather than being the part itself.
+    pub fn implied(&self) -> bool {
+        self.instance > 0
+    }
+
+    /// The placement as a homogeneous matrix.
+    pub fn transform(&self) -> Matrix4<f64> {
+        let mut t = self.linear.to_homogeneous();
+        t.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.offset);
+        t
+    }
+}
+
+fn instances_under(h: &Hierarchy, id: NodeId, own: &dyn Fn(usize) -> Instance) -> Vec<Instance> {
+    match &h.nodes[id] {
+        Node::Leaf { part } => vec![own(*part)],
+        Node::Adj { left, right } => {
+            let mut v = instances_under(h, *left, own);
+            v.extend(instances_under(h, *right, own));
+            v
+        }
+        Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } => {
+            let gen = instances_under(h, *child, own);
+            if !copies.is_empty() {
+                let mut v = gen;
+                v.extend(copies.iter().map(|&p| own(p)));
+                return v;
+            }
+            let n = symmetry.count();
+            let mut v = Vec::with_capacity(gen.len() * n as usize);
+            for k in 0..n {
+                let (m, t) = symmetry.instance_map(k);
+                v.extend(gen.iter().map(|g| Instance {
+                    part: g.part,
+                    // Nested groups multiply instance numbers.
+                    instance: g.instance * n + k,
+                    obb: symmetry.apply(&g.obb, k),
+                    linear: m * g.linear,
+                    offset: m * g.offset + t,
+                }));
+            }
+            v
+        }
+    }
 }
 
 /// Turns every implied symmetry instance under `h` into a box of its own (appended to `boxes`)
@@ -128,59 +191,29 @@ impl Shape {
     /// [`Hierarchy::all_parts`] order for the parts. Parts realised as explicit symmetry copies
     /// (at any depth) appear once, as themselves, with instance 0. Nested implied groups compose.
     pub fn placed_boxes(&self) -> Vec<PlacedBox> {
-        let Some(h) = &self.hierarchy else {
-            return self
-                .parts
-                .iter()
-                .enumerate()
-                .map(|(i, p)| PlacedBox {
-                    obb: p.obb,
-                    part: i,
-                    instance: 0,
-                })
-                .collect();
-        };
-        self.placed_under(h, h.root)
+        self.instances()
+            .into_iter()
+            .map(|i| PlacedBox {
+                obb: i.obb,
+                part: i.part,
+                instance: i.instance,
+            })
+            .collect()
     }
 
-    fn placed_under(&self, h: &Hierarchy, id: NodeId) -> Vec<PlacedBox> {
-        match &h.nodes[id] {
-            Node::Leaf { part } => vec![PlacedBox {
-                obb: self.parts[*part].obb,
-                part: *part,
-                instance: 0,
-            }],
-            Node::Adj { left, right } => {
-                let mut v = self.placed_under(h, *left);
-                v.extend(self.placed_under(h, *right));
-                v
-            }
-            Node::Sym {
-                child,
-                symmetry,
-                copies,
-            } => {
-                let gen = self.placed_under(h, *child);
-                if !copies.is_empty() {
-                    let mut v = gen;
-                    v.extend(copies.iter().map(|&p| PlacedBox {
-                        obb: self.parts[p].obb,
-                        part: p,
-                        instance: 0,
-                    }));
-                    return v;
-                }
-                let mut v = Vec::with_capacity(gen.len() * symmetry.count() as usize);
-                for k in 0..symmetry.count() {
-                    v.extend(gen.iter().map(|b| PlacedBox {
-                        obb: symmetry.apply(&b.obb, k),
-                        part: b.part,
-                        // Nested groups multiply instance numbers.
-                        instance: b.instance * symmetry.count() + k,
-                    }));
-                }
-                v
-            }
+    /// [`Shape::placed_boxes`] with the exact symmetry map of each copy (what meshes need:
+    /// unlike the box-to-box map, it keeps mirror copies mirrored).
+    pub fn instances(&self) -> Vec<Instance> {
+        let own = |part: usize| Instance {
+            part,
+            instance: 0,
+            obb: self.parts[part].obb,
+            linear: Matrix3::identity(),
+            offset: Vec3::zeros(),
+        };
+        match &self.hierarchy {
+            None => (0..self.parts.len()).map(own).collect(),
+            Some(h) => instances_under(h, h.root, &own),
         }
     }
 

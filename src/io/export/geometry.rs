@@ -5,88 +5,17 @@
 
 use super::part_mesh::load_part_mesh;
 use crate::error::{Error, Result};
-use crate::geom::{Mesh, Obb, Vec3};
-use crate::structure::{Hierarchy, Node, NodeId, Shape};
-use nalgebra::{Matrix3, Matrix4};
+use crate::geom::{Mesh, Obb};
+use crate::structure::Shape;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// One placed copy of a part: the part's own box (`instance == 0`) or an implied symmetry copy,
-/// with the map taking the part's own geometry to this copy: `x -> linear * x + offset`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Instance {
-    pub part: usize,
-    pub instance: u32,
-    pub obb: Obb,
-    pub linear: Matrix3<f64>,
-    pub offset: Vec3,
-}
-
-impl Instance {
-    /// Whether this copy is implied by a symmetry group rather than being the part itself.
-    pub fn implied(&self) -> bool {
-        self.instance > 0
-    }
-
-    /// The placement as a homogeneous matrix.
-    pub fn transform(&self) -> Matrix4<f64> {
-        let mut t = self.linear.to_homogeneous();
-        t.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.offset);
-        t
-    }
-}
+pub use crate::structure::shape::Instance;
 
 /// Every part instance of a shape, in the order of [`Shape::placed_boxes`] (same boxes, same
-/// part and instance numbers), with the exact symmetry map of each copy. Unlike the box-to-box
-/// map, this keeps mirror copies mirrored, which matters for meshes that are not symmetric.
+/// part and instance numbers), with the exact symmetry map of each copy ([`Shape::instances`]).
 pub fn instances(shape: &Shape) -> Vec<Instance> {
-    let own = |part: usize| Instance {
-        part,
-        instance: 0,
-        obb: shape.parts[part].obb,
-        linear: Matrix3::identity(),
-        offset: Vec3::zeros(),
-    };
-    match &shape.hierarchy {
-        None => (0..shape.parts.len()).map(own).collect(),
-        Some(h) => instances_under(h, h.root, &own),
-    }
-}
-
-fn instances_under(h: &Hierarchy, id: NodeId, own: &dyn Fn(usize) -> Instance) -> Vec<Instance> {
-    match &h.nodes[id] {
-        Node::Leaf { part } => vec![own(*part)],
-        Node::Adj { left, right } => {
-            let mut v = instances_under(h, *left, own);
-            v.extend(instances_under(h, *right, own));
-            v
-        }
-        Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } => {
-            let gen = instances_under(h, *child, own);
-            if !copies.is_empty() {
-                let mut v = gen;
-                v.extend(copies.iter().map(|&p| own(p)));
-                return v;
-            }
-            let n = symmetry.count();
-            let mut v = Vec::with_capacity(gen.len() * n as usize);
-            for k in 0..n {
-                let (m, t) = symmetry.instance_map(k);
-                v.extend(gen.iter().map(|g| Instance {
-                    part: g.part,
-                    instance: g.instance * n + k,
-                    obb: symmetry.apply(&g.obb, k),
-                    linear: m * g.linear,
-                    offset: m * g.offset + t,
-                }));
-            }
-            v
-        }
-    }
+    shape.instances()
 }
 
 /// The closed 12-triangle cuboid of a box, faces wound outwards.
@@ -185,8 +114,9 @@ pub fn placed_parts(shape: &Shape, folder: Option<&Path>, use_meshes: bool) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::Symmetry;
+    use crate::geom::{Symmetry, Vec3};
     use crate::structure::Part;
+    use crate::structure::{Hierarchy, Node};
     use nalgebra::Rotation3;
 
     fn legs_shape() -> Shape {
