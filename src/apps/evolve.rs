@@ -328,6 +328,10 @@ fn iou(a: &(Vec3, Vec3), b: &(Vec3, Vec3)) -> f64 {
     inter / (vol(a) + vol(b) - inter).max(1e-12)
 }
 
+/// Least overlap (intersection over union of the bounds) of the two pieces a crossover swaps:
+/// below it B has nothing that plays the part of A's piece.
+pub const MIN_PIECE_OVERLAP: f64 = 0.3;
+
 /// Picks a substructure of A (a node other than the root, not inside a group with explicit
 /// copies) and the substructure of B whose bounds, both shapes centred, overlap it most; the
 /// child is A without the first plus B's second, moved so the two substructures' bounds share
@@ -361,7 +365,7 @@ pub fn crossover(a: &Shape, b: &Shape, rng: &mut impl Rng) -> Option<Crossover> 
         .copied()
         .filter_map(|id| node_bounds(b, id).map(|bb| (id, iou(&ba, &bb), bb)))
         .max_by(|x, y| x.1.total_cmp(&y.1))?;
-    if nb.1 <= 0.05 {
+    if nb.1 <= MIN_PIECE_OVERLAP {
         return None;
     }
     let replaced = ha.all_parts(na);
