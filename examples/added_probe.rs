@@ -1,0 +1,143 @@
+//! Where do parts added to merges missing their lowest part land? For StructMerge trials
+//! (noise 0.05, distance 0.2, lowest part left out), composed at eta_T 0.7, compares the added
+//! box nearest the missing truth part with it (corner distance over the diagonal), against how
+//! far the kept parts end from their own truth.
+//! `cargo run --release --example added_probe -- <dataset> <model>`; env DECODE=1 adds decoded
+//! candidates, NOEDITS=1 turns structural edits off, SETTLE=1 composes exactly first.
+use scores::bench::merge::{prepare, Flex, Pick, Setting};
+use scores::bench::structmerge::{box_error, partitions};
+use scores::compose::optimize::{compose, ComposeOptions};
+use scores::io::dataset::{DatasetIndex, Split};
+use scores::model::Model;
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let data = std::path::PathBuf::from(&args[1]);
+    let model = Model::load(&args[2])?;
+    let index = DatasetIndex::load(&data)?;
+    let mut shapes = index.load_shapes(&data, Some(Split::Test))?;
+    shapes.retain(|s| s.parts.len() >= 3);
+    shapes.truncate(100);
+    let opts = ComposeOptions {
+        eta_threshold: 0.7,
+        synthesis_candidates: if std::env::var("DECODE").is_ok() { 4 } else { 0 },
+        structural_edits: std::env::var("NOEDITS").is_err(),
+        keep_history: true,
+        ..Default::default()
+    };
+    let (mut n, mut e_added, mut e_near, mut e_first) = (0, 0.0, 0.0, 0.0);
+    let mut close = 0;
+    let mut ds = Vec::new();
+    let mut present_d: Vec<f64> = Vec::new();
+    for s in &shapes {
+        for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(2) {
+            let p = prepare(
+                s,
+                &case,
+                &Setting {
+                    noise: 0.05,
+                    distance: 0.2,
+                    flex: Flex::Missing(Pick::Lowest),
+                },
+                0,
+            )?;
+            let c = if std::env::var("SETTLE").is_ok() {
+                let first = compose(
+                    &model,
+                    &p.input,
+                    &ComposeOptions {
+                        eta_threshold: 1.0,
+                        ..opts.clone()
+                    },
+                )?;
+                compose(&model, &first.shape, &opts)?
+            } else {
+                compose(&model, &p.input, &opts)?
+            };
+            if c.added.is_empty() {
+                continue;
+            }
+            let truth: Vec<_> = p.truth.placed_boxes().iter().map(|b| b.obb).collect();
+            let present: Vec<_> = p
+                .input
+                .parts
+                .iter()
+                .filter_map(|q| q.provenance.as_ref().map(|v| v.part))
+                .collect();
+            // The missing truth part: the truth part no input part stands for.
+            let missing = (0..p.truth.parts.len()).find(|i| !present.contains(i)).unwrap();
+            let mt = p.truth.parts[missing].obb;
+            let added = c
+                .added
+                .iter()
+                .map(|&i| c.shape.parts[i].obb)
+                .min_by(|a, b| a.corner_distance(&mt).total_cmp(&b.corner_distance(&mt)))
+                .unwrap();
+            let out: Vec<_> = c
+                .shape
+                .placed_boxes()
+                .iter()
+                .map(|b| b.obb)
+                .filter(|b| *b != added)
+                .collect();
+            let near = out.iter().map(|o| box_error(o, &mt)).fold(f64::MAX, f64::min);
+            // The added box in the iteration it was added.
+            let first = c
+                .history
+                .iter()
+                .find_map(|h| h.parts.iter().find(|q| q.provenance.is_none()).map(|q| q.obb))
+                .unwrap();
+            n += 1;
+            e_added += box_error(&added, &mt);
+            e_near += near;
+            e_first += box_error(&first, &mt);
+            let d = added.corner_distance(&mt) / p.truth.diagonal();
+            if d < 0.15 {
+                close += 1;
+            }
+            if n <= 6 {
+                let c3 = |b: &scores::geom::Obb| {
+                    format!("({:.2},{:.2},{:.2})", b.center.x, b.center.y, b.center.z)
+                };
+                let nearest_truth = truth
+                    .iter()
+                    .min_by(|a, b| added.corner_distance(a).total_cmp(&added.corner_distance(b)))
+                    .unwrap();
+                println!(
+                    "{}: added {} l {:?} | missing {} | nearest truth {} | changes {:?}",
+                    s.id,
+                    c3(&added),
+                    added
+                        .lengths
+                        .iter()
+                        .map(|x| (x * 100.0).round() / 100.0)
+                        .collect::<Vec<_>>(),
+                    c3(&mt),
+                    c3(nearest_truth),
+                    c.changes
+                );
+            }
+            ds.push(d);
+            for q in &c.shape.parts {
+                if let Some(v) = &q.provenance {
+                    if v.shape == p.truth.id {
+                        present_d
+                            .push(q.obb.corner_distance(&p.truth.parts[v.part].obb) / p.truth.diagonal());
+                    }
+                }
+            }
+            let _ = truth;
+        }
+    }
+    ds.sort_by(f64::total_cmp);
+    present_d.sort_by(f64::total_cmp);
+    let m = present_d.len();
+    println!(
+        "kept parts' distance to their truth: quartiles {:.2} {:.2} {:.2}",
+        present_d[m / 4],
+        present_d[m / 2],
+        present_d[3 * m / 4]
+    );
+    println!("added box within 0.15 diagonal (corner distance) of the missing one: {close}/{n}; distance quartiles {:.2} {:.2} {:.2}", ds[n / 4], ds[n / 2], ds[3 * n / 4]);
+    println!("{n} trials with one added part: its error {:.3} (when added {:.3}); nearest other box would be charged {:.3}", e_added / n as f64, e_first / n as f64, e_near / n as f64);
+    Ok(())
+}
