@@ -28,6 +28,8 @@ fn main() -> anyhow::Result<()> {
     let mut close = 0;
     let mut ds = Vec::new();
     let mut present_d: Vec<f64> = Vec::new();
+    let mut dcs: Vec<f64> = Vec::new();
+    let mut kept_c: Vec<f64> = Vec::new();
     for s in &shapes {
         for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(2) {
             let p = prepare(
@@ -117,6 +119,17 @@ fn main() -> anyhow::Result<()> {
                 );
             }
             ds.push(d);
+            let dc = (added.center - mt.center).norm() / p.truth.diagonal();
+            dcs.push(dc);
+            for q in &c.shape.parts {
+                if let Some(v) = &q.provenance {
+                    if v.shape == p.truth.id {
+                        kept_c.push(
+                            (q.obb.center - p.truth.parts[v.part].obb.center).norm() / p.truth.diagonal(),
+                        );
+                    }
+                }
+            }
             for q in &c.shape.parts {
                 if let Some(v) = &q.provenance {
                     if v.shape == p.truth.id {
@@ -129,6 +142,20 @@ fn main() -> anyhow::Result<()> {
         }
     }
     ds.sort_by(f64::total_cmp);
+    dcs.sort_by(f64::total_cmp);
+    kept_c.sort_by(f64::total_cmp);
+    let q = |v: &[f64], f: f64| v[((v.len() - 1) as f64 * f) as usize];
+    println!(
+        "centre distance: added {:.3} {:.3} {:.3}, kept {:.3} {:.3} {:.3}; added within kept q75: {}/{}",
+        q(&dcs, 0.25),
+        q(&dcs, 0.5),
+        q(&dcs, 0.75),
+        q(&kept_c, 0.25),
+        q(&kept_c, 0.5),
+        q(&kept_c, 0.75),
+        dcs.iter().filter(|&&d| d <= q(&kept_c, 0.75)).count(),
+        dcs.len()
+    );
     present_d.sort_by(f64::total_cmp);
     let m = present_d.len();
     println!(
