@@ -3,7 +3,8 @@
 //! box nearest the missing truth part with it (corner distance over the diagonal), against how
 //! far the kept parts end from their own truth.
 //! `cargo run --release --example added_probe -- <dataset> <model>`; env DECODE=1 adds decoded
-//! candidates, NOEDITS=1 turns structural edits off, SETTLE=1 composes exactly first.
+//! candidates, NOEDITS=1 turns structural edits off, SETTLE=1 composes exactly first, NOISE=x
+//! sets the box noise.
 use scores::bench::merge::{prepare, Flex, Pick, Setting};
 use scores::bench::structmerge::{box_error, partitions};
 use scores::compose::optimize::{compose, ComposeOptions};
@@ -36,7 +37,10 @@ fn main() -> anyhow::Result<()> {
                 s,
                 &case,
                 &Setting {
-                    noise: 0.05,
+                    noise: std::env::var("NOISE")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0.05),
                     distance: 0.2,
                     flex: Flex::Missing(Pick::Lowest),
                 },
