@@ -180,7 +180,9 @@ fn auto_orientation_turns_sources_the_same_way_and_meshes_turn_with_them() {
         j.auto_orient = true;
         let (_, report) = run(&j).unwrap();
         degrees.push(report.orientation_degrees[0]);
-        // Every mesh lies in its composed box: it turned with its source, not relabelled.
+        // Every mesh lies in its composed box (whether it turned rather than being relabelled is
+        // checked by `transfer::tests::a_turned_source_turns_its_meshes`: box-shaped meshes
+        // cannot tell).
         let composed = load_shape(out.join("composed.json")).unwrap();
         for p in &composed.parts {
             let mesh = load_part_mesh(&out.join(p.mesh.as_ref().unwrap())).unwrap();

@@ -423,14 +423,7 @@ pub fn gallery(population: &Population, attempts: &[&Attempt]) -> Result<crate::
             .map(|m| &m.shape)
             .ok_or_else(|| Error::invalid("gallery", format!("no member {id}")))
     };
-    let opts = RenderOptions {
-        panel_width: 300,
-        panel_height: 260,
-        views: vec![View::ThreeQuarter],
-        captions: true,
-        supersample: 2,
-        ..Default::default()
-    };
+    let opts = RenderOptions::gallery(vec![View::ThreeQuarter]);
     let mut tiles = Vec::with_capacity(3 * attempts.len());
     for at in attempts {
         let (a, b, c) = (find(&at.parent_a)?, find(&at.parent_b)?, find(&at.child)?);

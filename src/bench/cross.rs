@@ -530,14 +530,7 @@ pub fn picture_grid(outcomes: &[&PairOutcome], per_row: usize) -> Result<RgbImag
     if outcomes.is_empty() {
         return Err(Error::invalid("picture grid", "no merges to draw"));
     }
-    let opts = RenderOptions {
-        panel_width: 300,
-        panel_height: 260,
-        views: vec![View::ThreeQuarter, View::Front],
-        captions: true,
-        supersample: 2,
-        ..Default::default()
-    };
+    let opts = RenderOptions::gallery(vec![View::ThreeQuarter, View::Front]);
     let tiles: Vec<RgbImage> = outcomes
         .iter()
         .map(|o| {

@@ -423,27 +423,12 @@ mod tests {
     use crate::geom::{Obb, Symmetry};
     use crate::structure::Hierarchy;
 
-    /// A hierarchy of a chain of leaves, for tests.
-    fn chain(n: usize) -> Hierarchy {
-        let mut h = Hierarchy {
-            root: 0,
-            nodes: vec![],
-        };
-        let mut acc = h.push(Node::Leaf { part: 0 });
-        for p in 1..n {
-            let l = h.push(Node::Leaf { part: p });
-            acc = h.push(Node::Adj { left: acc, right: l });
-        }
-        h.root = acc;
-        h
-    }
-
     /// Seat, back and a leg mirrored into two (implied instance).
     fn chair() -> Shape {
         let seat = Obb::axis_aligned(Vec3::new(0.0, 0.5, 0.0), Vec3::new(1.0, 0.1, 1.0));
         let back = Obb::axis_aligned(Vec3::new(0.0, 1.0, -0.45), Vec3::new(1.0, 0.9, 0.1));
         let leg = Obb::axis_aligned(Vec3::new(0.4, 0.2, 0.0), Vec3::new(0.1, 0.5, 0.1));
-        let mut h = chain(2);
+        let mut h = Hierarchy::chain(2);
         let l = h.push(Node::Leaf { part: 2 });
         let s = h.push(Node::Sym {
             child: l,

@@ -510,14 +510,7 @@ mod tests {
             Vec3::new(0.6, 0.1, 0.6),
         ))];
         parts.extend(legs.iter().map(|&(x, z)| Part::from_obb(leg(x, z))));
-        let mut h = Hierarchy::leaf(0);
-        for p in 1..parts.len() {
-            let l = h.push(Node::Leaf { part: p });
-            h.root = h.push(Node::Adj {
-                left: h.root,
-                right: l,
-            });
-        }
+        let h = Hierarchy::chain(parts.len());
         Shape::new("stool", parts, Some(h))
     }
 
@@ -582,14 +575,7 @@ mod tests {
                 side,
             )));
         }
-        let mut h = Hierarchy::leaf(0);
-        for p in 1..parts.len() {
-            let l = h.push(Node::Leaf { part: p });
-            h.root = h.push(Node::Adj {
-                left: h.root,
-                right: l,
-            });
-        }
+        let h = Hierarchy::chain(parts.len());
         Shape::new("swivel", parts, Some(h))
     }
 

@@ -663,18 +663,6 @@ mod tests {
         Obb::axis_aligned(Vec3::new(x, y, 0.0), Vec3::new(0.5, 0.5, 0.5))
     }
 
-    fn chain(n: usize) -> Hierarchy {
-        let mut h = Hierarchy::leaf(0);
-        for p in 1..n {
-            let l = h.push(Node::Leaf { part: p });
-            h.root = h.push(Node::Adj {
-                left: h.root,
-                right: l,
-            });
-        }
-        h
-    }
-
     /// A seat on legs at the given (x, z) corners; every part a leaf of a chain.
     fn stool(legs: &[(f64, f64)]) -> Shape {
         let mut parts = vec![Part::from_obb(Obb::axis_aligned(
@@ -688,7 +676,7 @@ mod tests {
             ))
         }));
         let n = parts.len();
-        Shape::new("stool", parts, Some(chain(n)))
+        Shape::new("stool", parts, Some(Hierarchy::chain(n)))
     }
 
     const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
@@ -734,7 +722,7 @@ mod tests {
         let mut dup = input.parts[0].clone();
         dup.obb.center += Vec3::new(0.03, 0.0, 0.01);
         input.parts.push(dup);
-        input.hierarchy = Some(chain(6));
+        input.hierarchy = Some(Hierarchy::chain(6));
         let opts = ComposeOptions {
             eta_threshold: 0.7,
             synthesis_candidates: 0,
@@ -765,7 +753,7 @@ mod tests {
             .iter()
             .map(|&b| Part::from_obb(b))
             .collect();
-        let mut shape = Shape::new("s", parts, Some(chain(4)));
+        let mut shape = Shape::new("s", parts, Some(Hierarchy::chain(4)));
         assert_eq!(floating_boxes(&shape), 1);
         shape.parts[3].obb = touching(3.0);
         assert_eq!(floating_boxes(&shape), 0);
@@ -774,7 +762,7 @@ mod tests {
     #[test]
     fn synthesis_candidates_respect_size_copies_and_order() {
         // adj(adj(adj(0, 1), 2), sym(leaf 3, copies [4])), errors rising with the node id.
-        let mut h = chain(3);
+        let mut h = Hierarchy::chain(3);
         let l3 = h.push(Node::Leaf { part: 3 });
         let s = h.push(Node::Sym {
             child: l3,
@@ -801,7 +789,7 @@ mod tests {
         };
         assert_eq!(synthesis_candidates(&h, &etas, &small), vec![6]);
         // Nothing under a group with explicit copies: the group over adj(0, 1) shields it.
-        let mut g = chain(2);
+        let mut g = Hierarchy::chain(2);
         let s = g.push(Node::Sym {
             child: g.root,
             symmetry: refl(Vec3::x()),
@@ -816,7 +804,7 @@ mod tests {
 
     #[test]
     fn eta_grows_with_error_and_depth() {
-        let h = chain(4); // depths: root 0, then 1, 2 (internal); leaves deeper
+        let h = Hierarchy::chain(4); // depths: root 0, then 1, 2 (internal); leaves deeper
         let errors: Vec<f64> = (0..h.nodes.len()).map(|i| i as f64).collect();
         let e = eta(&h, &errors, 0.3);
         assert_eq!(e[h.root], 0.0);
@@ -845,7 +833,7 @@ mod tests {
         let shape = Shape::new(
             "in",
             noisy.iter().map(|&b| Part::from_obb(b)).collect(),
-            Some(chain(4)),
+            Some(Hierarchy::chain(4)),
         );
         let model = Oracle { truth: truth.clone() };
         let opts = ComposeOptions {
@@ -996,7 +984,7 @@ mod tests {
             .map(|&b| Part::from_obb(b))
             .collect();
         parts[0].mesh = Some("keep.obj".into());
-        let mut shape = Shape::new("s", parts, Some(chain(3)));
+        let mut shape = Shape::new("s", parts, Some(Hierarchy::chain(3)));
         let h = shape.hierarchy.clone().unwrap();
         let sub = model.synthesize(&shape.boxes(), &h, 2).unwrap();
         let (removed, added) = splice_substructure(&mut shape, 2, &sub, 0.5).unwrap();

@@ -56,12 +56,17 @@ pub fn source_index(name: &str) -> Option<usize> {
     }
 }
 
-/// `name=dx,dy,dz`: an offset for one source.
-pub fn parse_offset(spec: &str, sources: usize) -> Result<(usize, Vec3)> {
-    let bad = |m: String| Error::invalid(format!("--offset {spec:?}"), m);
+/// Splits `NAME=VALUE` of a per-source flag: the source's index (checked against `sources`)
+/// and the value text. `form` is what the flag expects, for the message.
+fn named_source<'a>(
+    spec: &'a str,
+    sources: usize,
+    form: &str,
+    bad: &dyn Fn(String) -> Error,
+) -> Result<(usize, &'a str)> {
     let (name, v) = spec
         .split_once('=')
-        .ok_or_else(|| bad("expected NAME=dx,dy,dz".into()))?;
+        .ok_or_else(|| bad(format!("expected {form}")))?;
     let idx = source_index(name).ok_or_else(|| {
         bad(format!(
             "{name:?} is not a source name (a, b, c... or 1, 2, 3...)"
@@ -70,6 +75,13 @@ pub fn parse_offset(spec: &str, sources: usize) -> Result<(usize, Vec3)> {
     if idx >= sources {
         return Err(bad(format!("there is no source {name} (there are {sources})")));
     }
+    Ok((idx, v))
+}
+
+/// `name=dx,dy,dz`: an offset for one source.
+pub fn parse_offset(spec: &str, sources: usize) -> Result<(usize, Vec3)> {
+    let bad = |m: String| Error::invalid(format!("--offset {spec:?}"), m);
+    let (idx, v) = named_source(spec, sources, "NAME=dx,dy,dz", &bad)?;
     let xs: Vec<f64> = v
         .split(',')
         .map(|s| {
@@ -87,17 +99,7 @@ pub fn parse_offset(spec: &str, sources: usize) -> Result<(usize, Vec3)> {
 /// `name=axis:degrees` (axis x, y or z): a rotation of one source about its centroid.
 pub fn parse_rotation(spec: &str, sources: usize) -> Result<(usize, nalgebra::Matrix3<f64>)> {
     let bad = |m: String| Error::invalid(format!("--rotate {spec:?}"), m);
-    let (name, v) = spec
-        .split_once('=')
-        .ok_or_else(|| bad("expected NAME=AXIS:DEGREES, e.g. b=y:90".into()))?;
-    let idx = source_index(name).ok_or_else(|| {
-        bad(format!(
-            "{name:?} is not a source name (a, b, c... or 1, 2, 3...)"
-        ))
-    })?;
-    if idx >= sources {
-        return Err(bad(format!("there is no source {name} (there are {sources})")));
-    }
+    let (idx, v) = named_source(spec, sources, "NAME=AXIS:DEGREES, e.g. b=y:90", &bad)?;
     let (axis, deg) = v
         .split_once(':')
         .ok_or_else(|| bad("expected AXIS:DEGREES after '='".into()))?;

@@ -75,6 +75,18 @@ impl Default for RenderOptions {
 pub const MAX_SIDE: u32 = 16384;
 
 impl RenderOptions {
+    /// Small captioned panels for galleries of many shapes (300 x 260, 2x supersampling).
+    pub fn gallery(views: Vec<View>) -> Self {
+        RenderOptions {
+            panel_width: 300,
+            panel_height: 260,
+            views,
+            captions: true,
+            supersample: 2,
+            ..Default::default()
+        }
+    }
+
     fn check(&self, rows: usize) -> Result<()> {
         let bad = |m: String| Err(Error::invalid("render options", m));
         if self.panel_width < 16 || self.panel_height < 16 {

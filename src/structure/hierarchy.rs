@@ -76,6 +76,19 @@ impl Hierarchy {
         }
     }
 
+    /// Parts `0..n` (at least one) joined left to right by adjacency nodes: `((0, 1), 2) ...`.
+    pub fn chain(n: usize) -> Self {
+        let mut h = Hierarchy::leaf(0);
+        for p in 1..n {
+            let l = h.push(Node::Leaf { part: p });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: l,
+            });
+        }
+        h
+    }
+
     /// Appends a node and returns its id.
     pub fn push(&mut self, node: Node) -> NodeId {
         self.nodes.push(node);

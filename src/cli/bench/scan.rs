@@ -148,14 +148,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&serde_json::json!({"summary": summary, "trials": trials}))?.as_bytes(),
     )?;
     if !pictures.is_empty() {
-        let ropts = RenderOptions {
-            panel_width: 300,
-            panel_height: 260,
-            views: vec![View::ThreeQuarter],
-            captions: true,
-            supersample: 2,
-            ..Default::default()
-        };
+        let ropts = RenderOptions::gallery(vec![View::ThreeQuarter]);
         let mut tiles = Vec::new();
         for (truth, fitted, output) in &pictures {
             for (s, cap) in [(truth, "truth"), (fitted, "scan boxes"), (output, "completed")] {
