@@ -31,6 +31,9 @@ fn main() -> anyhow::Result<()> {
     let mut present_d: Vec<f64> = Vec::new();
     let mut dcs: Vec<f64> = Vec::new();
     let mut kept_c: Vec<f64> = Vec::new();
+    let (mut scales, mut sim_added, mut sim_kept) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut glob_added, mut glob_kept, mut loc_added, mut loc_kept) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for s in &shapes {
         for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(2) {
             let p = prepare(
@@ -63,14 +66,8 @@ fn main() -> anyhow::Result<()> {
                 continue;
             }
             let truth: Vec<_> = p.truth.placed_boxes().iter().map(|b| b.obb).collect();
-            let present: Vec<_> = p
-                .input
-                .parts
-                .iter()
-                .filter_map(|q| q.provenance.as_ref().map(|v| v.part))
-                .collect();
             // The missing truth part: the truth part no input part stands for.
-            let missing = (0..p.truth.parts.len()).find(|i| !present.contains(i)).unwrap();
+            let missing = p.missing_parts()[0];
             let mt = p.truth.parts[missing].obb;
             let added = c
                 .added
@@ -100,6 +97,46 @@ fn main() -> anyhow::Result<()> {
             if d < 0.15 {
                 close += 1;
             }
+            if std::env::var("DETAIL").is_ok() && n <= 8 {
+                let c3 = |b: &scores::geom::Obb| {
+                    format!("({:.2},{:.2},{:.2})", b.center.x, b.center.y, b.center.z)
+                };
+                println!("== {} missing t{} {}", s.id, missing, c3(&mt));
+                for (t, tp) in p.truth.parts.iter().enumerate() {
+                    let out = c
+                        .shape
+                        .parts
+                        .iter()
+                        .find(|q| q.provenance.as_ref().and_then(|v| p.truth_part(v)) == Some(t));
+                    let inp = p
+                        .input
+                        .parts
+                        .iter()
+                        .find(|q| q.provenance.as_ref().and_then(|v| p.truth_part(v)) == Some(t));
+                    println!(
+                        "  t{t} truth {} input {} out {}",
+                        c3(&tp.obb),
+                        inp.map_or("-".into(), |q| c3(&q.obb)),
+                        out.map_or("-".into(), |q| c3(&q.obb))
+                    );
+                }
+                println!("  added {} (at first {}) {:?}", c3(&added), c3(&first), c.changes);
+                println!(
+                    "  energies {:.3} {}",
+                    c.initial_energy,
+                    c.log
+                        .iter()
+                        .map(|l| format!("{:.3}/{:.3}", l.energy_hierarchy, l.energy))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
+                for (k, h) in c.history.iter().enumerate().take(4) {
+                    println!(
+                        "  iter {k}: {}",
+                        h.parts.iter().map(|q| c3(&q.obb)).collect::<Vec<_>>().join(" ")
+                    );
+                }
+            }
             if n <= 6 {
                 let c3 = |b: &scores::geom::Obb| {
                     format!("({:.2},{:.2},{:.2})", b.center.x, b.center.y, b.center.z)
@@ -126,21 +163,62 @@ fn main() -> anyhow::Result<()> {
             let dc = (added.center - mt.center).norm() / p.truth.diagonal();
             dcs.push(dc);
             for q in &c.shape.parts {
-                if let Some(v) = &q.provenance {
-                    if v.shape == p.truth.id {
-                        kept_c.push(
-                            (q.obb.center - p.truth.parts[v.part].obb.center).norm() / p.truth.diagonal(),
-                        );
-                    }
+                if let Some(t) = q.provenance.as_ref().and_then(|v| p.truth_part(v)) {
+                    kept_c.push((q.obb.center - p.truth.parts[t].obb.center).norm() / p.truth.diagonal());
                 }
             }
             for q in &c.shape.parts {
-                if let Some(v) = &q.provenance {
-                    if v.shape == p.truth.id {
-                        present_d
-                            .push(q.obb.corner_distance(&p.truth.parts[v.part].obb) / p.truth.diagonal());
-                    }
+                if let Some(t) = q.provenance.as_ref().and_then(|v| p.truth_part(v)) {
+                    present_d.push(q.obb.corner_distance(&p.truth.parts[t].obb) / p.truth.diagonal());
                 }
+            }
+            // Placement against the composed shape itself: the truth moved by the kept parts'
+            // mean offset (global), or by the mean offset of the missing part's three nearest
+            // kept parts (local); kept parts measured the same way, leaving themselves out.
+            let kept: Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)> = c
+                .shape
+                .parts
+                .iter()
+                .filter_map(|q| {
+                    q.provenance
+                        .as_ref()
+                        .and_then(|v| p.truth_part(v))
+                        .map(|t| (p.truth.parts[t].obb.center, q.obb.center))
+                })
+                .collect();
+            let diag = p.truth.diagonal();
+            let predict = |target: nalgebra::Vector3<f64>, skip: Option<usize>, k: usize| {
+                let mut near: Vec<(f64, nalgebra::Vector3<f64>)> = kept
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| Some(*i) != skip)
+                    .map(|(_, (t, o))| ((t - target).norm(), o - t))
+                    .collect();
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let k = k.min(near.len());
+                let off = near[..k].iter().map(|x| x.1).sum::<nalgebra::Vector3<f64>>() / k as f64;
+                target + off
+            };
+            glob_added.push((added.center - predict(mt.center, None, usize::MAX)).norm() / diag);
+            loc_added.push((added.center - predict(mt.center, None, 3)).norm() / diag);
+            // Similarity frame: the truth scaled and moved to fit the kept parts' centres.
+            let nk = kept.len() as f64;
+            let tbar = kept.iter().map(|x| x.0).sum::<nalgebra::Vector3<f64>>() / nk;
+            let obar = kept.iter().map(|x| x.1).sum::<nalgebra::Vector3<f64>>() / nk;
+            let sc = kept.iter().map(|(t, o)| (o - obar).dot(&(t - tbar))).sum::<f64>()
+                / kept
+                    .iter()
+                    .map(|(t, _)| (t - tbar).norm_squared())
+                    .sum::<f64>()
+                    .max(1e-12);
+            scales.push(sc);
+            sim_added.push((added.center - (obar + (mt.center - tbar) * sc)).norm() / diag);
+            for (t, o) in &kept {
+                sim_kept.push((o - (obar + (t - tbar) * sc)).norm() / diag);
+            }
+            for (i, (t, o)) in kept.iter().enumerate() {
+                glob_kept.push((o - predict(*t, Some(i), usize::MAX)).norm() / diag);
+                loc_kept.push((o - predict(*t, Some(i), 3)).norm() / diag);
             }
             let _ = truth;
         }
@@ -159,6 +237,32 @@ fn main() -> anyhow::Result<()> {
         q(&kept_c, 0.75),
         dcs.iter().filter(|&&d| d <= q(&kept_c, 0.75)).count(),
         dcs.len()
+    );
+    for (name, a, k) in [
+        ("global", &mut glob_added, &mut glob_kept),
+        ("local", &mut loc_added, &mut loc_kept),
+        ("similarity", &mut sim_added, &mut sim_kept),
+    ] {
+        a.sort_by(f64::total_cmp);
+        k.sort_by(f64::total_cmp);
+        println!(
+            "{name} frame: added {:.3} {:.3} {:.3}, kept {:.3} {:.3} {:.3}; added within kept q75: {}/{}",
+            q(a, 0.25),
+            q(a, 0.5),
+            q(a, 0.75),
+            q(k, 0.25),
+            q(k, 0.5),
+            q(k, 0.75),
+            a.iter().filter(|&&d| d <= q(k, 0.75)).count(),
+            a.len()
+        );
+    }
+    scales.sort_by(f64::total_cmp);
+    println!(
+        "scale of the output against the truth: {:.3} {:.3} {:.3}",
+        q(&scales, 0.25),
+        q(&scales, 0.5),
+        q(&scales, 0.75)
     );
     present_d.sort_by(f64::total_cmp);
     let m = present_d.len();

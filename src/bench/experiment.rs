@@ -61,6 +61,8 @@ pub struct Summary {
     /// Mean of output error / input error over trials with a non-zero input error.
     pub ratio: f64,
     pub count_restored: f64,
+    /// Share of trials whose structure came back ([`crate::bench::merge::structure_restored`]).
+    pub restored: f64,
     pub seconds: f64,
     pub per_iteration: Vec<f64>,
 }
@@ -219,6 +221,7 @@ pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f6
                     ratios.iter().sum::<f64>() / ratios.len() as f64
                 },
                 count_restored: mean(&|r| r.count_restored as u8 as f64),
+                restored: mean(&|r| r.outcome.restored as u8 as f64),
                 seconds: mean(&|r| r.outcome.seconds),
                 per_iteration,
             });
@@ -230,12 +233,12 @@ pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f6
 /// Writes `<name>.csv` (summary), `<name>_trials.csv` (every record) and `<name>.json`.
 pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Record]) -> Result<()> {
     let mut s = String::from(
-        "method,x,trials,failed,input_error,output_error,output_error_se,ratio,count_restored,seconds\n",
+        "method,x,trials,failed,input_error,output_error,output_error_se,ratio,count_restored,restored,seconds\n",
     );
     for r in summary {
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4}",
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4}",
             r.method,
             r.x,
             r.trials,
@@ -245,18 +248,19 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
             r.output_error_se,
             r.ratio,
             r.count_restored,
+            r.restored,
             r.seconds
         );
     }
     write_file(dir.join(format!("{name}.csv")), s.as_bytes())?;
     let mut t = String::from(
-        "method,x,shape,trial,noise,distance,flex,input_error,output_error,truth_boxes,input_boxes,output_boxes,missing,extra,added,removed,seconds\n",
+        "method,x,shape,trial,noise,distance,flex,input_error,output_error,truth_boxes,input_boxes,output_boxes,missing,extra,added,removed,restored,seconds\n",
     );
     for r in records {
         let o = &r.outcome;
         let _ = writeln!(
             t,
-            "{},{},{},{},{},{},{},{:.6},{:.6},{},{},{},{},{},{},{},{:.4}",
+            "{},{},{},{},{},{},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4}",
             r.method,
             r.x,
             r.shape,
@@ -273,6 +277,7 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
             o.output.extra,
             o.parts_added,
             o.parts_removed,
+            o.restored,
             o.seconds
         );
     }

@@ -75,6 +75,33 @@ pub struct Prepared {
     pub truth: Shape,
 }
 
+impl Prepared {
+    /// Index in `truth.parts` of the truth part a provenance names (the truth lists group a's
+    /// parts first, so a provenance's part number is not a truth index).
+    pub fn truth_part(&self, provenance: &Provenance) -> Option<usize> {
+        if provenance.shape != self.truth.id {
+            return None;
+        }
+        self.truth
+            .parts
+            .iter()
+            .position(|t| t.provenance.as_ref().is_some_and(|q| q.part == provenance.part))
+    }
+
+    /// Truth parts no input part stands for: the part a missing case left out.
+    pub fn missing_parts(&self) -> Vec<usize> {
+        let present: Vec<usize> = self
+            .input
+            .parts
+            .iter()
+            .filter_map(|q| q.provenance.as_ref().and_then(|v| self.truth_part(v)))
+            .collect();
+        (0..self.truth.parts.len())
+            .filter(|t| !present.contains(t))
+            .collect()
+    }
+}
+
 /// Builds a trial. For flexible settings the shape's implied symmetry instances are made parts
 /// of their own first, so one leg of four can go missing. The random draws depend only on the
 /// shape, the case groups, the setting and `seed`, so every method sees the same input.
@@ -239,9 +266,10 @@ fn with_duplicate(input: &Shape, original: usize, offset: f64, rng: &mut impl Rn
         .as_ref()
         .map(|p| p.shape.clone())
         .unwrap_or_default();
+    let part = dup.provenance.as_ref().map_or(original, |p| p.part);
     dup.provenance = Some(Provenance {
         shape: format!("{truth_id}#duplicate"),
-        part: original,
+        part,
     });
     out.parts.push(dup);
     let new = out.parts.len() - 1;
@@ -377,7 +405,72 @@ pub struct Outcome {
     pub per_iteration: Vec<f64>,
     pub parts_added: usize,
     pub parts_removed: usize,
+    /// The output has the truth's structure back: see [`structure_restored`].
+    pub restored: bool,
     pub seconds: f64,
+}
+
+/// How close (share of the truth diagonal) an added part must come to the missing part's
+/// slot, in the output's own frame, to count as put back.
+pub const SLOT_TOLERANCE: f64 = 0.1;
+
+/// Whether a composition gave a flexible trial its structure back: the truth's box count,
+/// every truth part still stood for by an input part (an original or its duplicate), and each
+/// missing part put back in its slot: an added box whose centre, mapped into the truth's frame
+/// by the per-axis scale and shift that best fit the kept parts (composition may narrow or
+/// shift a shape as a whole), is nearer the missing part than any other truth part and within
+/// [`SLOT_TOLERANCE`] of the diagonal. For an exact trial: nothing lost, nothing swapped.
+pub fn structure_restored(p: &Prepared, output: &Shape, added: &[usize]) -> bool {
+    if output.placed_boxes().len() != p.truth.placed_boxes().len() {
+        return false;
+    }
+    let stands_for = |part: &Part| {
+        let v = part.provenance.as_ref()?;
+        let shape = v.shape.strip_suffix("#duplicate").unwrap_or(&v.shape);
+        p.truth_part(&Provenance {
+            shape: shape.to_string(),
+            part: v.part,
+        })
+    };
+    let missing = p.missing_parts();
+    let covered: Vec<usize> = output.parts.iter().filter_map(stands_for).collect();
+    if (0..p.truth.parts.len()).any(|t| !missing.contains(&t) && !covered.contains(&t)) {
+        return false;
+    }
+    if missing.is_empty() {
+        return true;
+    }
+    // Per-axis least-squares fit output = scale * truth + shift over the kept parts' centres.
+    let pairs: Vec<(Vec3, Vec3)> = output
+        .parts
+        .iter()
+        .filter(|q| q.provenance.as_ref().is_some_and(|v| v.shape == p.truth.id))
+        .filter_map(|q| stands_for(q).map(|t| (p.truth.parts[t].obb.center, q.obb.center)))
+        .collect();
+    let diag = p.truth.diagonal().max(1e-12);
+    let n = pairs.len().max(1) as f64;
+    let tm = pairs.iter().map(|x| x.0).sum::<Vec3>() / n;
+    let om = pairs.iter().map(|x| x.1).sum::<Vec3>() / n;
+    let mut scale = Vec3::repeat(1.0);
+    for a in 0..3 {
+        let var: f64 = pairs.iter().map(|(t, _)| (t[a] - tm[a]).powi(2)).sum();
+        if var > 1e-6 * diag * diag * n {
+            let cov: f64 = pairs.iter().map(|(t, o)| (t[a] - tm[a]) * (o[a] - om[a])).sum();
+            scale[a] = (cov / var).clamp(0.25, 4.0);
+        }
+    }
+    let to_truth = |c: Vec3| Vec3::from_fn(|a, _| (c[a] - om[a]) / scale[a] + tm[a]);
+    missing.iter().all(|&m| {
+        added.iter().any(|&i| {
+            let Some(q) = output.parts.get(i) else {
+                return false;
+            };
+            let c = to_truth(q.obb.center);
+            let d = |t: usize| (p.truth.parts[t].obb.center - c).norm();
+            let nearest = (0..p.truth.parts.len()).min_by(|&x, &y| d(x).total_cmp(&d(y)));
+            nearest == Some(m) && d(m) < SLOT_TOLERANCE * diag
+        })
+    })
 }
 
 /// Runs one method on a prepared trial. `model == None` is the "unadjusted input" baseline.
@@ -395,6 +488,7 @@ pub fn run_method(
             per_iteration: vec![input.error; options.iterations + 1],
             parts_added: 0,
             parts_removed: 0,
+            restored: structure_restored(prepared, &prepared.input, &[]),
             seconds: 0.0,
         });
     };
@@ -413,6 +507,7 @@ pub fn run_method(
         per_iteration,
         parts_added: c.added.len(),
         parts_removed: c.removed.len(),
+        restored: structure_restored(prepared, &c.shape, &c.added),
         seconds: t.elapsed().as_secs_f64(),
     })
 }
@@ -522,6 +617,85 @@ mod tests {
         assert_eq!((sc.missing, sc.extra), (0, 1));
         let offset = 0.03 * p.truth.diagonal();
         assert!((sc.error - offset * offset).abs() < 1e-9, "{}", sc.error);
+    }
+
+    #[test]
+    fn provenance_maps_to_truth_parts_when_group_a_is_not_first() {
+        // Group a holds the back and the leg: the truth lists them before the seat, so a
+        // provenance's part number (the source index) is not a truth index.
+        let s = chair();
+        let case = Case {
+            shape: "c".into(),
+            a: vec![1, 2],
+            b: vec![0],
+        };
+        let missing = Setting {
+            noise: 0.0,
+            distance: 0.0,
+            flex: Flex::Missing(Pick::Lowest),
+        };
+        let p = prepare(&s, &case, &missing, 1).unwrap();
+        let seat = p
+            .truth
+            .parts
+            .iter()
+            .position(|t| t.obb.lengths.x == 1.0 && t.obb.lengths.y < 0.2);
+        assert_eq!(seat, Some(3));
+        for q in &p.input.parts {
+            let t = p.truth_part(q.provenance.as_ref().unwrap()).unwrap();
+            assert_eq!(p.truth.parts[t].obb, q.obb);
+        }
+        let gone = p.missing_parts();
+        assert_eq!(gone.len(), 1);
+        assert_eq!(p.truth.parts[gone[0]].obb.lengths.y, 0.5, "a leg is missing");
+        let other = Provenance {
+            shape: "another".into(),
+            part: 0,
+        };
+        assert_eq!(p.truth_part(&other), None);
+    }
+
+    #[test]
+    fn a_missing_part_counts_as_restored_only_in_its_slot() {
+        let s = chair();
+        let missing = Setting {
+            noise: 0.0,
+            distance: 0.0,
+            flex: Flex::Missing(Pick::Lowest),
+        };
+        let p = prepare(&s, &case(), &missing, 1).unwrap();
+        assert!(!structure_restored(&p, &p.input, &[]), "a leg short");
+        let gone = p.truth.parts[p.missing_parts()[0]].obb;
+        let with = |obb: Obb| {
+            let mut out = p.input.clone();
+            out.parts.push(Part::from_obb(obb));
+            let n = out.parts.len();
+            let h = out.hierarchy.as_mut().unwrap();
+            let leaf = h.push(Node::Leaf { part: n - 1 });
+            h.root = h.push(Node::Adj {
+                left: h.root,
+                right: leaf,
+            });
+            out
+        };
+        let n = p.input.parts.len();
+        assert!(structure_restored(&p, &with(gone), &[n]));
+        // The whole output narrowed and moved: the slot is judged in the output's frame.
+        let mut narrowed = with(gone);
+        for q in &mut narrowed.parts {
+            q.obb.center = q.obb.center.component_mul(&Vec3::new(0.6, 0.9, 0.8)) + Vec3::new(0.1, 0.0, 0.0);
+        }
+        assert!(structure_restored(&p, &narrowed, &[n]));
+        // A part in the kept leg's slot, or not reported as added, does not restore it.
+        let kept_leg = p.input.parts.iter().find(|q| q.obb.lengths.y == 0.5).unwrap().obb;
+        assert!(!structure_restored(&p, &with(kept_leg), &[n]));
+        assert!(!structure_restored(&p, &with(gone), &[]));
+        // Exact trials: restored when nothing was lost, not when a part was swapped.
+        let p = prepare(&s, &case(), &exact(), 1).unwrap();
+        assert!(structure_restored(&p, &p.input, &[]));
+        let mut swapped = p.input.clone();
+        swapped.parts[1].provenance = None;
+        assert!(!structure_restored(&p, &swapped, &[1]));
     }
 
     #[test]

@@ -65,6 +65,10 @@ impl CompositionModel for GlobalDae {
         CompositionModel::adjust(&self.model, boxes, h)
     }
 
+    fn refuses_synthesis(&self) -> Option<Error> {
+        Some(no_synthesis())
+    }
+
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
         CompositionModel::synthesize(&self.model, boxes, h, node)
     }

@@ -220,13 +220,7 @@ pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
     // lands in free space.
     let offer = |out: &mut Vec<Edit>, source: usize, symmetry: Symmetry, evidence: f64| {
         let m = symmetry.apply(&placed[source].1, 1);
-        // The slot must be free: nothing overlapping much, no twin, and no part like it close
-        // by (a missing leg's slot is a leg spacing away from the other legs).
-        let crowded = placed.iter().any(|(_, o)| {
-            overlap_ratio(&m, o) > MIRROR_MAX_OVERLAP
-                || dissimilarity(&m, o) < TWIN_DISSIMILARITY
-                || ((m.center - o.center).norm() < SLOT_SPACING * diag && alike(&m, o, diag))
-        });
+        let crowded = slot_taken(&m, placed.iter().map(|(_, o)| o), diag);
         // Two sources mapping to the same spot make one proposal, the better supported.
         let seen = out.iter_mut().find(|e| match &e.kind {
             EditKind::Complete {
@@ -279,6 +273,69 @@ pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
     }
     for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
         offer(&mut out, source, symmetry, evidence);
+    }
+    out
+}
+
+/// Whether a new box `m` would stand where a part already is: a box overlapping it much, a twin,
+/// or a part like it close by (a missing leg's slot is a leg spacing away from the other legs).
+fn slot_taken<'a>(m: &Obb, boxes: impl IntoIterator<Item = &'a Obb>, diag: f64) -> bool {
+    boxes.into_iter().any(|o| {
+        overlap_ratio(m, o) > MIRROR_MAX_OVERLAP
+            || dissimilarity(m, o) < TWIN_DISSIMILARITY
+            || ((m.center - o.center).norm() < SLOT_SPACING * diag && alike(m, o, diag))
+    })
+}
+
+/// Symmetry completions found within each of the two groups under the root (in a fresh
+/// composition, the sources as placed): a source's own parts keep their places relative to each
+/// other when the sources are only roughly placed, so a hole in its symmetry shows there before
+/// any adjustment. The slot must be free in the whole shape. Indices and evidence as
+/// [`propose`]'s, evidence from the group alone.
+pub fn propose_within_groups(shape: &Shape, reach: f64) -> Vec<Edit> {
+    let Some(h) = &shape.hierarchy else {
+        return Vec::new();
+    };
+    let Node::Adj { left, right } = h.nodes[h.root] else {
+        return Vec::new();
+    };
+    let placed = shape.placed_boxes();
+    let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
+    let diag = shape.diagonal();
+    let mut out = Vec::new();
+    for top in [left, right] {
+        let parts = h.all_parts(top);
+        if parts.len() < 3 {
+            continue;
+        }
+        let Some(sub_h) = induced_hierarchy(h, &parts) else {
+            continue;
+        };
+        let sub = Shape::new(
+            shape.id.clone(),
+            parts.iter().map(|&p| shape.parts[p].clone()).collect(),
+            Some(sub_h),
+        );
+        let sub_placed = sub.placed_boxes();
+        for e in propose(&sub, reach) {
+            let EditKind::Complete { source, symmetry } = e.kind else {
+                continue;
+            };
+            let b = &sub_placed[source];
+            let Some(at) = placed
+                .iter()
+                .position(|q| q.part == parts[b.part] && q.instance == b.instance)
+            else {
+                continue;
+            };
+            if slot_taken(&symmetry.apply(&boxes[at], 1), &boxes, diag) {
+                continue;
+            }
+            out.push(Edit {
+                kind: EditKind::Complete { source: at, symmetry },
+                evidence: e.evidence,
+            });
+        }
     }
     out
 }
@@ -538,6 +595,74 @@ mod tests {
         assert!((mirrors[0].1 - 1.0).abs() < 1e-12);
         let complete = stool(&CORNERS);
         assert!(propose(&complete, 0.1).is_empty());
+    }
+
+    /// Group a: a stool missing its front-right leg; group b: a back between two arms,
+    /// symmetric in itself, placed `shift` away from where it belongs. Root: adj(a, b).
+    fn two_sources(shift: Vec3, extra_b: Option<Obb>) -> Shape {
+        let mut s = stool(&CORNERS[..3]);
+        let mut b = vec![
+            Obb::axis_aligned(Vec3::new(0.0, 0.9, -0.28), Vec3::new(0.6, 0.6, 0.05)),
+            Obb::axis_aligned(Vec3::new(-0.3, 0.75, 0.0), Vec3::new(0.05, 0.05, 0.5)),
+            Obb::axis_aligned(Vec3::new(0.3, 0.75, 0.0), Vec3::new(0.05, 0.05, 0.5)),
+        ];
+        b.extend(extra_b);
+        let h = s.hierarchy.as_mut().unwrap();
+        let mut group = None;
+        for o in b {
+            s.parts.push(Part::from_obb(Obb {
+                center: o.center + shift,
+                ..o
+            }));
+            let leaf = h.push(Node::Leaf {
+                part: s.parts.len() - 1,
+            });
+            group = Some(match group {
+                None => leaf,
+                Some(g) => h.push(Node::Adj { left: g, right: leaf }),
+            });
+        }
+        let root = h.push(Node::Adj {
+            left: h.root,
+            right: group.unwrap(),
+        });
+        h.root = root;
+        s
+    }
+
+    #[test]
+    fn holes_are_found_within_each_source_as_placed() {
+        let s = two_sources(Vec3::new(0.3, 0.2, 0.17), None);
+        let placed = s.placed_boxes();
+        let images = |edits: &[Edit]| -> Vec<Obb> {
+            edits
+                .iter()
+                .filter_map(|e| match e.kind {
+                    EditKind::Complete { source, symmetry } => Some(symmetry.apply(&placed[source].obb, 1)),
+                    _ => None,
+                })
+                .collect()
+        };
+        // Within the sources: the stool's missing leg, and nothing from the (symmetric) arms.
+        let within = propose_within_groups(&s, 0.1);
+        let found = images(&within);
+        assert_eq!(found.len(), 1, "{within:?}");
+        assert!(found[0].corner_distance(&leg(0.25, 0.25)) < 1e-9);
+        assert!((within[0].evidence - 1.0).abs() < 1e-12);
+        // Across the displaced sources the shape as a whole offers other holes too.
+        let whole = images(&propose(&s, 0.1));
+        assert!(
+            whole.iter().any(|m| m.corner_distance(&leg(0.25, 0.25)) > 0.1),
+            "{whole:?}"
+        );
+        // A part of the other source already in the slot: no completion.
+        let shift = Vec3::new(0.3, 0.2, 0.17);
+        let taken = Obb {
+            center: leg(0.25, 0.25).center - shift,
+            ..leg(0.25, 0.25)
+        };
+        let s = two_sources(shift, Some(taken));
+        assert!(propose_within_groups(&s, 0.1).is_empty());
     }
 
     #[test]

@@ -118,8 +118,76 @@ pub fn induced_hierarchy(h: &Hierarchy, keep: &[usize]) -> Option<Hierarchy> {
                             .collect::<Vec<_>>(),
                     )
                     .collect();
-                chain(out, rest)
+                let plain = chain(out, rest)?;
+                // The generator parts whose every instance is kept can stay a group of their
+                // own, the rest joining as leaves: kept when that leaves more parts grouped
+                // (a chair missing one leg keeps its mirrored sides a mirrored pair).
+                match regroup_complete_orbits(h, id, out, kept, idx) {
+                    Some(group) if grouped_parts(out, group) > grouped_parts(out, plain) => Some(group),
+                    _ => Some(plain),
+                }
             }
+        }
+    }
+
+    /// The symmetry group `id` (explicit copies, some parts dropped) restricted to the generator
+    /// parts whose whole orbit is kept, followed by the other kept parts as leaves.
+    fn regroup_complete_orbits(
+        h: &Hierarchy,
+        id: NodeId,
+        out: &mut Hierarchy,
+        kept: &dyn Fn(usize) -> bool,
+        idx: &[usize],
+    ) -> Option<NodeId> {
+        let Node::Sym {
+            child,
+            symmetry,
+            copies,
+        } = &h.nodes[id]
+        else {
+            return None;
+        };
+        let gens = h.all_parts(*child);
+        let m = gens.len();
+        let n = copies.len() / m;
+        let orbit = |j: usize| std::iter::once(gens[j]).chain((0..n).map(move |k| copies[k * m + j]));
+        let complete: Vec<bool> = (0..m).map(|j| orbit(j).all(kept)).collect();
+        if !complete.iter().any(|&c| c) {
+            return None;
+        }
+        let in_complete =
+            |p: usize| kept(p) && gens.iter().position(|&g| g == p).is_some_and(|j| complete[j]);
+        let generator = go(h, *child, out, &in_complete, idx)?;
+        // Copies in the order of the new generator's parts.
+        let mut new_copies = Vec::new();
+        let new_gens = out.all_parts(generator);
+        for k in 0..n {
+            for &p in &new_gens {
+                let j = (0..m).find(|&j| kept(gens[j]) && idx[gens[j]] == p)?;
+                new_copies.push(idx[copies[k * m + j]]);
+            }
+        }
+        let group = out.push(Node::Sym {
+            child: generator,
+            symmetry: *symmetry,
+            copies: new_copies,
+        });
+        let mut ids = vec![group];
+        for j in (0..m).filter(|&j| !complete[j]) {
+            for p in orbit(j).filter(|&p| kept(p)) {
+                ids.push(out.push(Node::Leaf { part: idx[p] }));
+            }
+        }
+        chain(out, ids)
+    }
+
+    /// Parts under symmetry groups with explicit copies in the subtree at `id`.
+    fn grouped_parts(h: &Hierarchy, id: NodeId) -> usize {
+        match &h.nodes[id] {
+            Node::Leaf { .. } => 0,
+            Node::Adj { left, right } => grouped_parts(h, *left) + grouped_parts(h, *right),
+            Node::Sym { copies, .. } if !copies.is_empty() => h.all_parts(id).len(),
+            Node::Sym { child, .. } => grouped_parts(h, *child),
         }
     }
 
@@ -352,6 +420,32 @@ mod tests {
         assert_eq!(i.leaf_parts(i.root), vec![1, 0]);
         let i = induced_hierarchy(h, &[1, 4]).unwrap();
         assert_eq!((i.type_counts(), i.leaf_parts(i.root)), ((2, 1, 0), vec![0, 1]));
+    }
+
+    #[test]
+    fn a_broken_group_keeps_its_complete_orbits_grouped() {
+        // A mirrored side of three parts (0, 1, 2) with explicit copies (3, 4, 5).
+        let mut h = Hierarchy::chain(3);
+        let side = h.root;
+        let group = h.push(Node::Sym {
+            child: side,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::z(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![3, 4, 5],
+        });
+        h.root = group;
+        // Part 1 gone: parts 0 and 2 stay a mirrored pair with their copies, 4 joins as a leaf.
+        let i = induced_hierarchy(&h, &[0, 2, 3, 4, 5]).unwrap();
+        i.validate(5).unwrap();
+        let groups: Vec<_> = (0..i.nodes.len()).flat_map(|id| i.sym_instances(id)).collect();
+        assert_eq!(groups, vec![(1, 0, 2), (1, 1, 4)]);
+        assert_eq!(i.type_counts(), (3, 2, 1));
+        assert_eq!(i.leaf_parts(i.root), vec![0, 1, 3]);
+        // Nothing complete left: plain leaves.
+        let i = induced_hierarchy(&h, &[0, 4]).unwrap();
+        assert_eq!(i.type_counts(), (2, 1, 0));
     }
 
     #[test]

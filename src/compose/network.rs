@@ -54,6 +54,10 @@ impl CompositionModel for Model {
         Ok(adj)
     }
 
+    fn refuses_synthesis(&self) -> Option<Error> {
+        self.config.ablations.global.then(super::baseline::no_synthesis)
+    }
+
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
         if self.config.ablations.global {
             // The global baseline has no synthesis decoder: it cannot add or remove parts.

@@ -34,6 +34,11 @@ pub trait CompositionModel: NodeScorer {
     fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment>;
     /// Re-synthesise the substructure rooted at `node` from its inner and outer codes.
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure>;
+    /// Whether the model may change a shape's parts (flexible composition). `None` when it
+    /// may; otherwise why not.
+    fn refuses_synthesis(&self) -> Option<Error> {
+        None
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -77,6 +82,10 @@ pub struct ComposeOptions {
     /// A symmetry completion is kept unless it raises the mean internal node error by more
     /// than this fraction.
     pub edit_tolerance: f64,
+    /// Look for structural changes on the input as given, before the first hierarchy
+    /// inference and adjustment (adjustment pulls a part that lost its mirror partner onto
+    /// the plane, after which the hole no longer shows).
+    pub edits_first: bool,
 }
 
 impl Default for ComposeOptions {
@@ -100,6 +109,7 @@ impl Default for ComposeOptions {
             keep_contact: true,
             structural_edits: true,
             edit_tolerance: 0.1,
+            edits_first: true,
         }
     }
 }
@@ -393,6 +403,11 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     if input.hierarchy.is_none() {
         return Err(Error::invalid("composition", "the input needs a hierarchy"));
     }
+    if opts.eta_threshold < 1.0 && opts.max_resyntheses > 0 {
+        if let Some(e) = model.refuses_synthesis() {
+            return Err(e);
+        }
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut shape = input.clone();
     // Every input part gets a provenance, so synthesised parts (without one) stand out.
@@ -409,11 +424,14 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     let mut resyntheses = 0;
     let mut log = Vec::new();
     let mut history = Vec::new();
-    for iteration in 0..opts.iterations {
+    let structure_pass = opts.edits_first && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
+    for iteration in 0..opts.iterations + usize::from(structure_pass) {
+        // The structure pass: only structural changes, on the input's geometry.
+        let settle = !(structure_pass && iteration == 0);
         let t0 = std::time::Instant::now();
         let mut candidates_scored = 0;
         let mut energy_hierarchy = current;
-        if opts.resample {
+        if opts.resample && settle {
             let h = shape.hierarchy.as_ref().expect("has hierarchy");
             let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample_options, &mut rng)?;
             candidates_scored = out.candidates_scored;
@@ -422,7 +440,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         }
         let t1 = std::time::Instant::now();
         let mut adjusted = shape.clone();
-        if opts.adjust {
+        if opts.adjust && settle {
             let adj = model.adjust(
                 &adjusted.boxes(),
                 adjusted.hierarchy.as_ref().expect("has hierarchy"),
@@ -456,7 +474,18 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             // kept. Only when none is, decoded substructures compete on their mean error.
             let mut candidates: Vec<Candidate> = Vec::new();
             if opts.structural_edits {
-                let mut edits: Vec<_> = super::edits::propose(&shape, reach)
+                let proposed = if settle {
+                    super::edits::propose(&shape, reach)
+                } else {
+                    // On the input as placed, twins anywhere, holes only within a source:
+                    // across roughly placed sources every symmetry shows holes.
+                    super::edits::propose(&shape, reach)
+                        .into_iter()
+                        .filter(|e| matches!(e.kind, super::edits::EditKind::Remove { .. }))
+                        .chain(super::edits::propose_within_groups(&shape, reach))
+                        .collect()
+                };
+                let mut edits: Vec<_> = proposed
                     .into_iter()
                     .filter(|e| e.evidence > opts.eta_threshold)
                     .collect();
@@ -488,7 +517,10 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                     });
                 }
             }
-            for node in synthesis_candidates(&h, &etas, opts) {
+            for node in synthesis_candidates(&h, &etas, opts)
+                .into_iter()
+                .filter(|_| settle)
+            {
                 let sub = model.synthesize(&shape.boxes(), &h, node)?;
                 let mut trial = shape.clone();
                 if let Ok((removed, _)) = splice_substructure(&mut trial, node, &sub, reach) {
@@ -510,7 +542,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 // The new substructure gets one adjustment pass, as the rest already had.
                 let th = c.shape.hierarchy.clone().expect("has hierarchy");
                 let mut adjusted = c.shape.clone();
-                if opts.adjust {
+                if opts.adjust && settle {
                     let adj = model.adjust(&c.shape.boxes(), &th)?;
                     apply_adjustment(&mut adjusted, &adj)?;
                 }
@@ -565,7 +597,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         }
         let relative = (current - after) / current.abs().max(1e-12);
         current = after;
-        if resynthesized == 0 && relative < opts.tolerance {
+        if settle && resynthesized == 0 && relative < opts.tolerance {
             break;
         }
     }

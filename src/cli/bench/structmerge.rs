@@ -68,6 +68,12 @@ pub struct Args {
     /// Structural edits off (the generative decoder alone adds and removes parts).
     #[arg(long)]
     no_edits: bool,
+    /// Box noise of the fixed setting (iteration and flexible experiments), x the diagonal.
+    #[arg(long, default_value_t = Plan::default().fixed_noise)]
+    noise: f64,
+    /// Group distance of the fixed setting (iteration and flexible experiments), x the diagonal.
+    #[arg(long, default_value_t = Plan::default().fixed_distance)]
+    distance: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -146,7 +152,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..ComposeOptions::default()
     };
     let progress = std::io::stderr().is_terminal();
-    let plan = Plan::default();
+    for (name, v) in [("--noise", args.noise), ("--distance", args.distance)] {
+        if !(v.is_finite() && (0.0..=2.0).contains(&v)) {
+            bail!("{name} must be between 0 and 2, got {v}");
+        }
+    }
+    let plan = Plan {
+        fixed_noise: args.noise,
+        fixed_distance: args.distance,
+        ..Plan::default()
+    };
     let mut report = format!(
         "# StructMerge results\n\n{} test shapes of `{}`, {} partitions each, {} iterations, seed {}.\n\
          Model `{}`. Merge error: sum over ground-truth boxes (symmetry instances included) of the squared\n\
@@ -312,7 +327,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
                 write_tables(&args.out, "flexible", &all_summary, &all_records)?;
                 // One group per corruption, one bar per threshold (and the input).
-                let mut chart = scores::plot::BarChart::new("Flexible composition: true box count restored");
+                let mut chart = scores::plot::BarChart::new("Flexible composition: structure restored");
                 chart.y_label = "fraction of merges".into();
                 chart.categories = plan.flex_cases.iter().map(|f| f.name()).collect();
                 let labels: Vec<String> = plan
@@ -329,7 +344,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                             all_summary
                                 .iter()
                                 .find(|s| s.method == format!("{} {label}", f.name()))
-                                .map_or(0.0, |s| s.count_restored)
+                                .map_or(0.0, |s| s.restored)
                         })
                         .collect();
                     let name = match label.strip_prefix("eta=") {
@@ -344,8 +359,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     "## Flexible composition (noise {}, distance {})\n\n\
                      A part is left out (`missing`) or duplicated with a 3% shift (`redundant`); `lowest` is\n\
                      the part reaching lowest (a leg), `highest` the one reaching highest (the back).\n\n\
-                     | case | eta_T | box count restored | merge error | parts added | parts removed |\n|---|---|---|---|---|---|\n",
-                    plan.fixed_noise, plan.fixed_distance
+                     *restored*: the truth's box count, every kept part still there and a missing part put back\n\
+                     in its slot (within {:.0}% of the diagonal, in the output's own frame; see\n\
+                     `bench::merge::structure_restored`).\n\n\
+                     | case | eta_T | restored | box count restored | merge error | parts added | parts removed |\n|---|---|---|---|---|---|---|\n",
+                    plan.fixed_noise,
+                    plan.fixed_distance,
+                    100.0 * scores::bench::merge::SLOT_TOLERANCE
                 );
                 for s in &all_summary {
                     let rs: Vec<_> = all_records.iter().filter(|r| r.method == s.method).collect();
@@ -355,8 +375,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     let (case, eta) = s.method.rsplit_once(' ').unwrap_or((&s.method, ""));
                     let _ = writeln!(
                         report,
-                        "| {case} | {} | {:.1}% | {:.4} | {added:.2} | {removed:.2} |",
+                        "| {case} | {} | {:.1}% | {:.1}% | {:.4} | {added:.2} | {removed:.2} |",
                         eta.trim_start_matches("eta="),
+                        100.0 * s.restored,
                         100.0 * s.count_restored,
                         s.output_error
                     );
