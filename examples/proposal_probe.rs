@@ -4,7 +4,7 @@
 //! `cargo run --release --example proposal_probe -- <dataset>`
 use scores::bench::merge::{prepare, Flex, Pick, Setting};
 use scores::bench::structmerge::partitions;
-use scores::compose::edits::{propose, EditKind};
+use scores::compose::edits::{propose, propose_within_groups, EditKind};
 use scores::io::dataset::{DatasetIndex, Split};
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -24,6 +24,7 @@ fn main() -> anyhow::Result<()> {
     for flex in [Flex::Missing(Pick::Lowest), Flex::Exact] {
         let (mut trials, mut any, mut good, mut top) = (0, 0, 0, 0);
         let mut ranks = vec![];
+        let mut right_hole = 0;
         for s in &shapes {
             for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(2) {
                 let p = prepare(
@@ -38,7 +39,12 @@ fn main() -> anyhow::Result<()> {
                 )?;
                 trials += 1;
                 let reach = 0.15 * p.input.diagonal();
-                let mut edits: Vec<_> = propose(&p.input, reach)
+                let proposed = if std::env::var("WITHIN").is_ok() {
+                    propose_within_groups(&p.input, reach)
+                } else {
+                    propose(&p.input, reach)
+                };
+                let mut edits: Vec<_> = proposed
                     .into_iter()
                     .filter(|e| e.evidence > 0.7 && matches!(e.kind, EditKind::Complete { .. }))
                     .collect();
@@ -61,6 +67,27 @@ fn main() -> anyhow::Result<()> {
                         _ => f64::MAX,
                     })
                     .collect();
+                // The first edit's source, mirrored as a truth box: does it land on the missing part?
+                if let EditKind::Complete { source, symmetry } = edits[0].kind {
+                    let sp = &placed[source];
+                    if let Some(t) = p.input.parts[sp.part]
+                        .provenance
+                        .as_ref()
+                        .and_then(|v| p.truth_part(v))
+                    {
+                        let img = symmetry.apply(&p.truth.parts[t].obb, 1);
+                        let near = (0..p.truth.parts.len())
+                            .min_by(|&a, &b| {
+                                (p.truth.parts[a].obb.center - img.center)
+                                    .norm()
+                                    .total_cmp(&(p.truth.parts[b].obb.center - img.center).norm())
+                            })
+                            .unwrap();
+                        if near == m {
+                            right_hole += 1;
+                        }
+                    }
+                }
                 if let Some(r) = d.iter().position(|&x| x < 0.25) {
                     good += 1;
                     ranks.push(r);
@@ -71,7 +98,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
         println!(
-            "{}: {trials} trials, with completions {any}, one near the missing part (0.25) {good}, ranked first {top}; ranks {:?}",
+            "{}: {trials} trials, with completions {any}, one near the missing part (0.25) {good}, ranked first {top}; first edit mirrors the missing part's partner {right_hole}; ranks {:?}",
             flex.name(),
             ranks
         );

@@ -207,7 +207,12 @@ pub fn completion_trial(
     let (mut fitted, _) = boxes_from_scan(&scan, &format!("{}-scan", truth.id), 10)?;
     fitted.category = truth.category.clone();
     let input = assemble(&[Source::whole(&fitted)])?.shape;
-    let c = crate::compose::optimize::compose(model, &input, opts)?;
+    // One scan, placed as scanned: its holes show in the whole shape.
+    let opts = crate::compose::optimize::ComposeOptions {
+        single_source: true,
+        ..opts.clone()
+    };
+    let c = crate::compose::optimize::compose(model, &input, &opts)?;
     // Back to the scan's frame (assembly centred the fitted boxes on their bounds).
     let (lo, hi) = fitted.bounds();
     let centre = (lo + hi) * 0.5;

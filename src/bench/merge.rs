@@ -410,16 +410,19 @@ pub struct Outcome {
     pub seconds: f64,
 }
 
-/// How close (share of the truth diagonal) an added part must come to the missing part's
-/// slot, in the output's own frame, to count as put back.
+/// How close (share of the truth diagonal) an added part must come to the missing part's slot,
+/// in the output's own frame, to count as put back, at least: the tolerance is the larger of
+/// this and the 75th percentile of the kept parts' distances to their own slots (an added part
+/// need not be placed better than the composition places the parts it kept).
 pub const SLOT_TOLERANCE: f64 = 0.1;
 
 /// Whether a composition gave a flexible trial its structure back: the truth's box count,
 /// every truth part still stood for by an input part (an original or its duplicate), and each
 /// missing part put back in its slot: an added box whose centre, mapped into the truth's frame
 /// by the per-axis scale and shift that best fit the kept parts (composition may narrow or
-/// shift a shape as a whole), is nearer the missing part than any other truth part and within
-/// [`SLOT_TOLERANCE`] of the diagonal. For an exact trial: nothing lost, nothing swapped.
+/// shift a shape as a whole), is nearer the missing part than any other truth part and as
+/// close to it as the kept parts are to theirs ([`SlotFrame::in_slot`]). For an exact trial:
+/// nothing lost, nothing swapped.
 pub fn structure_restored(p: &Prepared, output: &Shape, added: &[usize]) -> bool {
     if output.placed_boxes().len() != p.truth.placed_boxes().len() {
         return false;
@@ -440,37 +443,89 @@ pub fn structure_restored(p: &Prepared, output: &Shape, added: &[usize]) -> bool
     if missing.is_empty() {
         return true;
     }
-    // Per-axis least-squares fit output = scale * truth + shift over the kept parts' centres.
-    let pairs: Vec<(Vec3, Vec3)> = output
-        .parts
-        .iter()
-        .filter(|q| q.provenance.as_ref().is_some_and(|v| v.shape == p.truth.id))
-        .filter_map(|q| stands_for(q).map(|t| (p.truth.parts[t].obb.center, q.obb.center)))
-        .collect();
-    let diag = p.truth.diagonal().max(1e-12);
-    let n = pairs.len().max(1) as f64;
-    let tm = pairs.iter().map(|x| x.0).sum::<Vec3>() / n;
-    let om = pairs.iter().map(|x| x.1).sum::<Vec3>() / n;
-    let mut scale = Vec3::repeat(1.0);
-    for a in 0..3 {
-        let var: f64 = pairs.iter().map(|(t, _)| (t[a] - tm[a]).powi(2)).sum();
-        if var > 1e-6 * diag * diag * n {
-            let cov: f64 = pairs.iter().map(|(t, o)| (t[a] - tm[a]) * (o[a] - om[a])).sum();
-            scale[a] = (cov / var).clamp(0.25, 4.0);
-        }
-    }
-    let to_truth = |c: Vec3| Vec3::from_fn(|a, _| (c[a] - om[a]) / scale[a] + tm[a]);
+    let frame = SlotFrame::fit(p, output);
     missing.iter().all(|&m| {
         added.iter().any(|&i| {
-            let Some(q) = output.parts.get(i) else {
-                return false;
-            };
-            let c = to_truth(q.obb.center);
-            let d = |t: usize| (p.truth.parts[t].obb.center - c).norm();
-            let nearest = (0..p.truth.parts.len()).min_by(|&x, &y| d(x).total_cmp(&d(y)));
-            nearest == Some(m) && d(m) < SLOT_TOLERANCE * diag
+            output
+                .parts
+                .get(i)
+                .is_some_and(|q| frame.in_slot(&q.obb.center, m))
         })
     })
+}
+
+/// The output's frame against the truth's: per axis, the least-squares scale and shift that map
+/// the truth centres of the parts kept from the input onto their output centres.
+#[derive(Debug, Clone)]
+pub struct SlotFrame<'a> {
+    truth: &'a Shape,
+    scale: Vec3,
+    truth_mean: Vec3,
+    output_mean: Vec3,
+    /// How far from its slot a box may stand.
+    pub tolerance: f64,
+}
+
+impl<'a> SlotFrame<'a> {
+    pub fn fit(p: &'a Prepared, output: &Shape) -> Self {
+        let pairs: Vec<(Vec3, Vec3)> = output
+            .parts
+            .iter()
+            .filter_map(|q| {
+                q.provenance
+                    .as_ref()
+                    .and_then(|v| p.truth_part(v))
+                    .map(|t| (t, q))
+            })
+            .map(|(t, q)| (p.truth.parts[t].obb.center, q.obb.center))
+            .collect();
+        let diag = p.truth.diagonal().max(1e-12);
+        let n = pairs.len().max(1) as f64;
+        let truth_mean = pairs.iter().map(|x| x.0).sum::<Vec3>() / n;
+        let output_mean = pairs.iter().map(|x| x.1).sum::<Vec3>() / n;
+        let mut scale = Vec3::repeat(1.0);
+        for a in 0..3 {
+            let var: f64 = pairs.iter().map(|(t, _)| (t[a] - truth_mean[a]).powi(2)).sum();
+            if var > 1e-6 * diag * diag * n {
+                let cov: f64 = pairs
+                    .iter()
+                    .map(|(t, o)| (t[a] - truth_mean[a]) * (o[a] - output_mean[a]))
+                    .sum();
+                scale[a] = (cov / var).clamp(0.25, 4.0);
+            }
+        }
+        let mut frame = SlotFrame {
+            truth: &p.truth,
+            scale,
+            truth_mean,
+            output_mean,
+            tolerance: SLOT_TOLERANCE * diag,
+        };
+        // As accurately as the kept parts stand in their own slots (their 75th percentile).
+        let mut kept: Vec<f64> = pairs
+            .iter()
+            .map(|(t, o)| (frame.to_truth(o) - t).norm())
+            .collect();
+        kept.sort_by(f64::total_cmp);
+        if let Some(&q) = kept.get((kept.len() * 3) / 4) {
+            frame.tolerance = frame.tolerance.max(q);
+        }
+        frame
+    }
+
+    /// An output point mapped into the truth's frame.
+    pub fn to_truth(&self, c: &Vec3) -> Vec3 {
+        Vec3::from_fn(|a, _| (c[a] - self.output_mean[a]) / self.scale[a] + self.truth_mean[a])
+    }
+
+    /// Whether an output box centred at `c` stands in truth part `t`'s slot: mapped into the
+    /// truth's frame, nearer `t` than any other truth part and within [`Self::tolerance`].
+    pub fn in_slot(&self, c: &Vec3, t: usize) -> bool {
+        let c = self.to_truth(c);
+        let d = |i: usize| (self.truth.parts[i].obb.center - c).norm();
+        let nearest = (0..self.truth.parts.len()).min_by(|&x, &y| d(x).total_cmp(&d(y)));
+        nearest == Some(t) && d(t) < self.tolerance
+    }
 }
 
 /// Runs one method on a prepared trial. `model == None` is the "unadjusted input" baseline.

@@ -37,10 +37,17 @@ pub struct Args {
     /// Let adjustments leave more boxes floating (the paper's acceptance rule: energy only).
     #[arg(long)]
     no_contact_guard: bool,
-    /// Add and remove parts only through the generative decoder (no symmetry completion or
-    /// duplicate removal).
+    /// No symmetry completion or duplicate removal (parts change only through the generative
+    /// decoder, when --synthesis-candidates is above 0).
     #[arg(long)]
     no_structural_edits: bool,
+    /// Also look for structural edits after every adjustment, not only on the input as placed.
+    #[arg(long)]
+    edits_after_adjustment: bool,
+    /// Substructures the generative decoder (the paper's f_gen) tries to re-synthesise per
+    /// iteration, largest eta first (0: none).
+    #[arg(long, default_value_t = ComposeOptions::default().synthesis_candidates)]
+    synthesis_candidates: usize,
     /// Keep the initial hierarchy (no hierarchy inference).
     #[arg(long)]
     no_resample: bool,
@@ -98,6 +105,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resample: !args.no_resample,
         keep_contact: !args.no_contact_guard,
         structural_edits: !args.no_structural_edits,
+        edits_after_adjustment: args.edits_after_adjustment,
+        synthesis_candidates: args.synthesis_candidates,
         seed: args.seed,
         ..Default::default()
     };

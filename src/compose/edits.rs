@@ -522,6 +522,8 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
                     symmetry: plane,
                     copies: vec![copy],
                 };
+                let boxes = s.boxes();
+                join_sibling_group(&mut nh, at, &boxes, shape.diagonal());
             } else {
                 // Climb to the outermost group the source belongs to.
                 let mut up = parents[at];
@@ -550,6 +552,69 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
     out.id = shape.id.clone();
     out.validate()?;
     Ok(out)
+}
+
+/// Makes a new mirrored pair (group `pair`: one leaf, one copy) part of a sibling group with
+/// explicit copies and the same reflection plane (within 5% of the diagonal), as the source's
+/// own hierarchy had it: a side of a chair that lost its runner gets it back inside the group
+/// of that side, which is the structure the prior learned. The pair's member on the side of the
+/// group's generator becomes the generator.
+fn join_sibling_group(h: &mut Hierarchy, pair: NodeId, boxes: &[Obb], diag: f64) {
+    let parents = h.parents();
+    let Some(parent) = parents[pair] else {
+        return;
+    };
+    let Node::Adj { left, right } = h.nodes[parent] else {
+        return;
+    };
+    let other = if left == pair { right } else { left };
+    let (
+        Node::Sym {
+            child: gen,
+            symmetry: Symmetry::Reflect { normal, point },
+            copies,
+        },
+        Node::Sym {
+            child: pair_gen,
+            symmetry: Symmetry::Reflect {
+                normal: n2,
+                point: p2,
+            },
+            copies: pair_copies,
+        },
+    ) = (h.nodes[other].clone(), h.nodes[pair].clone())
+    else {
+        return;
+    };
+    if copies.is_empty() || normal.dot(&n2).abs() < 0.95 || normal.dot(&(p2 - point)).abs() > 0.05 * diag {
+        return;
+    }
+    let Node::Leaf { part: source } = h.nodes[pair_gen] else {
+        return;
+    };
+    let Some(&new) = pair_copies.first() else {
+        return;
+    };
+    let side = |c: Vec3| normal.dot(&(c - point)).signum();
+    let gen_parts = h.all_parts(gen);
+    let gen_centre = gen_parts.iter().map(|&p| boxes[p].center).sum::<Vec3>() / gen_parts.len().max(1) as f64;
+    let (g, c) = if side(boxes[source].center) == side(gen_centre) {
+        (source, new)
+    } else {
+        (new, source)
+    };
+    let leaf = h.push(Node::Leaf { part: g });
+    let child = h.push(Node::Adj {
+        left: gen,
+        right: leaf,
+    });
+    let mut joined = copies;
+    joined.push(c);
+    h.nodes[parent] = Node::Sym {
+        child,
+        symmetry: Symmetry::Reflect { normal, point },
+        copies: joined,
+    };
 }
 
 #[cfg(test)]
@@ -788,6 +853,53 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_completed_pair_joins_the_group_of_its_side() {
+        // A mirrored side frame (a post and a rail at z = -0.3, copies at z = +0.3) and a lone
+        // runner at z = +0.3 whose partner is missing.
+        let bar = |y: f64, z: f64, len: Vec3| Part::from_obb(Obb::axis_aligned(Vec3::new(0.0, y, z), len));
+        let parts = vec![
+            bar(0.4, -0.3, Vec3::new(0.05, 0.8, 0.05)),
+            bar(0.6, -0.3, Vec3::new(0.6, 0.05, 0.05)),
+            bar(0.4, 0.3, Vec3::new(0.05, 0.8, 0.05)),
+            bar(0.6, 0.3, Vec3::new(0.6, 0.05, 0.05)),
+            bar(0.02, 0.3, Vec3::new(0.7, 0.04, 0.06)),
+        ];
+        let plane = Symmetry::Reflect {
+            normal: Vec3::z(),
+            point: Vec3::zeros(),
+        };
+        let mut h = Hierarchy::chain(2);
+        let side = h.root;
+        let group = h.push(Node::Sym {
+            child: side,
+            symmetry: plane,
+            copies: vec![2, 3],
+        });
+        let runner = h.push(Node::Leaf { part: 4 });
+        h.root = h.push(Node::Adj {
+            left: group,
+            right: runner,
+        });
+        let s = Shape::new("frame", parts, Some(h));
+        s.validate().unwrap();
+        let edit = Edit {
+            kind: EditKind::Complete {
+                source: 4,
+                symmetry: plane,
+            },
+            evidence: 1.0,
+        };
+        let out = apply(&s, &edit).unwrap();
+        let h = out.hierarchy.as_ref().unwrap();
+        // One group: the new runner (on the generator's side) generates, the old one is its copy.
+        assert_eq!(h.type_counts().2, 1, "{h:?}");
+        assert!(matches!(h.nodes[h.root], Node::Sym { .. }));
+        assert_eq!(h.sym_instances(h.root), vec![(1, 0, 2), (1, 1, 3), (1, 5, 4)]);
+        assert!((out.parts[5].obb.center.z + 0.3).abs() < 1e-9);
+        assert_eq!(out.placed_boxes().len(), 6);
     }
 
     #[test]

@@ -64,7 +64,9 @@ pub struct ComposeOptions {
     pub seed: u64,
     /// Keep the shape after every iteration in [`Composition::history`] (for benchmarks).
     pub keep_history: bool,
-    /// Nodes tried for re-synthesis per iteration (largest eta first).
+    /// Nodes tried for re-synthesis by the generative decoder per iteration (largest eta
+    /// first; 0 = none, the default: on StructMerge the decoded substructures added false
+    /// changes and restored nothing the structural edits did not, see docs/results.md).
     pub synthesis_candidates: usize,
     /// Largest substructure (in parts) to re-synthesise (the synthesis decoder's training
     /// range).
@@ -79,13 +81,20 @@ pub struct ComposeOptions {
     /// Also try structural edits ([`super::edits`]: complete a symmetry with one hole, remove
     /// a duplicate) whose evidence passes `eta_threshold`, before decoded substructures.
     pub structural_edits: bool,
-    /// A symmetry completion is kept unless it raises the mean internal node error by more
-    /// than this fraction.
+    /// A symmetry completion proposed after adjustment is kept unless it raises the mean
+    /// internal node error by more than this fraction.
     pub edit_tolerance: f64,
-    /// Look for structural changes on the input as given, before the first hierarchy
-    /// inference and adjustment (adjustment pulls a part that lost its mirror partner onto
-    /// the plane, after which the hole no longer shows).
-    pub edits_first: bool,
+    /// Propose structural edits on the input as placed, before the first hierarchy inference
+    /// and adjustment: twins anywhere, holes in a symmetry within each source
+    /// ([`super::edits::propose_within_groups`]). Adjustment pulls a part that lost its mirror
+    /// partner onto the plane and moves twins apart, after which neither shows.
+    pub edits_on_input: bool,
+    /// The input is one consistently placed source (one shape, a scan) rather than sources
+    /// joined under the root: holes are looked for in the whole shape.
+    pub single_source: bool,
+    /// Also propose edits on the whole shape after each adjustment (more holes found in noisy
+    /// inputs, and more false ones: see docs/results.md).
+    pub edits_after_adjustment: bool,
 }
 
 impl Default for ComposeOptions {
@@ -102,14 +111,16 @@ impl Default for ComposeOptions {
             max_resyntheses: 1,
             seed: 0,
             keep_history: false,
-            synthesis_candidates: 4,
+            synthesis_candidates: 0,
             synthesis_max_parts: 12,
             synthesis_gain: 0.05,
             synthesis_max_change: 1,
             keep_contact: true,
             structural_edits: true,
             edit_tolerance: 0.1,
-            edits_first: true,
+            edits_on_input: true,
+            single_source: false,
+            edits_after_adjustment: false,
         }
     }
 }
@@ -424,7 +435,8 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     let mut resyntheses = 0;
     let mut log = Vec::new();
     let mut history = Vec::new();
-    let structure_pass = opts.edits_first && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
+    let structure_pass =
+        opts.structural_edits && opts.edits_on_input && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
     for iteration in 0..opts.iterations + usize::from(structure_pass) {
         // The structure pass: only structural changes, on the input's geometry.
         let settle = !(structure_pass && iteration == 0);
@@ -475,15 +487,23 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             let mut candidates: Vec<Candidate> = Vec::new();
             if opts.structural_edits {
                 let proposed = if settle {
-                    super::edits::propose(&shape, reach)
+                    if opts.edits_after_adjustment {
+                        super::edits::propose(&shape, reach)
+                    } else {
+                        Vec::new()
+                    }
                 } else {
-                    // On the input as placed, twins anywhere, holes only within a source:
-                    // across roughly placed sources every symmetry shows holes.
-                    super::edits::propose(&shape, reach)
-                        .into_iter()
-                        .filter(|e| matches!(e.kind, super::edits::EditKind::Remove { .. }))
-                        .chain(super::edits::propose_within_groups(&shape, reach))
-                        .collect()
+                    // On the input as placed: twins anywhere, holes within a source (across
+                    // roughly placed sources every symmetry shows holes).
+                    let all = super::edits::propose(&shape, reach);
+                    if opts.single_source {
+                        all
+                    } else {
+                        all.into_iter()
+                            .filter(|e| matches!(e.kind, super::edits::EditKind::Remove { .. }))
+                            .chain(super::edits::propose_within_groups(&shape, reach))
+                            .collect()
+                    }
                 };
                 let mut edits: Vec<_> = proposed
                     .into_iter()
@@ -505,7 +525,13 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                             vec![],
                             format!("added a part completing a {} symmetry", symmetry.kind_name()),
                             // (At least a hair above, so a perfect shape can still grow.)
-                            current_mean * (1.0 + opts.edit_tolerance) + 1e-12,
+                            if settle {
+                                current_mean * (1.0 + opts.edit_tolerance) + 1e-12
+                            } else {
+                                // A hole within a source is the geometry's own verdict, as a
+                                // twin is; on the unadjusted input the prior is no judge.
+                                f64::INFINITY
+                            },
                         ),
                     };
                     candidates.push(Candidate {
@@ -721,7 +747,7 @@ mod tests {
         let input = stool(&CORNERS[..3]);
         let opts = ComposeOptions {
             eta_threshold: 0.7,
-            synthesis_candidates: 0,
+            single_source: true,
             ..ComposeOptions::default()
         };
         let out = compose(&oracle, &input, &opts).unwrap();

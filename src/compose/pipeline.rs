@@ -234,7 +234,11 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         ),
         other => other,
     })?;
-    let composition = compose(&model, &assembly.shape, &job.options)?;
+    let options = ComposeOptions {
+        single_source: job.options.single_source || job.sources.len() == 1,
+        ..job.options.clone()
+    };
+    let composition = compose(&model, &assembly.shape, &options)?;
 
     let dir = &job.out_dir;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;

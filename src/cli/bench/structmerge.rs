@@ -68,6 +68,9 @@ pub struct Args {
     /// Structural edits off (the generative decoder alone adds and removes parts).
     #[arg(long)]
     no_edits: bool,
+    /// Also look for structural edits after every adjustment (flexible experiment).
+    #[arg(long)]
+    edits_after_adjustment: bool,
     /// Box noise of the fixed setting (iteration and flexible experiments), x the diagonal.
     #[arg(long, default_value_t = Plan::default().fixed_noise)]
     noise: f64,
@@ -149,6 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_resyntheses: args.max_resyntheses,
         edit_tolerance: args.edit_tolerance,
         structural_edits: !args.no_edits,
+        edits_after_adjustment: args.edits_after_adjustment,
         ..ComposeOptions::default()
     };
     let progress = std::io::stderr().is_terminal();
