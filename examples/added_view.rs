@@ -1,6 +1,7 @@
-//! Pictures of flexible StructMerge merges (noise 0.05, distance 0.2, eta_T 0.7): truth, input
-//! and output of the first eight merges missing their lowest part that got a part added (or,
-//! with EXACT=1, of plain merges), coloured by provenance (added parts blue).
+//! Pictures of flexible StructMerge merges (distance 0.2, eta_T 0.7, noise from env NOISE,
+//! default 0.05): truth, input and output of the first eight merges (first partition of each
+//! test shape) missing their lowest part (with EXACT=1: plain merges), coloured by provenance
+//! (added parts blue), captioned with whether the structure was restored.
 //! `cargo run --release --example added_view -- <dataset> <model> <out.png>`
 use scores::bench::merge::{prepare, Flex, Pick, Setting};
 use scores::bench::structmerge::partitions;
@@ -28,7 +29,10 @@ fn main() -> anyhow::Result<()> {
                 s,
                 &case,
                 &Setting {
-                    noise: 0.05,
+                    noise: std::env::var("NOISE")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0.05),
                     distance: 0.2,
                     flex: if std::env::var("EXACT").is_ok() {
                         Flex::Exact
@@ -39,14 +43,13 @@ fn main() -> anyhow::Result<()> {
                 0,
             )?;
             let c = compose(&model, &p.input, &opts)?;
-            if c.added.is_empty() && std::env::var("EXACT").is_err() {
-                continue;
-            }
+            let restored = scores::bench::merge::structure_restored(&p, &c.shape, &c.added);
             items_store.push((
                 p.truth.clone(),
                 p.input.clone(),
                 c.shape.clone(),
-                format!("{:?}", c.changes),
+                format!("{restored} {:?}", c.changes),
+                restored,
             ));
         }
     }
@@ -54,7 +57,7 @@ fn main() -> anyhow::Result<()> {
     let mut ro = RenderOptions::gallery(vec![View::ThreeQuarter, View::Top]);
     ro.color_by = scores::render::ColorBy::Provenance { sources: vec![] };
     let mut tiles = Vec::new();
-    for (t, i, o, ch) in &items_store {
+    for (t, i, o, ch, restored) in &items_store {
         let mut items = Vec::new();
         println!("{} {}", t.id, ch);
         items.push(RenderItem {
@@ -66,7 +69,14 @@ fn main() -> anyhow::Result<()> {
             ..RenderItem::new(i, None)
         });
         items.push(RenderItem {
-            caption: Some("output".into()),
+            caption: Some(
+                if *restored {
+                    "output: restored"
+                } else {
+                    "output: not restored"
+                }
+                .into(),
+            ),
             ..RenderItem::new(o, None)
         });
         tiles.push(render_items(&items, &ro)?);

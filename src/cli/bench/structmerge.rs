@@ -62,7 +62,8 @@ pub struct Args {
     /// Re-synthesis: most substructures re-synthesised per composition.
     #[arg(long, default_value_t = ComposeOptions::default().max_resyntheses)]
     max_resyntheses: usize,
-    /// Structural edits: how much a kept edit may raise the mean internal node error.
+    /// Structural edits after adjustment: how much a kept completion may raise the mean
+    /// internal node error.
     #[arg(long, default_value_t = ComposeOptions::default().edit_tolerance)]
     edit_tolerance: f64,
     /// Structural edits off (the generative decoder alone adds and removes parts).
