@@ -10,23 +10,59 @@ use scores::io::save_shape;
 use scores::model::Model;
 use std::path::PathBuf;
 
+/// The options `scores complete` and `scores bench scan` share.
+#[derive(clap::Args)]
+pub struct CompletionArgs {
+    /// Trained model folder.
+    #[arg(long, default_value = "models/chair")]
+    pub model: PathBuf,
+    /// Re-synthesis threshold (1 = only rectify the fitted boxes, never add or remove parts).
+    #[arg(long, default_value_t = 0.7)]
+    pub eta: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Let local adjustment move the scanned boxes too (the paper's rectification; on synthetic
+    /// scans it moves accurate boxes away, see docs/results.md).
+    #[arg(long)]
+    pub rectify: bool,
+    /// Re-synthesis candidates from the decoder per iteration (0: structural edits only).
+    #[arg(long, default_value_t = 0)]
+    pub synthesis_candidates: usize,
+    /// Replace the results of an earlier run in the output folder.
+    #[arg(long)]
+    pub force: bool,
+}
+
+impl CompletionArgs {
+    /// Composition options for a scan (checked).
+    pub fn options(&self) -> anyhow::Result<ComposeOptions> {
+        anyhow::ensure!(
+            self.eta.is_finite() && self.eta >= 0.0,
+            "--eta must be a number >= 0"
+        );
+        Ok(ComposeOptions {
+            eta_threshold: self.eta,
+            seed: self.seed,
+            adjust: self.rectify,
+            synthesis_candidates: self.synthesis_candidates,
+            ..Default::default()
+        })
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// The scan: a text file of `x y z label` lines (label = segment).
     #[arg(long)]
     scan: PathBuf,
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    common: CompletionArgs,
     /// Category of the scanned shape (the model's when omitted).
     #[arg(long)]
     category: Option<String>,
     /// Segments with fewer points are left out.
     #[arg(long, default_value_t = 20)]
     min_points: usize,
-    /// Re-synthesis threshold (1 = only rectify the fitted boxes, never add or remove parts).
-    #[arg(long, default_value_t = 0.7)]
-    eta: f64,
     #[arg(long, default_value_t = 20)]
     iterations: usize,
     /// Scale the fitted boxes so their bounding diagonal has this length (the model's data's).
@@ -38,28 +74,16 @@ pub struct Args {
     /// Dataset folder whose part meshes fill the boxes (none: boxes only).
     #[arg(long)]
     parts_db: Option<PathBuf>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Let local adjustment move the scanned boxes too (the paper's rectification; on synthetic
-    /// scans it moves accurate boxes away, see docs/results.md).
-    #[arg(long)]
-    rectify: bool,
-    /// Re-synthesis candidates from the decoder per iteration (0: structural edits only).
-    #[arg(long, default_value_t = 0)]
-    synthesis_candidates: usize,
     /// Output folder: scan_boxes.json (the fitted boxes) and what `scores compose` writes.
     #[arg(short, long)]
     out: PathBuf,
-    /// Replace the results of an earlier run in the output folder.
-    #[arg(long)]
-    force: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.eta.is_finite() && args.eta >= 0.0,
-        "--eta must be a number >= 0"
-    );
+    let options = ComposeOptions {
+        iterations: args.iterations,
+        ..args.common.options()?
+    };
     let scan = read_scan(&args.scan)?;
     let id = args
         .scan
@@ -70,15 +94,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("fitting boxes to {}", args.scan.display()))?;
     let category = match args.category {
         Some(c) => Some(c),
-        None => Model::load(&args.model)
-            .with_context(|| format!("loading the model {}", args.model.display()))?
+        None => Model::load(&args.common.model)
+            .with_context(|| format!("loading the model {}", args.common.model.display()))?
             .config
             .category
             .clone(),
     };
     boxes.category = category;
     let fitted = args.out.join("scan_boxes.json");
-    if fitted.exists() && !args.force {
+    if fitted.exists() && !args.common.force {
         anyhow::bail!(
             "{} holds results of an earlier run; choose another folder or pass --force",
             args.out.display()
@@ -103,7 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // Composition centres its sources; the offset puts the result back in the scan's frame.
     let (lo, hi) = boxes.bounds();
     let job = ComposeJob {
-        model_dir: args.model,
+        model_dir: args.common.model,
         sources: vec![SourceSpec {
             path: fitted,
             parts: None,
@@ -113,16 +137,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } else {
             vec![]
         },
-        options: ComposeOptions {
-            eta_threshold: args.eta,
-            iterations: args.iterations,
-            seed: args.seed,
-            adjust: args.rectify,
-            synthesis_candidates: args.synthesis_candidates,
-            ..Default::default()
-        },
+        options,
         out_dir: args.out.clone(),
-        overwrite: args.force,
+        overwrite: args.common.force,
         any_category: false,
         scale_to: args.scale_to,
         parts_db: args.parts_db,

@@ -5,7 +5,6 @@ use anyhow::Context;
 use rand::SeedableRng;
 use rayon::prelude::*;
 use scores::apps::scan::{completion_trial, ScanTrial};
-use scores::compose::optimize::ComposeOptions;
 use scores::error::write_file;
 use scores::io::{DatasetIndex, Split};
 use scores::model::Model;
@@ -17,8 +16,8 @@ pub struct Args {
     /// Dataset folder (index.json) whose test shapes are scanned.
     #[arg(long)]
     data: PathBuf,
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    common: crate::cli::complete::CompletionArgs,
     #[arg(long, default_value_t = 100)]
     shapes: usize,
     /// Points per unit area of box surface.
@@ -27,21 +26,9 @@ pub struct Args {
     /// Point noise, relative to the shape diagonal.
     #[arg(long, default_value_t = 0.005)]
     noise: f64,
-    #[arg(long, default_value_t = 0.7)]
-    eta: f64,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Let local adjustment move the scanned boxes too (the paper's rectification).
-    #[arg(long)]
-    rectify: bool,
-    /// Re-synthesis candidates from the decoder per iteration (0: structural edits only).
-    #[arg(long, default_value_t = 0)]
-    synthesis_candidates: usize,
     /// Output folder: scan.csv, scan.json, scan.png.
     #[arg(short, long)]
     out: PathBuf,
-    #[arg(long)]
-    force: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -53,25 +40,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.noise >= 0.0 && args.noise.is_finite(),
         "--noise must be >= 0"
     );
-    if args.out.join("scan.json").exists() && !args.force {
+    let opts = args.common.options()?;
+    if args.out.join("scan.json").exists() && !args.common.force {
         anyhow::bail!(
             "{} holds earlier results; pass --force to replace them",
             args.out.display()
         );
     }
-    let model =
-        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let model = Model::load(&args.common.model)
+        .with_context(|| format!("loading the model {}", args.common.model.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let mut shapes = index.load_shapes(&args.data, Some(Split::Test))?;
     shapes.retain(|s| s.parts.len() >= 3);
     shapes.truncate(args.shapes);
-    let opts = ComposeOptions {
-        eta_threshold: args.eta,
-        seed: args.seed,
-        adjust: args.rectify,
-        synthesis_candidates: args.synthesis_candidates,
-        ..Default::default()
-    };
     let start = std::time::Instant::now();
     let results: Vec<_> = shapes
         .par_iter()
@@ -80,8 +61,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             [true, false].into_iter().map({
                 let (model, opts) = (&model, &opts);
                 move |drop| {
-                    let mut rng =
-                        rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ (i as u64 * 2 + drop as u64));
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                        args.common.seed ^ (i as u64 * 2 + drop as u64),
+                    );
                     completion_trial(model, s, drop, args.density, args.noise, opts, &mut rng)
                         .map(|r| (s, r))
                         .map_err(|e| format!("{}: {e}", s.id))
