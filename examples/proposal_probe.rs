@@ -40,7 +40,7 @@ fn main() -> anyhow::Result<()> {
                 trials += 1;
                 let reach = 0.15 * p.input.diagonal();
                 let proposed = if std::env::var("WITHIN").is_ok() {
-                    propose_within_groups(&p.input, reach)
+                    propose_within_groups(&p.input, reach, None)
                 } else {
                     propose(&p.input, reach)
                 };

@@ -201,7 +201,7 @@ impl Population {
                     attempts.push(refused(generation, &id, host, donor, "nothing of the host left"));
                     continue;
                 }
-                let input = assemble(&[
+                let assembly = assemble(&[
                     Source {
                         parts: Some(keep.clone()),
                         ..Source::whole(host)
@@ -211,8 +211,8 @@ impl Population {
                         offset,
                         ..Source::whole(donor)
                     },
-                ])?
-                .shape;
+                ])?;
+                let input = assembly.shape;
                 let c = compose(
                     model,
                     &input,
@@ -221,6 +221,7 @@ impl Population {
                             .compose
                             .seed
                             .wrapping_add(generation as u64 * 1000 + 2 * k as u64 + t as u64),
+                        source_of: Some(assembly.source_of),
                         ..opts.compose.clone()
                     },
                 )?;

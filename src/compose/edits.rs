@@ -287,24 +287,33 @@ fn slot_taken<'a>(m: &Obb, boxes: impl IntoIterator<Item = &'a Obb>, diag: f64) 
     })
 }
 
-/// Symmetry completions found within each of the two groups under the root (in a fresh
-/// composition, the sources as placed): a source's own parts keep their places relative to each
-/// other when the sources are only roughly placed, so a hole in its symmetry shows there before
-/// any adjustment. The slot must be free in the whole shape. Indices and evidence as
-/// [`propose`]'s, evidence from the group alone.
-pub fn propose_within_groups(shape: &Shape, reach: f64) -> Vec<Edit> {
+/// Symmetry completions found within each source of a fresh composition: `source_of` gives
+/// each part's source; without it the two groups under the root are taken for the sources (as
+/// assembly joins two sources and StructMerge builds its inputs). A source's own parts keep
+/// their places relative to each other when the sources are only roughly placed, so a hole in
+/// its symmetry shows there before any adjustment. The slot must be free in the whole shape.
+/// Indices and evidence as [`propose`]'s, evidence from the source alone.
+pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usize]>) -> Vec<Edit> {
     let Some(h) = &shape.hierarchy else {
         return Vec::new();
     };
-    let Node::Adj { left, right } = h.nodes[h.root] else {
-        return Vec::new();
+    let groups: Vec<Vec<usize>> = match source_of {
+        Some(of) if of.len() == shape.parts.len() => {
+            let n = of.iter().copied().max().map_or(0, |m| m + 1);
+            (0..n)
+                .map(|g| (0..of.len()).filter(|&p| of[p] == g).collect())
+                .collect()
+        }
+        _ => match h.nodes[h.root] {
+            Node::Adj { left, right } => vec![h.all_parts(left), h.all_parts(right)],
+            _ => return Vec::new(),
+        },
     };
     let placed = shape.placed_boxes();
     let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
     let diag = shape.diagonal();
     let mut out = Vec::new();
-    for top in [left, right] {
-        let parts = h.all_parts(top);
+    for parts in groups {
         if parts.len() < 3 {
             continue;
         }
@@ -709,7 +718,7 @@ mod tests {
                 .collect()
         };
         // Within the sources: the stool's missing leg, and nothing from the (symmetric) arms.
-        let within = propose_within_groups(&s, 0.1);
+        let within = propose_within_groups(&s, 0.1, None);
         let found = images(&within);
         assert_eq!(found.len(), 1, "{within:?}");
         assert!(found[0].corner_distance(&leg(0.25, 0.25)) < 1e-9);
@@ -727,7 +736,14 @@ mod tests {
             ..leg(0.25, 0.25)
         };
         let s = two_sources(shift, Some(taken));
-        assert!(propose_within_groups(&s, 0.1).is_empty());
+        assert!(propose_within_groups(&s, 0.1, None).is_empty());
+        // Sources given explicitly: the same as the root's groups here.
+        let s = two_sources(shift, None);
+        let of: Vec<usize> = (0..s.parts.len()).map(|p| usize::from(p >= 4)).collect();
+        assert_eq!(propose_within_groups(&s, 0.1, Some(&of)), within);
+        // All parts called one source: the displaced groups make other holes.
+        let one = vec![0; s.parts.len()];
+        assert!(propose_within_groups(&s, 0.1, Some(&one)).len() > 1);
     }
 
     #[test]

@@ -92,6 +92,9 @@ pub struct ComposeOptions {
     /// The input is one consistently placed source (one shape, a scan) rather than sources
     /// joined under the root: holes are looked for in the whole shape.
     pub single_source: bool,
+    /// The source of each input part (as [`super::init::Assembly::source_of`]), for finding
+    /// holes within each source; `None`: the two groups under the root.
+    pub source_of: Option<Vec<usize>>,
     /// Also propose edits on the whole shape after each adjustment (more holes found in noisy
     /// inputs, and more false ones: see docs/results.md).
     pub edits_after_adjustment: bool,
@@ -120,6 +123,7 @@ impl Default for ComposeOptions {
             edit_tolerance: 0.1,
             edits_on_input: true,
             single_source: false,
+            source_of: None,
             edits_after_adjustment: false,
         }
     }
@@ -414,6 +418,18 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     if input.hierarchy.is_none() {
         return Err(Error::invalid("composition", "the input needs a hierarchy"));
     }
+    if let Some(of) = &opts.source_of {
+        if of.len() != input.parts.len() {
+            return Err(Error::invalid(
+                "composition",
+                format!(
+                    "{} source indices given for {} parts",
+                    of.len(),
+                    input.parts.len()
+                ),
+            ));
+        }
+    }
     if opts.eta_threshold < 1.0 && opts.max_resyntheses > 0 {
         if let Some(e) = model.refuses_synthesis() {
             return Err(e);
@@ -501,7 +517,11 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                     } else {
                         all.into_iter()
                             .filter(|e| matches!(e.kind, super::edits::EditKind::Remove { .. }))
-                            .chain(super::edits::propose_within_groups(&shape, reach))
+                            .chain(super::edits::propose_within_groups(
+                                &shape,
+                                reach,
+                                opts.source_of.as_deref(),
+                            ))
                             .collect()
                     }
                 };

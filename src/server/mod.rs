@@ -259,7 +259,8 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
             ..Source::whole(b)
         },
     ];
-    let input = assemble(&sources)?.shape;
+    let assembly = assemble(&sources)?;
+    let input = assembly.shape;
     let start = std::time::Instant::now();
     let c = compose(
         &state.model,
@@ -267,6 +268,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         &ComposeOptions {
             eta_threshold: req.eta,
             iterations: req.iterations,
+            source_of: Some(assembly.source_of),
             ..Default::default()
         },
     )?;
