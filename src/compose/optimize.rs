@@ -405,11 +405,15 @@ fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>
 
 /// Runs the optimisation on an assembled input shape (parts + initial hierarchy).
 ///
-/// Each iteration: hierarchy inference (never raises the energy), then local adjustment, kept
-/// only if it lowers the energy, then at most one structural change (at most `max_resyntheses`
-/// in all): a structural edit whose evidence exceeds the threshold, or else a re-synthesis of a
-/// substructure whose eta does. Stops when the energy falls by less than
-/// `tolerance` (relative) in an iteration without re-synthesis, or after `iterations`.
+/// Below eta_T = 1, a structure pass comes first (logged as iteration 0): structural edits on
+/// the input as placed ([`ComposeOptions::edits_on_input`]). Then each iteration: hierarchy
+/// inference (never raises the energy), then local adjustment, kept only if it lowers the
+/// energy, then at most one structural change (at most `max_resyntheses` in all, the structure
+/// pass's included): a structural edit whose evidence exceeds the threshold (with
+/// [`ComposeOptions::edits_after_adjustment`]), or else a re-synthesis of a substructure whose
+/// eta does (with [`ComposeOptions::synthesis_candidates`]). Stops when the energy falls by
+/// less than `tolerance` (relative) in an iteration without re-synthesis, or after
+/// `iterations`.
 pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
     input.validate()?;
     if input.parts.len() < 2 {
