@@ -51,7 +51,8 @@ pub enum ColorBy {
     Part,
     /// By provenance source shape: `sources[0]` red, `sources[1]` green, ...; sources not listed
     /// follow in order of first appearance; parts without provenance are blue, except in a shape
-    /// that is itself listed (a source shape's own parts come from it).
+    /// that is itself listed and has no provenance at all (a source shape's own parts come from
+    /// it).
     Provenance { sources: Vec<String> },
 }
 
@@ -93,7 +94,12 @@ pub fn part_colors(shape: &Shape, by: &ColorBy) -> Vec<Rgb> {
         ColorBy::Part => (0..shape.parts.len()).map(palette_color).collect(),
         ColorBy::Provenance { sources } => {
             let mut order: Vec<&str> = sources.iter().map(String::as_str).collect();
-            let own = order.contains(&shape.id.as_str()).then_some(shape.id.as_str());
+            // A listed source drawn itself: its parts (without provenance) are its own. A shape
+            // whose parts carry provenance is a result, even under a source's id (a composition
+            // of one source): its parts without one are synthesised.
+            let own = (order.contains(&shape.id.as_str())
+                && shape.parts.iter().all(|p| p.provenance.is_none()))
+            .then_some(shape.id.as_str());
             shape
                 .parts
                 .iter()
@@ -166,5 +172,8 @@ mod tests {
         // A listed source shape's own parts take its colour.
         let a = Shape::new("a", vec![part(None)], None);
         assert_eq!(part_colors(&a, &by), vec![SOURCE_COLORS[0]]);
+        // A composition of one source keeps its id, but its new part is synthesised.
+        let one = Shape::new("a", vec![part(Some("a")), part(None)], None);
+        assert_eq!(part_colors(&one, &by), vec![SOURCE_COLORS[0], NO_SOURCE_COLOR]);
     }
 }
