@@ -1,10 +1,9 @@
 //! How large composed shapes come out: for StructMerge trials, the scale of the similarity fit of
 //! output part centres (by provenance) to their truth, and the ratio of bounding diagonals.
 //! `cargo run --release --example scale_probe -- <dataset> <model> [noise] [distance] [flex]`
-use scores::bench::merge::{prepare, score, Flex, Pick, Prepared, Setting};
-use scores::bench::structmerge::partitions;
+mod common;
+use scores::bench::merge::{score, Flex, Pick, Prepared, Setting};
 use scores::compose::optimize::{compose, ComposeOptions};
-use scores::io::dataset::{DatasetIndex, Split};
 use scores::model::Model;
 use scores::structure::Shape;
 type V = nalgebra::Vector3<f64>;
@@ -40,10 +39,6 @@ fn main() -> anyhow::Result<()> {
         Some("missing") => Flex::Missing(Pick::Lowest),
         _ => Flex::Exact,
     };
-    let index = DatasetIndex::load(&data)?;
-    let mut shapes = index.load_shapes(&data, Some(Split::Test))?;
-    shapes.retain(|s| s.parts.len() >= 3);
-    shapes.truncate(100);
     let opts = ComposeOptions {
         eta_threshold: 1.0,
         ..Default::default()
@@ -51,35 +46,28 @@ fn main() -> anyhow::Result<()> {
     let (mut si, mut so, mut spi, mut spo, mut di, mut dout, mut ei, mut eo) =
         (vec![], vec![], vec![], vec![], vec![], vec![], 0.0, 0.0);
     let mut lens: Vec<f64> = Vec::new();
-    for s in &shapes {
-        for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(2) {
-            let p = prepare(
-                s,
-                &case,
-                &Setting {
-                    noise,
-                    distance,
-                    flex,
-                },
-                0,
-            )?;
-            let c = compose(&model, &p.input, &opts)?;
-            let (a, b) = fit(&p.input, &p);
-            si.push(a);
-            spi.push(b);
-            let (a, b) = fit(&c.shape, &p);
-            so.push(a);
-            spo.push(b);
-            for q in &c.shape.parts {
-                if let Some(t) = q.provenance.as_ref().and_then(|v| p.truth_part(v)) {
-                    lens.push(q.obb.lengths.sum() / p.truth.parts[t].obb.lengths.sum());
-                }
+    let setting = Setting {
+        noise,
+        distance,
+        flex,
+    };
+    for (_, p) in common::trials(&data, 100, 2, setting)? {
+        let c = compose(&model, &p.input, &opts)?;
+        let (a, b) = fit(&p.input, &p);
+        si.push(a);
+        spi.push(b);
+        let (a, b) = fit(&c.shape, &p);
+        so.push(a);
+        spo.push(b);
+        for q in &c.shape.parts {
+            if let Some(t) = q.provenance.as_ref().and_then(|v| p.truth_part(v)) {
+                lens.push(q.obb.lengths.sum() / p.truth.parts[t].obb.lengths.sum());
             }
-            di.push(p.input.diagonal() / p.truth.diagonal());
-            dout.push(c.shape.diagonal() / p.truth.diagonal());
-            ei += score(&p.input, &p.truth).error;
-            eo += score(&c.shape, &p.truth).error;
         }
+        di.push(p.input.diagonal() / p.truth.diagonal());
+        dout.push(c.shape.diagonal() / p.truth.diagonal());
+        ei += score(&p.input, &p.truth).error;
+        eo += score(&c.shape, &p.truth).error;
     }
     let n = si.len() as f64;
 

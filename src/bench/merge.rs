@@ -614,6 +614,14 @@ mod tests {
         }
     }
 
+    /// The lowest part left out, neither noise nor displacement.
+    fn missing_lowest() -> Setting {
+        Setting {
+            flex: Flex::Missing(Pick::Lowest),
+            ..exact()
+        }
+    }
+
     #[test]
     fn clean_input_scores_zero_and_noise_costs() {
         let s = chair();
@@ -646,11 +654,7 @@ mod tests {
     #[test]
     fn missing_and_redundant_parts_are_counted() {
         let s = chair();
-        let missing = Setting {
-            noise: 0.0,
-            distance: 0.0,
-            flex: Flex::Missing(Pick::Lowest),
-        };
+        let missing = missing_lowest();
         let p = prepare(&s, &case(), &missing, 1).unwrap();
         // The truth has the leg's mirror as a part of its own; one leg is gone.
         assert_eq!(p.truth.parts.len(), 4);
@@ -684,11 +688,7 @@ mod tests {
             a: vec![1, 2],
             b: vec![0],
         };
-        let missing = Setting {
-            noise: 0.0,
-            distance: 0.0,
-            flex: Flex::Missing(Pick::Lowest),
-        };
+        let missing = missing_lowest();
         let p = prepare(&s, &case, &missing, 1).unwrap();
         let seat = p
             .truth
@@ -713,11 +713,7 @@ mod tests {
     #[test]
     fn a_missing_part_counts_as_restored_only_in_its_slot() {
         let s = chair();
-        let missing = Setting {
-            noise: 0.0,
-            distance: 0.0,
-            flex: Flex::Missing(Pick::Lowest),
-        };
+        let missing = missing_lowest();
         let p = prepare(&s, &case(), &missing, 1).unwrap();
         assert!(!structure_restored(&p, &p.input, &[]), "a leg short");
         let gone = p.truth.parts[p.missing_parts()[0]].obb;

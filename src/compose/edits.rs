@@ -185,16 +185,23 @@ fn leaf_of(h: &Hierarchy, part: usize) -> Option<NodeId> {
     })
 }
 
-/// Edits the shape's geometry asks for. `reach` (an absolute distance, compared with
-/// [`Obb::corner_distance`]) is how close a mirror image must come to a box to count as that box.
+/// Edits the shape's geometry asks for: [`propose_removals`] then [`propose_completions`].
+/// `reach` (an absolute distance, compared with [`Obb::corner_distance`]) is how close a mirror
+/// image must come to a box to count as that box.
 pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
+    let mut out = propose_removals(shape);
+    out.extend(propose_completions(shape, reach));
+    out
+}
+
+/// Removals: an editable part with a twin among the other boxes.
+pub fn propose_removals(shape: &Shape) -> Vec<Edit> {
     let Some(h) = &shape.hierarchy else {
         return Vec::new();
     };
     let parents = h.parents();
     let placed: Vec<(usize, Obb)> = shape.placed_boxes().iter().map(|b| (b.part, b.obb)).collect();
     let mut out = Vec::new();
-    // Removals: an editable part with a twin among the other boxes.
     for id in h.post_order() {
         let Node::Leaf { part } = h.nodes[id] else {
             continue;
@@ -215,9 +222,18 @@ pub fn propose(shape: &Shape, reach: f64) -> Vec<Edit> {
             });
         }
     }
+    out
+}
+
+/// Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image lands
+/// in free space (see [`propose`] for `reach`).
+pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
+    if shape.hierarchy.is_none() {
+        return Vec::new();
+    }
+    let placed: Vec<(usize, Obb)> = shape.placed_boxes().iter().map(|b| (b.part, b.obb)).collect();
+    let mut out = Vec::new();
     let diag = shape.diagonal();
-    // Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image
-    // lands in free space.
     let offer = |out: &mut Vec<Edit>, source: usize, symmetry: Symmetry, evidence: f64| {
         let m = symmetry.apply(&placed[source].1, 1);
         let crowded = slot_taken(&m, placed.iter().map(|(_, o)| o), diag);
@@ -326,7 +342,7 @@ pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usiz
             Some(sub_h),
         );
         let sub_placed = sub.placed_boxes();
-        for e in propose(&sub, reach) {
+        for e in propose_completions(&sub, reach) {
             let EditKind::Complete { source, symmetry } = e.kind else {
                 continue;
             };

@@ -55,13 +55,13 @@ impl CompositionModel for Model {
     }
 
     fn refuses_synthesis(&self) -> Option<Error> {
+        // The global baseline has no synthesis decoder: it cannot add or remove parts.
         self.config.ablations.global.then(super::baseline::no_synthesis)
     }
 
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
-        if self.config.ablations.global {
-            // The global baseline has no synthesis decoder: it cannot add or remove parts.
-            return Err(super::baseline::no_synthesis());
+        if let Some(e) = self.refuses_synthesis() {
+            return Err(e);
         }
         let boxes = &canonical_boxes(self, boxes)[..];
         let tree = TreeRef { boxes, hierarchy: h };

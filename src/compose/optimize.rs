@@ -515,19 +515,13 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 } else {
                     // On the input as placed: twins anywhere, holes within a source (across
                     // roughly placed sources every symmetry shows holes).
-                    let all = super::edits::propose(&shape, reach);
-                    if opts.single_source {
-                        all
+                    let mut edits = super::edits::propose_removals(&shape);
+                    edits.extend(if opts.single_source {
+                        super::edits::propose_completions(&shape, reach)
                     } else {
-                        all.into_iter()
-                            .filter(|e| matches!(e.kind, super::edits::EditKind::Remove { .. }))
-                            .chain(super::edits::propose_within_groups(
-                                &shape,
-                                reach,
-                                opts.source_of.as_deref(),
-                            ))
-                            .collect()
-                    }
+                        super::edits::propose_within_groups(&shape, reach, opts.source_of.as_deref())
+                    });
+                    edits
                 };
                 let mut edits: Vec<_> = proposed
                     .into_iter()
