@@ -21,6 +21,7 @@ fn main() -> anyhow::Result<()> {
     };
     let opts = ComposeOptions {
         keep_history: true,
+        keep_contact: common::env_number("CONTACT", 1.0) > 0.0,
         ..Default::default()
     };
     let trials = common::trials(&data, 100, 2, setting)?;
@@ -29,10 +30,10 @@ fn main() -> anyhow::Result<()> {
     for (_, p) in &trials {
         let c = compose(&model, &p.input, &opts)?;
         let frame = SlotFrame::fit(p, &c.shape);
-        for q in &c.shape.parts {
-            if let Some(t) = q.provenance.as_ref().and_then(|v| p.truth_part(v)) {
+        for (i, q) in c.shape.parts.iter().enumerate() {
+            if q.provenance.as_ref().and_then(|v| p.truth_part(v)).is_some() {
                 kept += 1;
-                kept_ok += usize::from(frame.in_slot(&q.obb.center, t));
+                kept_ok += usize::from(frame.kept_in_slot(&c.shape, i));
             }
         }
         let first = &c.history[0];

@@ -1,12 +1,15 @@
 //! What the StructMerge probes share: the trials they look at.
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
 use scores::bench::merge::{prepare, Prepared, Setting};
 use scores::bench::structmerge::partitions;
 use scores::io::dataset::{DatasetIndex, Split};
 use scores::structure::Shape;
 use std::path::Path;
 
-/// The first `cases` partitions of each of the first `shapes` test shapes of three or more
-/// parts (in id order), prepared under `setting` with seed 0.
+/// The trials `scores bench structmerge --shapes <shapes> --cases <cases>` (seed 0) runs: the
+/// same seeded choice of test shapes, their first `cases` partitions, prepared under `setting`
+/// (trials that cannot be prepared, e.g. a two-part shape missing a part, are left out).
 pub fn trials(
     data: &Path,
     shapes: usize,
@@ -15,13 +18,19 @@ pub fn trials(
 ) -> anyhow::Result<Vec<(Shape, Prepared)>> {
     let index = DatasetIndex::load(data)?;
     let mut all = index.load_shapes(data, Some(Split::Test))?;
-    all.retain(|s| s.parts.len() >= 3);
+    all.retain(|s| s.parts.len() >= 2 && s.hierarchy.is_some());
+    all.sort_by(|a, b| a.id.cmp(&b.id));
+    all.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0));
     all.truncate(shapes);
     let mut out = Vec::new();
     for s in all {
-        for case in partitions(&s.id, s.parts.len(), 0).into_iter().take(cases) {
-            let p = prepare(&s, &case, &setting, 0)?;
-            out.push((s.clone(), p));
+        for case in partitions(&s.id, s.parts.len().min(63), 0)
+            .into_iter()
+            .take(cases)
+        {
+            if let Ok(p) = prepare(&s, &case, &setting, 0) {
+                out.push((s.clone(), p));
+            }
         }
     }
     Ok(out)

@@ -421,20 +421,15 @@ pub const SLOT_TOLERANCE: f64 = 0.1;
 /// missing part put back in its slot: an added box whose centre, mapped into the truth's frame
 /// by the per-axis scale and shift that best fit the kept parts (composition may narrow or
 /// shift a shape as a whole), is nearer the missing part than any other truth part and as
-/// close to it as the kept parts are to theirs ([`SlotFrame::in_slot`]). For an exact trial:
-/// nothing lost, nothing swapped.
+/// close to it as the kept parts are to theirs ([`SlotFrame::slot_of`]). Instances of one
+/// symmetry orbit are interchangeable (a swivel base turned by one leg is the same base): a
+/// missing orbit member counts as put back when the orbit's kept members and the added boxes
+/// fill every slot of the orbit. For an exact trial: nothing lost, nothing swapped.
 pub fn structure_restored(p: &Prepared, output: &Shape, added: &[usize]) -> bool {
     if output.placed_boxes().len() != p.truth.placed_boxes().len() {
         return false;
     }
-    let stands_for = |part: &Part| {
-        let v = part.provenance.as_ref()?;
-        let shape = v.shape.strip_suffix("#duplicate").unwrap_or(&v.shape);
-        p.truth_part(&Provenance {
-            shape: shape.to_string(),
-            part: v.part,
-        })
-    };
+    let stands_for = |part: &Part| stood_for(p, part);
     let missing = p.missing_parts();
     let covered: Vec<usize> = output.parts.iter().filter_map(stands_for).collect();
     if (0..p.truth.parts.len()).any(|t| !missing.contains(&t) && !covered.contains(&t)) {
@@ -445,39 +440,121 @@ pub fn structure_restored(p: &Prepared, output: &Shape, added: &[usize]) -> bool
     }
     let frame = SlotFrame::fit(p, output);
     missing.iter().all(|&m| {
-        added.iter().any(|&i| {
-            output
-                .parts
-                .get(i)
-                .is_some_and(|q| frame.in_slot(&q.obb.center, m))
-        })
+        let members: Vec<usize> = (0..p.truth.parts.len())
+            .filter(|&t| frame.orbit[t] == frame.orbit[m])
+            .collect();
+        let hit: Vec<usize> = output
+            .parts
+            .iter()
+            .enumerate()
+            .filter(|(i, q)| added.contains(i) || stands_for(q).is_some_and(|t| members.contains(&t)))
+            .filter_map(|(_, q)| frame.slot_of(&q.obb.center))
+            .collect();
+        members.iter().all(|t| hit.contains(t))
     })
 }
 
+/// The truth part an output part stands for: its own, or its original's for a duplicate.
+fn stood_for(p: &Prepared, part: &Part) -> Option<usize> {
+    let v = part.provenance.as_ref()?;
+    let shape = v.shape.strip_suffix("#duplicate").unwrap_or(&v.shape);
+    p.truth_part(&Provenance {
+        shape: shape.to_string(),
+        part: v.part,
+    })
+}
+
+/// Orbit of every part of `shape`: parts that are instances of one another under its
+/// symmetry groups with explicit copies share an orbit (the lowest part index in it).
+pub fn symmetry_orbits(shape: &Shape) -> Vec<usize> {
+    let mut orbit: Vec<usize> = (0..shape.parts.len()).collect();
+    fn find(o: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while o[r] != r {
+            r = o[r];
+        }
+        o[x] = r;
+        r
+    }
+    if let Some(h) = &shape.hierarchy {
+        for node in &h.nodes {
+            if let Node::Sym { child, copies, .. } = node {
+                let gens = h.all_parts(*child);
+                for (i, &c) in copies.iter().enumerate() {
+                    let (a, b) = (find(&mut orbit, gens[i % gens.len()]), find(&mut orbit, c));
+                    orbit[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    (0..orbit.len()).map(|x| find(&mut orbit, x)).collect()
+}
+
 /// The output's frame against the truth's: per axis, the least-squares scale and shift that map
-/// the truth centres of the parts kept from the input onto their output centres.
+/// the truth centres of the parts kept from the input onto their output centres. Members of a
+/// symmetry orbit are paired with the orbit's truth slots nearest them (greedily, after a first
+/// fit by provenance), so an orbit turned by one step fits as well as one left in place.
 #[derive(Debug, Clone)]
 pub struct SlotFrame<'a> {
     truth: &'a Shape,
     scale: Vec3,
     truth_mean: Vec3,
     output_mean: Vec3,
+    /// Truth part of every kept output part (`None` for added parts), after orbit pairing.
+    pub slots: Vec<Option<usize>>,
+    /// [`symmetry_orbits`] of the truth.
+    pub orbit: Vec<usize>,
     /// How far from its slot a box may stand.
     pub tolerance: f64,
 }
 
 impl<'a> SlotFrame<'a> {
     pub fn fit(p: &'a Prepared, output: &Shape) -> Self {
-        let pairs: Vec<(Vec3, Vec3)> = output
-            .parts
+        let mut slots: Vec<Option<usize>> = output.parts.iter().map(|q| stood_for(p, q)).collect();
+        let orbit = symmetry_orbits(&p.truth);
+        let first = Self::fit_pairs(p, output, &slots, orbit.clone());
+        let mut orbits: Vec<usize> = orbit.clone();
+        orbits.sort_unstable();
+        orbits.dedup();
+        for o in orbits {
+            let outs: Vec<usize> = (0..slots.len())
+                .filter(|&i| slots[i].is_some_and(|t| orbit[t] == o))
+                .collect();
+            if outs.len() < 2 {
+                continue;
+            }
+            // Every slot of the orbit, a missing member's too: a kept member may stand there.
+            let mut free: Vec<usize> = (0..orbit.len()).filter(|&t| orbit[t] == o).collect();
+            let mut pairs: Vec<(f64, usize, usize)> = outs
+                .iter()
+                .flat_map(|&i| {
+                    let c = first.to_truth(&output.parts[i].obb.center);
+                    free.iter()
+                        .map(move |&t| ((p.truth.parts[t].obb.center - c).norm(), i, t))
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut open = outs.clone();
+            for (_, i, t) in pairs {
+                if let (Some(a), Some(b)) = (
+                    open.iter().position(|&x| x == i),
+                    free.iter().position(|&x| x == t),
+                ) {
+                    slots[i] = Some(t);
+                    open.swap_remove(a);
+                    free.swap_remove(b);
+                }
+            }
+        }
+        Self::fit_pairs(p, output, &slots, orbit)
+    }
+
+    fn fit_pairs(p: &'a Prepared, output: &Shape, slots: &[Option<usize>], orbit: Vec<usize>) -> Self {
+        let pairs: Vec<(Vec3, Vec3)> = slots
             .iter()
-            .filter_map(|q| {
-                q.provenance
-                    .as_ref()
-                    .and_then(|v| p.truth_part(v))
-                    .map(|t| (t, q))
-            })
-            .map(|(t, q)| (p.truth.parts[t].obb.center, q.obb.center))
+            .zip(&output.parts)
+            .filter_map(|(t, q)| t.map(|t| (p.truth.parts[t].obb.center, q.obb.center)))
             .collect();
         let diag = p.truth.diagonal().max(1e-12);
         let n = pairs.len().max(1) as f64;
@@ -499,6 +576,8 @@ impl<'a> SlotFrame<'a> {
             scale,
             truth_mean,
             output_mean,
+            slots: slots.to_vec(),
+            orbit,
             tolerance: SLOT_TOLERANCE * diag,
         };
         // As accurately as the kept parts stand in their own slots (their 75th percentile).
@@ -518,13 +597,22 @@ impl<'a> SlotFrame<'a> {
         Vec3::from_fn(|a, _| (c[a] - self.output_mean[a]) / self.scale[a] + self.truth_mean[a])
     }
 
-    /// Whether an output box centred at `c` stands in truth part `t`'s slot: mapped into the
-    /// truth's frame, nearer `t` than any other truth part and within [`Self::tolerance`].
-    pub fn in_slot(&self, c: &Vec3, t: usize) -> bool {
+    /// The truth part whose slot an output box centred at `c` stands in: mapped into the
+    /// truth's frame, the nearest truth part, if within [`Self::tolerance`].
+    pub fn slot_of(&self, c: &Vec3) -> Option<usize> {
         let c = self.to_truth(c);
         let d = |i: usize| (self.truth.parts[i].obb.center - c).norm();
-        let nearest = (0..self.truth.parts.len()).min_by(|&x, &y| d(x).total_cmp(&d(y)));
-        nearest == Some(t) && d(t) < self.tolerance
+        let nearest = (0..self.truth.parts.len()).min_by(|&x, &y| d(x).total_cmp(&d(y)))?;
+        (d(nearest) < self.tolerance).then_some(nearest)
+    }
+
+    /// Whether output part `i` (a kept one) stands in its slot: the truth part it stands for,
+    /// or after orbit pairing another member of its orbit ([`Self::slots`]).
+    pub fn kept_in_slot(&self, output: &Shape, i: usize) -> bool {
+        match (self.slots.get(i).copied().flatten(), output.parts.get(i)) {
+            (Some(t), Some(q)) => self.slot_of(&q.obb.center) == Some(t),
+            _ => false,
+        }
     }
 }
 
@@ -747,6 +835,83 @@ mod tests {
         let mut swapped = p.input.clone();
         swapped.parts[1].provenance = None;
         assert!(!structure_restored(&p, &swapped, &[1]));
+    }
+
+    /// A seat on four legs set round a column (a rotation group with explicit copies: leg 2
+    /// generates, legs 3-5 copy), every part with its provenance; the input lacks leg 5.
+    fn swivel_trial() -> Prepared {
+        let leg = |i: usize| {
+            let a = std::f64::consts::FRAC_PI_2 * i as f64;
+            Obb::axis_aligned(
+                Vec3::new(0.4 * a.cos(), 0.1, 0.4 * a.sin()),
+                Vec3::new(0.1, 0.2, 0.1),
+            )
+        };
+        let mut boxes = vec![
+            Obb::axis_aligned(Vec3::new(0.0, 0.6, 0.0), Vec3::new(1.0, 0.1, 1.0)),
+            Obb::axis_aligned(Vec3::new(0.0, 0.35, 0.0), Vec3::new(0.1, 0.4, 0.1)),
+        ];
+        boxes.extend((0..4).map(leg));
+        let parts: Vec<Part> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| Part {
+                provenance: Some(Provenance {
+                    shape: "s".into(),
+                    part: i,
+                }),
+                ..Part::from_obb(*b)
+            })
+            .collect();
+        let mut h = Hierarchy::chain(2);
+        let l = h.push(Node::Leaf { part: 2 });
+        let g = h.push(Node::Sym {
+            child: l,
+            symmetry: Symmetry::Rotate {
+                axis: Vec3::y(),
+                point: Vec3::new(0.0, 0.1, 0.0),
+                count: 4,
+            },
+            copies: vec![3, 4, 5],
+        });
+        h.root = h.push(Node::Adj {
+            left: h.root,
+            right: g,
+        });
+        let truth = Shape::new("s", parts.clone(), Some(h));
+        let mut input = Shape::new("s", parts[..5].to_vec(), Some(Hierarchy::chain(5)));
+        input.id = "s+s".into();
+        Prepared { input, truth }
+    }
+
+    #[test]
+    fn the_members_of_a_symmetry_orbit_are_interchangeable_slots() {
+        let p = swivel_trial();
+        assert_eq!(symmetry_orbits(&p.truth), vec![0, 1, 2, 2, 2, 2]);
+        assert_eq!(p.missing_parts(), vec![5]);
+        let with_leg_at = |slot: usize, turned: bool| {
+            let mut out = p.input.clone();
+            if turned {
+                // The base turned by one leg: kept legs 2, 3, 4 stand in slots 3, 4, 5.
+                for i in 2..5 {
+                    out.parts[i].obb = p.truth.parts[i + 1].obb;
+                }
+            }
+            out.parts.push(Part::from_obb(p.truth.parts[slot].obb));
+            out.hierarchy = Some(Hierarchy::chain(6));
+            out
+        };
+        assert!(structure_restored(&p, &with_leg_at(5, false), &[5]));
+        // Turned, the free slot is leg 2's: a new leg there completes the base.
+        assert!(structure_restored(&p, &with_leg_at(2, true), &[5]));
+        let turned = with_leg_at(2, true);
+        let frame = SlotFrame::fit(&p, &turned);
+        assert!((2..5).all(|i| frame.kept_in_slot(&turned, i)));
+        // A new leg on top of a kept one leaves a slot empty.
+        assert!(!structure_restored(&p, &with_leg_at(3, false), &[5]));
+        assert!(!structure_restored(&p, &with_leg_at(5, true), &[5]));
+        // Not the column's slot either.
+        assert!(!structure_restored(&p, &with_leg_at(1, false), &[5]));
     }
 
     #[test]

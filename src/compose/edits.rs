@@ -236,7 +236,7 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
     let diag = shape.diagonal();
     let offer = |out: &mut Vec<Edit>, source: usize, symmetry: Symmetry, evidence: f64| {
         let m = symmetry.apply(&placed[source].1, 1);
-        let crowded = slot_taken(&m, placed.iter().map(|(_, o)| o), diag);
+        let crowded = slot_taken(&m, placed.iter().map(|(_, o)| o), diag, &symmetry);
         // Two sources mapping to the same spot make one proposal, the better supported.
         let seen = out.iter_mut().find(|e| match &e.kind {
             EditKind::Complete {
@@ -245,7 +245,39 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
             } => p.apply(&placed[*s].1, 1).corner_distance(&m) < reach,
             _ => false,
         });
+        // A rotation's completion fills an orbit (the group the source had); a reflection
+        // landing in the same slot does not take its place, unless the members look the same
+        // turned in place (the square-set legs of a stool: mirrored pairs in the datasets).
+        let oriented_orbit = |e: &Edit| match e.kind {
+            EditKind::Complete {
+                source,
+                symmetry: turn @ Symmetry::Rotate { .. },
+            } => {
+                let b = &placed[source].1;
+                let mut turned = turn.apply(b, 1);
+                turned.center = b.center;
+                dissimilarity(&turned, b) > TWIN_DISSIMILARITY
+            }
+            _ => false,
+        };
         match seen {
+            Some(e) if oriented_orbit(e) && !matches!(symmetry, Symmetry::Rotate { .. }) => {}
+            Some(e)
+                if e.evidence <= evidence
+                    && !matches!(symmetry, Symmetry::Rotate { .. })
+                    && matches!(
+                        e.kind,
+                        EditKind::Complete {
+                            symmetry: Symmetry::Rotate { .. },
+                            ..
+                        }
+                    ) =>
+            {
+                *e = Edit {
+                    kind: EditKind::Complete { source, symmetry },
+                    evidence,
+                }
+            }
             Some(e) if e.evidence < evidence => {
                 *e = Edit {
                     kind: EditKind::Complete { source, symmetry },
@@ -261,6 +293,9 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
         }
     };
     let boxes: Vec<Obb> = placed.iter().map(|(_, b)| *b).collect();
+    for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
+        offer(&mut out, source, symmetry, evidence);
+    }
     let planes: Vec<(Symmetry, Vec<bool>)> = reflection_planes(shape, reach)
         .into_iter()
         .map(|plane| {
@@ -287,19 +322,24 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
             offer(&mut out, source, *plane, coverage);
         }
     }
-    for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
-        offer(&mut out, source, symmetry, evidence);
-    }
     out
 }
 
 /// Whether a new box `m` would stand where a part already is: a box overlapping it much, a twin,
 /// or a part like it close by (a missing leg's slot is a leg spacing away from the other legs).
-fn slot_taken<'a>(m: &Obb, boxes: impl IntoIterator<Item = &'a Obb>, diag: f64) -> bool {
+/// The last slot of a rotational orbit (`symmetry` a rotation) is taken only by a box like the
+/// new one: the turn that maps every member onto the next already places it, and the wheels
+/// and legs of a swivel base stand inside and close to each other's boxes.
+fn slot_taken<'a>(m: &Obb, boxes: impl IntoIterator<Item = &'a Obb>, diag: f64, symmetry: &Symmetry) -> bool {
+    let orbit = matches!(symmetry, Symmetry::Rotate { .. });
     boxes.into_iter().any(|o| {
-        overlap_ratio(m, o) > MIRROR_MAX_OVERLAP
-            || dissimilarity(m, o) < TWIN_DISSIMILARITY
-            || ((m.center - o.center).norm() < SLOT_SPACING * diag && alike(m, o, diag))
+        dissimilarity(m, o) < TWIN_DISSIMILARITY
+            || if orbit {
+                alike(m, o, diag) && overlap_ratio(m, o) > MIRROR_MAX_OVERLAP
+            } else {
+                overlap_ratio(m, o) > MIRROR_MAX_OVERLAP
+                    || ((m.center - o.center).norm() < SLOT_SPACING * diag && alike(m, o, diag))
+            }
     })
 }
 
@@ -313,18 +353,7 @@ pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usiz
     let Some(h) = &shape.hierarchy else {
         return Vec::new();
     };
-    let groups: Vec<Vec<usize>> = match source_of {
-        Some(of) if of.len() == shape.parts.len() => {
-            let n = of.iter().copied().max().map_or(0, |m| m + 1);
-            (0..n)
-                .map(|g| (0..of.len()).filter(|&p| of[p] == g).collect())
-                .collect()
-        }
-        _ => match h.nodes[h.root] {
-            Node::Adj { left, right } => vec![h.all_parts(left), h.all_parts(right)],
-            _ => return Vec::new(),
-        },
-    };
+    let groups = source_groups(shape, source_of);
     let placed = shape.placed_boxes();
     let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
     let diag = shape.diagonal();
@@ -353,7 +382,7 @@ pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usiz
             else {
                 continue;
             };
-            if slot_taken(&symmetry.apply(&boxes[at], 1), &boxes, diag) {
+            if slot_taken(&symmetry.apply(&boxes[at], 1), &boxes, diag, &symmetry) {
                 continue;
             }
             out.push(Edit {
@@ -363,6 +392,28 @@ pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usiz
         }
     }
     out
+}
+
+/// The parts of each source of a composition: `source_of` gives each part's source; without
+/// it (or with a wrong length) the two groups under the root are taken for the sources (as
+/// assembly joins two sources and StructMerge builds its inputs). Empty without a hierarchy
+/// or an adjacency root.
+pub fn source_groups(shape: &Shape, source_of: Option<&[usize]>) -> Vec<Vec<usize>> {
+    match source_of {
+        Some(of) if of.len() == shape.parts.len() => {
+            let n = of.iter().copied().max().map_or(0, |m| m + 1);
+            (0..n)
+                .map(|g| (0..of.len()).filter(|&p| of[p] == g).collect())
+                .collect()
+        }
+        _ => match &shape.hierarchy {
+            Some(h) => match h.nodes[h.root] {
+                Node::Adj { left, right } => vec![h.all_parts(left), h.all_parts(right)],
+                _ => Vec::new(),
+            },
+            None => Vec::new(),
+        },
+    }
 }
 
 /// Rotational arrangements with one member missing (the legs of a swivel base): alike boxes at
@@ -474,7 +525,10 @@ fn orbit_gaps(boxes: &[Obb], reach: f64) -> Vec<(usize, Symmetry, f64)> {
                 .collect();
             let still = band
                 .iter()
-                .filter(|&&j| !members.contains(&j) && lands_on(&turn.apply(&boxes[j], 1), &boxes[j], reach))
+                .filter(|&&j| {
+                    let image = turn.apply(&boxes[j], 1);
+                    !members.contains(&j) && boxes.iter().any(|o| lands_on(&image, o, reach))
+                })
                 .count();
             let evidence = (k + still) as f64 / (band.len() + 1) as f64;
             out.push((by_angle[hole], turn, evidence.min(1.0)));
@@ -533,19 +587,44 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
                         Error::invalid("structural edit", format!("part {part} is not in the hierarchy"))
                     })?,
             };
-            // A reflection of a part with a leaf of its own becomes a group of two (a rotation
-            // step cannot: its group would need every instance).
+            // A reflection of a part with a leaf of its own becomes a group of two; a rotation
+            // step that fills the last slot of an orbit of such parts makes the orbit a group.
             let reflect = matches!(plane, Symmetry::Reflect { .. });
-            if reflect
+            let orbit = match (plane, from.instance) {
+                (Symmetry::Rotate { .. }, 0) => rotation_group(h, &s.boxes(), part, copy, &plane),
+                _ => None,
+            };
+            if let Some(grouped) = orbit {
+                nh = grouped;
+            } else if reflect
                 && from.instance == 0
                 && matches!(h.nodes[at], Node::Leaf { .. })
                 && editable(h, &parents, at)
             {
-                let moved = nh.push(Node::Leaf { part });
+                // The datasets' mirrored pairs: the normal's largest component positive, the
+                // generator on the negative side (the form the prior learned).
+                let (generator, mirrored, plane) = match plane {
+                    Symmetry::Reflect { normal, point } => {
+                        let normal = if normal.amax() == -normal.min() {
+                            -normal
+                        } else {
+                            normal
+                        };
+                        let behind = normal.dot(&(from.obb.center - point)) <= 0.0;
+                        let plane = Symmetry::Reflect { normal, point };
+                        if behind {
+                            (part, copy, plane)
+                        } else {
+                            (copy, part, plane)
+                        }
+                    }
+                    other => (part, copy, other),
+                };
+                let moved = nh.push(Node::Leaf { part: generator });
                 nh.nodes[at] = Node::Sym {
                     child: moved,
                     symmetry: plane,
-                    copies: vec![copy],
+                    copies: vec![mirrored],
                 };
                 let boxes = s.boxes();
                 join_sibling_group(&mut nh, at, &boxes, shape.diagonal());
@@ -577,6 +656,140 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
     out.id = shape.id.clone();
     out.validate()?;
     Ok(out)
+}
+
+/// The hierarchy with the orbit of rotation `turn` through part `source` (instance 0) and the
+/// new part `new` (instance 1) made one group with explicit copies, as a source's hierarchy has
+/// its swivel legs, about the axis through the members' mean: each further instance is the part
+/// nearest the source's image, alike and within half its diagonal. The group replaces the
+/// members' leaves at their lowest common ancestor. `None` when an instance has no such part
+/// or the members are not plain leaves under adjacency nodes up to that ancestor.
+fn rotation_group(
+    h: &Hierarchy,
+    boxes: &[Obb],
+    source: usize,
+    new: usize,
+    turn: &Symmetry,
+) -> Option<Hierarchy> {
+    let Symmetry::Rotate { axis, count, .. } = *turn else {
+        return None;
+    };
+    let from = &boxes[source];
+    let diag = crate::geom::obb::bounds_of(boxes).map(|(lo, hi)| (hi - lo).norm())?;
+    let mut members = vec![source, new];
+    for k in 2..count {
+        let image = turn.apply(from, k);
+        let (d, p) = (0..boxes.len())
+            .filter(|&p| p != new && !members.contains(&p) && alike(&boxes[p], from, diag))
+            .map(|p| (image.corner_distance(&boxes[p]), p))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
+        if d > 0.5 * from.diagonal() {
+            return None;
+        }
+        members.push(p);
+    }
+    let old: Vec<usize> = members.iter().copied().filter(|&p| p != new).collect();
+    let parents = h.parents();
+    let leaves: Vec<NodeId> = old.iter().map(|&p| leaf_of(h, p)).collect::<Option<_>>()?;
+    let path = |leaf: NodeId| std::iter::successors(Some(leaf), |&id| parents[id]).collect::<Vec<_>>();
+    let first = path(leaves[0]);
+    let lca = *first
+        .iter()
+        .find(|&&a| leaves.iter().all(|&l| path(l).contains(&a)))?;
+    // Only adjacency between the members' leaves and their common ancestor.
+    for &l in &leaves {
+        if path(l)
+            .iter()
+            .skip(1)
+            .take_while(|&&a| a != lca)
+            .chain(std::iter::once(&lca))
+            .any(|&a| !matches!(h.nodes[a], Node::Adj { .. }))
+            || h.under_explicit_copies(&parents, l)
+        {
+            return None;
+        }
+    }
+    let centre = members.iter().map(|&p| boxes[p].center).sum::<Vec3>() / members.len() as f64;
+    // Turning the other way about the opposite axis is the same group with its instances in
+    // reverse order; the datasets' groups turn about +y (up), so the prior knows that form.
+    let (axis, mut order) = if axis.y < 0.0 {
+        let mut o = vec![source];
+        o.extend(members[1..].iter().rev());
+        (-axis, o)
+    } else {
+        (axis, members.clone())
+    };
+    // Any member can generate the group; the datasets' generators point from the axis towards
+    // -z (GRASS chairs: within 45 degrees of it), so that member does.
+    let towards_back = |p: usize| {
+        let d = boxes[p].center - centre;
+        -d.z / (d.x * d.x + d.z * d.z).sqrt().max(1e-12)
+    };
+    let g = (0..order.len())
+        .max_by(|&a, &b| towards_back(order[a]).total_cmp(&towards_back(order[b])))
+        .unwrap_or(0);
+    order.rotate_left(g);
+    let (generator, copies) = (order[0], order[1..].to_vec());
+    let symmetry = Symmetry::Rotate {
+        axis,
+        // At the orbit's height, as the datasets place it (the prior reads the point).
+        point: centre,
+        count,
+    };
+    fn copy(
+        h: &Hierarchy,
+        id: NodeId,
+        out: &mut Hierarchy,
+        skip: &[usize],
+        at: NodeId,
+        group: &dyn Fn(&mut Hierarchy) -> NodeId,
+    ) -> Option<NodeId> {
+        let join = |out: &mut Hierarchy, l: Option<NodeId>, r: Option<NodeId>| match (l, r) {
+            (Some(l), Some(r)) => Some(out.push(Node::Adj { left: l, right: r })),
+            (one, None) | (None, one) => one,
+        };
+        match &h.nodes[id] {
+            Node::Leaf { part } if skip.contains(part) => None,
+            Node::Leaf { part } => Some(out.push(Node::Leaf { part: *part })),
+            Node::Adj { left, right } => {
+                let l = copy(h, *left, out, skip, at, group);
+                let r = copy(h, *right, out, skip, at, group);
+                let rest = join(out, l, r);
+                if id == at {
+                    let g = group(out);
+                    join(out, rest, Some(g))
+                } else {
+                    rest
+                }
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let c = copy(h, *child, out, skip, at, group)?;
+                Some(out.push(Node::Sym {
+                    child: c,
+                    symmetry: *symmetry,
+                    copies: copies.clone(),
+                }))
+            }
+        }
+    }
+    let group = |out: &mut Hierarchy| {
+        let child = out.push(Node::Leaf { part: generator });
+        out.push(Node::Sym {
+            child,
+            symmetry,
+            copies: copies.clone(),
+        })
+    };
+    let mut out = Hierarchy {
+        root: 0,
+        nodes: vec![],
+    };
+    out.root = copy(h, h.root, &mut out, &old, lca, &group)?;
+    Some(out.compacted())
 }
 
 /// Makes a new mirrored pair (group `pair`: one leaf, one copy) part of a sibling group with
@@ -834,6 +1047,94 @@ mod tests {
     }
 
     #[test]
+    fn completing_a_swivel_base_makes_its_legs_one_group() {
+        for (k, skip) in [(5, 1), (3, 0), (4, 3)] {
+            let s = swivel(k, skip);
+            let full = swivel(k, usize::MAX);
+            let edit = propose(&s, 0.1)
+                .into_iter()
+                .find(|e| {
+                    matches!(
+                        e.kind,
+                        EditKind::Complete {
+                            symmetry: Symmetry::Rotate { .. },
+                            ..
+                        }
+                    )
+                })
+                .unwrap_or_else(|| panic!("k = {k}: no turn proposed"));
+            let out = apply(&s, &edit).unwrap();
+            let new = out.parts.len() - 1;
+            assert!(out.parts[new].obb.corner_distance(&full.parts[skip + 1].obb) < 1e-6);
+            let h = out.hierarchy.as_ref().unwrap();
+            let groups: Vec<(Symmetry, Vec<usize>, Vec<usize>)> = h
+                .nodes
+                .iter()
+                .filter_map(|n| match n {
+                    Node::Sym {
+                        child,
+                        symmetry,
+                        copies,
+                    } => Some((*symmetry, h.all_parts(*child), copies.clone())),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(groups.len(), 1, "k = {k}: {groups:?}");
+            let (sym, gens, copies) = &groups[0];
+            let Symmetry::Rotate { axis, point, count } = *sym else {
+                panic!("{sym:?}")
+            };
+            // As the datasets have them: about +y, through the legs' height, every leg in it,
+            // generated by the leg that points most towards -z.
+            assert_eq!(count as usize, k);
+            assert!(axis.y > 0.999 && point.y.abs() > 0.09, "{axis:?} {point:?}");
+            assert_eq!(gens.len(), 1);
+            assert_eq!(copies.len(), k - 1);
+            assert!(copies.contains(&new) || gens[0] == new);
+            let towards_back = |p: usize| -out.parts[p].obb.center.z / out.parts[p].obb.center.norm();
+            for leg in copies {
+                assert!(towards_back(gens[0]) >= towards_back(*leg));
+            }
+            // Instance i of the generator is copy i.
+            for (i, &c) in copies.iter().enumerate() {
+                let image = sym.apply(&out.parts[gens[0]].obb, i as u32 + 1);
+                assert!(
+                    image.corner_distance(&out.parts[c].obb) < 1e-6,
+                    "k = {k}, instance {}",
+                    i + 1
+                );
+            }
+            assert_eq!(out.placed_boxes().len(), k + 1);
+        }
+    }
+
+    #[test]
+    fn a_turn_is_proposed_when_the_last_slot_touches_another_part() {
+        // A wheel inside each leg's tip, one wheel gone: its slot lies inside a leg's box, a
+        // different part, and the wheels are still a turn short.
+        let mut s = swivel(5, usize::MAX);
+        let wheel = |l: &Obb| {
+            let tip = l.center + l.axes[0] * 0.2;
+            Obb::from_frame(tip, Vec3::new(0.05, 0.04, 0.04), l.axes[0], l.axes[1])
+        };
+        let legs: Vec<Obb> = s.parts[1..].iter().map(|p| p.obb).collect();
+        for l in &legs[1..] {
+            s.parts.push(Part::from_obb(wheel(l)));
+        }
+        s.hierarchy = Some(Hierarchy::chain(s.parts.len()));
+        let gone = wheel(&legs[0]);
+        let placed = s.placed_boxes();
+        let found = propose(&s, 0.1).iter().any(|e| match e.kind {
+            EditKind::Complete { source, symmetry } => {
+                matches!(symmetry, Symmetry::Rotate { .. })
+                    && symmetry.apply(&placed[source].obb, 1).corner_distance(&gone) < 1e-6
+            }
+            _ => false,
+        });
+        assert!(found);
+    }
+
+    #[test]
     fn only_the_shape_s_own_symmetry_is_completed() {
         // A chair: front-back symmetric in everything but its back. No second back in front.
         let chair = |legs: &[(f64, f64)]| {
@@ -948,6 +1249,21 @@ mod tests {
         let h = out.hierarchy.as_ref().unwrap();
         assert_eq!(h.type_counts().2, 1);
         assert_eq!(out.placed_boxes().len(), 5);
+        // The datasets' form: the normal's largest component positive, the generator behind.
+        let (normal, point, gen) = h
+            .nodes
+            .iter()
+            .find_map(|n| match n {
+                Node::Sym {
+                    child,
+                    symmetry: Symmetry::Reflect { normal, point },
+                    ..
+                } => Some((*normal, *point, h.all_parts(*child)[0])),
+                _ => None,
+            })
+            .unwrap();
+        assert!(normal.max() > 0.99, "{normal:?}");
+        assert!(normal.dot(&(out.parts[gen].obb.center - point)) < 0.0);
         // The old parts keep their boxes.
         for p in 0..4 {
             assert_eq!(out.parts[p].obb, s.parts[p].obb);
