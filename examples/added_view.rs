@@ -1,6 +1,6 @@
 //! Pictures of flexible StructMerge merges (distance 0.2, eta_T 0.7, noise from env NOISE,
-//! default 0.05): truth, input and output of the first eight merges (first partition of each of
-//! the first eight test shapes) missing their lowest part (with EXACT=1: plain merges), coloured
+//! default 0.05): truth, input and output of eight merges (the first partition of each of the
+//! first eight shapes of the bench's seeded sample) missing their lowest part (with EXACT=1: plain merges), coloured
 //! by provenance (added parts blue), captioned with whether the structure was restored.
 //! `cargo run --release --example added_view -- <dataset> <model> <out.png>`
 mod common;
