@@ -359,7 +359,8 @@ pub fn propose_within_groups(shape: &Shape, reach: f64, source_of: Option<&[usiz
     let diag = shape.diagonal();
     let mut out = Vec::new();
     for parts in groups {
-        if parts.len() < 3 {
+        // Three boxes at least (a pair with an implied mirror counts its instance).
+        if placed.iter().filter(|b| parts.contains(&b.part)).count() < 3 {
             continue;
         }
         let Some(sub_h) = induced_hierarchy(h, &parts) else {

@@ -389,6 +389,24 @@ struct Candidate {
     /// A structural edit (tried in order, first acceptable one kept) rather than a decoded
     /// substructure (best one kept).
     edit: bool,
+    /// For a completion: the box it mirrors or turns, and the new part's index.
+    completes: Option<(Obb, usize)>,
+}
+
+/// Whether a completion leaves its new part touching nothing while the box it copies touches
+/// something: on the input as placed, where contact across the roughly placed sources means
+/// nothing, the new part should stand as its source part stands.
+fn new_part_floats(shape: &Shape, source: &Obb, new: usize) -> bool {
+    let placed = shape.placed_boxes();
+    let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
+    let graph = crate::geom::contact::ContactGraph::build(&boxes, CONTACT_TOLERANCE);
+    let (Some(n), Some(src)) = (
+        placed.iter().position(|b| b.part == new && b.instance == 0),
+        boxes.iter().position(|b| b == source),
+    ) else {
+        return true;
+    };
+    graph.neighbors(n).is_empty() && graph.neighbors(src).iter().any(|&j| j != n)
 }
 
 fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>, f64)> {
@@ -532,6 +550,13 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                     let Ok(trial) = super::edits::apply(&shape, &edit) else {
                         continue;
                     };
+                    let completes = match edit.kind {
+                        super::edits::EditKind::Complete { source, .. } => shape
+                            .placed_boxes()
+                            .get(source)
+                            .map(|b| (b.obb, trial.parts.len() - 1)),
+                        super::edits::EditKind::Remove { .. } => None,
+                    };
                     let (removed, what, bar) = match edit.kind {
                         // A twin is the geometry's own verdict; the prior is not asked.
                         super::edits::EditKind::Remove { part } => (
@@ -558,6 +583,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                         what: format!("{what}, evidence {:.2}", edit.evidence),
                         bar,
                         edit: true,
+                        completes,
                     });
                 }
             }
@@ -575,6 +601,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                         // A decoded substructure must earn its place.
                         bar: current_mean * (1.0 - opts.synthesis_gain),
                         edit: false,
+                        completes: None,
                     });
                 }
             }
@@ -608,7 +635,14 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 if change > opts.synthesis_max_change {
                     continue;
                 }
-                if opts.keep_contact && floating_boxes(&candidate) > current_floating {
+                // On the input as placed the sources stand apart and contact across them says
+                // nothing (a completed leg floats when the seat above it came from the other
+                // source): a new part need only stand as the part it copies does.
+                let floats = match (settle, c.completes) {
+                    (false, Some((source, new))) => new_part_floats(&candidate, &source, new),
+                    _ => floating_boxes(&candidate) > current_floating,
+                };
+                if opts.keep_contact && floats {
                     continue;
                 }
                 if m < c.bar && (c.edit || best.as_ref().is_none_or(|b| m < b.0)) {
@@ -756,6 +790,33 @@ mod tests {
     }
 
     const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+
+    #[test]
+    fn a_new_part_on_the_input_need_only_stand_as_its_source_does() {
+        let leg = |x: f64, z: f64| Obb::axis_aligned(Vec3::new(x, 0.25, z), Vec3::new(0.06, 0.5, 0.06));
+        let with = |s: &Shape, b: Obb| {
+            let mut out = s.clone();
+            out.parts.push(Part::from_obb(b));
+            out.hierarchy = Some(Hierarchy::chain(out.parts.len()));
+            out
+        };
+        let s = stool(&CORNERS[..3]);
+        let source = s.parts[1].obb;
+        // Under the seat, as the leg it mirrors: fine; off in the air: floats.
+        assert!(!new_part_floats(&with(&s, leg(0.25, 0.25)), &source, 4));
+        assert!(new_part_floats(&with(&s, leg(2.0, 2.0)), &source, 4));
+        // A leg placed away from the seat (its source was put elsewhere) may have a partner
+        // that touches nothing either; the shape's floating count would refuse it.
+        let mut apart = s.clone();
+        apart.parts[1].obb.center += Vec3::new(3.0, 0.0, 0.0);
+        let lone = apart.parts[1].obb;
+        let mirrored = with(
+            &apart,
+            Obb::axis_aligned(lone.center + Vec3::new(0.0, 0.0, 0.5), lone.lengths),
+        );
+        assert!(!new_part_floats(&mirrored, &lone, 4));
+        assert!(floating_boxes(&mirrored) > floating_boxes(&apart));
+    }
 
     #[test]
     fn below_eta_one_a_missing_leg_comes_back_and_at_one_it_does_not() {
