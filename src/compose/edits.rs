@@ -59,6 +59,10 @@ pub const DUPLICATE_DISSIMILARITY: f64 = 0.15;
 /// diagonal) from every part like it.
 pub const SLOT_SPACING: f64 = 0.12;
 
+/// A box centred this close (relative to the shape diagonal) to a new box's centre takes its
+/// slot, whatever its size: under box noise a part's mirror lands near, not on, its partner.
+pub const SLOT_NEAR: f64 = 0.08;
+
 /// Plane offsets scored per candidate normal (the most voted ones).
 const MAX_PLANE_OFFSETS: usize = 6;
 
@@ -334,6 +338,7 @@ fn slot_taken<'a>(m: &Obb, boxes: impl IntoIterator<Item = &'a Obb>, diag: f64, 
     let orbit = matches!(symmetry, Symmetry::Rotate { .. });
     boxes.into_iter().any(|o| {
         dissimilarity(m, o) < TWIN_DISSIMILARITY
+            || (m.center - o.center).norm() < SLOT_NEAR * diag
             || if orbit {
                 alike(m, o, diag) && overlap_ratio(m, o) > MIRROR_MAX_OVERLAP
             } else {
@@ -1187,6 +1192,21 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_mirror_landing_near_a_noisy_partner_is_not_a_hole() {
+        // Four legs, one of them off its corner and out of shape (box noise): its partners'
+        // mirrors land near it, not on it, and it is not like them.
+        let mut s = stool(&CORNERS);
+        s.parts[4].obb = Obb::axis_aligned(Vec3::new(0.29, 0.25, 0.29), Vec3::new(0.16, 0.22, 0.02));
+        let (noisy, slot) = (s.parts[4].obb, leg(0.25, 0.25));
+        assert!(!alike(&noisy, &slot, s.diagonal()) && dissimilarity(&noisy, &slot) > TWIN_DISSIMILARITY);
+        assert!(
+            propose_completions(&s, 0.1).is_empty(),
+            "{:?}",
+            propose_completions(&s, 0.1)
+        );
     }
 
     #[test]
