@@ -250,45 +250,30 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
             _ => false,
         });
         // A rotation's completion fills an orbit (the group the source had); a reflection
-        // landing in the same slot does not take its place, unless the members look the same
-        // turned in place (the square-set legs of a stool: mirrored pairs in the datasets).
-        let oriented_orbit = |e: &Edit| match e.kind {
-            EditKind::Complete {
-                source,
-                symmetry: turn @ Symmetry::Rotate { .. },
-            } => {
-                let b = &placed[source].1;
-                let mut turned = turn.apply(b, 1);
-                turned.center = b.center;
-                dissimilarity(&turned, b) > TWIN_DISSIMILARITY
-            }
-            _ => false,
-        };
+        // landing in the same slot takes its place only when the members look the same turned
+        // in place (the square-set legs of a stool: mirrored pairs in the datasets).
+        let is_turn = matches!(symmetry, Symmetry::Rotate { .. });
         match seen {
-            Some(e) if oriented_orbit(e) && !matches!(symmetry, Symmetry::Rotate { .. }) => {}
-            Some(e)
-                if e.evidence <= evidence
-                    && !matches!(symmetry, Symmetry::Rotate { .. })
-                    && matches!(
-                        e.kind,
-                        EditKind::Complete {
-                            symmetry: Symmetry::Rotate { .. },
-                            ..
-                        }
-                    ) =>
-            {
-                *e = Edit {
-                    kind: EditKind::Complete { source, symmetry },
-                    evidence,
+            Some(e) => {
+                let replaces = match e.kind {
+                    EditKind::Complete {
+                        source: s,
+                        symmetry: turn @ Symmetry::Rotate { .. },
+                    } if !is_turn => {
+                        let b = &placed[s].1;
+                        let mut turned = turn.apply(b, 1);
+                        turned.center = b.center;
+                        dissimilarity(&turned, b) <= TWIN_DISSIMILARITY && e.evidence <= evidence
+                    }
+                    _ => e.evidence < evidence,
+                };
+                if replaces {
+                    *e = Edit {
+                        kind: EditKind::Complete { source, symmetry },
+                        evidence,
+                    };
                 }
             }
-            Some(e) if e.evidence < evidence => {
-                *e = Edit {
-                    kind: EditKind::Complete { source, symmetry },
-                    evidence,
-                }
-            }
-            Some(_) => {}
             None if !crowded => out.push(Edit {
                 kind: EditKind::Complete { source, symmetry },
                 evidence,
@@ -329,8 +314,9 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
     out
 }
 
-/// Whether a new box `m` would stand where a part already is: a box overlapping it much, a twin,
-/// or a part like it close by (a missing leg's slot is a leg spacing away from the other legs).
+/// Whether a new box `m` would stand where a part already is: a twin, any box centred within
+/// [`SLOT_NEAR`], a box overlapping it much, or a part like it close by (a missing leg's slot
+/// is a leg spacing away from the other legs).
 /// The last slot of a rotational orbit (`symmetry` a rotation) is taken only by a box like the
 /// new one: the turn that maps every member onto the next already places it, and the wheels
 /// and legs of a swivel base stand inside and close to each other's boxes.
@@ -726,7 +712,8 @@ fn rotation_group(
         (axis, members.clone())
     };
     // Any member can generate the group; the datasets' generators point from the axis towards
-    // -z (GRASS chairs: within 45 degrees of it), so that member does.
+    // -z (all 558 single-part ones of GRASS chairs: within about 50 degrees of it), so the
+    // member pointing most that way does.
     let towards_back = |p: usize| {
         let d = boxes[p].center - centre;
         -d.z / (d.x * d.x + d.z * d.z).sqrt().max(1e-12)
