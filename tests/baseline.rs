@@ -37,7 +37,7 @@ fn trained_global(trees: &[Tree]) -> (tempfile::TempDir, Model) {
         out: dir.path().to_path_buf(),
         model: small_config(trees, Ablations::global_dae()),
         train: TrainConfig {
-            epochs: [3, 3, 0],
+            epochs: [3, 3, 0, 0],
             batch: 8,
             subtrees_per_shape: 0,
             whole_share: 1.0,

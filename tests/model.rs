@@ -156,12 +156,12 @@ fn weights(model: &Model) -> Vec<(String, Vec<f32>)> {
         .collect()
 }
 
-fn quick_train_config(epochs: [usize; 3]) -> TrainConfig {
+fn quick_train_config(epochs: [usize; 4]) -> TrainConfig {
     TrainConfig {
         seed: 11,
         epochs,
         batch: 16,
-        lr: [3e-3, 1e-3, 3e-3],
+        lr: [3e-3, 1e-3, 3e-3, 3e-3],
         ..TrainConfig::default()
     }
 }
@@ -174,7 +174,7 @@ fn training_lowers_the_loss_and_the_model_reloads_identically() {
     let opts = TrainOptions {
         out: out.clone(),
         model: small_config(&trees),
-        train: quick_train_config([12, 2, 3]),
+        train: quick_train_config([12, 2, 3, 2]),
         stages: Stage::ALL.to_vec(),
         resume: false,
         progress: false,
@@ -239,7 +239,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     let mk = |name: &str, stop: Option<usize>, resume: bool| TrainOptions {
         out: dir.path().join(name),
         model: small_config(&trees),
-        train: quick_train_config([3, 2, 2]),
+        train: quick_train_config([3, 2, 2, 1]),
         stages: Stage::ALL.to_vec(),
         resume,
         progress: false,

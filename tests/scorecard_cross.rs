@@ -58,6 +58,7 @@ impl CompositionModel for Still {
 #[test]
 fn a_model_that_changes_nothing_leaves_every_score_unchanged() {
     let shapes = chairs(5);
+    // Without attachment nothing but the model could move a part.
     let opts = CrossOptions {
         pairs: 6,
         seed: 9,
@@ -65,6 +66,7 @@ fn a_model_that_changes_nothing_leaves_every_score_unchanged() {
             eta_threshold: 1.0,
             ..Default::default()
         },
+        attach: false,
         ..Default::default()
     };
     let pairs = pick_pairs(&shapes, &opts);
@@ -92,6 +94,48 @@ fn a_model_that_changes_nothing_leaves_every_score_unchanged() {
     assert_eq!(csv.lines().count(), 7);
     let cols = csv.lines().next().unwrap().split(',').count();
     assert!(csv.lines().all(|l| l.split(',').count() == cols));
+}
+
+#[test]
+fn attaching_the_sources_alone_closes_their_seams() {
+    let shapes = chairs(8);
+    let opts = CrossOptions {
+        pairs: 12,
+        seed: 3,
+        compose: ComposeOptions {
+            eta_threshold: 1.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let pairs = pick_pairs(&shapes, &opts);
+    let out: Vec<PairOutcome> = run_pairs(&Still, &shapes, &pairs, &opts, &|| {})
+        .into_iter()
+        .map(|r| r.unwrap())
+        .collect();
+    // The seams close (some synthetic swivel bases float within their own source, which no
+    // placement of the sources can fix); nothing floats that did not before.
+    let mean = |f: &dyn Fn(&PairOutcome) -> f64| out.iter().map(f).sum::<f64>() / out.len() as f64;
+    let (before, after) = (
+        mean(&|o| o.result.seam_gap_before),
+        mean(&|o| o.result.seam_gap_after),
+    );
+    assert!(
+        before > 0.05 && after < 0.8 * before,
+        "seam gap {before} -> {after}"
+    );
+    for o in &out {
+        assert!(
+            o.result.output.floating_boxes <= o.result.input.floating_boxes,
+            "pair {}",
+            o.result.pair
+        );
+    }
+    // The model changes nothing: every move is the attachment's, part counts stay.
+    for o in &out {
+        assert_eq!(o.output.parts.len(), o.input.parts.len());
+    }
+    assert!(out.iter().any(|o| o.result.part_shift > 0.0));
 }
 
 #[test]

@@ -212,19 +212,15 @@ impl Population {
                         ..Source::whole(donor)
                     },
                 ])?;
+                let options = ComposeOptions {
+                    seed: opts
+                        .compose
+                        .seed
+                        .wrapping_add(generation as u64 * 1000 + 2 * k as u64 + t as u64),
+                    ..opts.compose.for_assembly(&assembly)
+                };
                 let input = assembly.shape;
-                let c = compose(
-                    model,
-                    &input,
-                    &ComposeOptions {
-                        seed: opts
-                            .compose
-                            .seed
-                            .wrapping_add(generation as u64 * 1000 + 2 * k as u64 + t as u64),
-                        source_of: Some(assembly.source_of),
-                        ..opts.compose.clone()
-                    },
-                )?;
+                let c = compose(model, &input, &options)?;
                 let mut child = c.shape;
                 child.id = id.clone();
                 child.category = host.category.clone();

@@ -81,6 +81,11 @@ pub struct CrossOptions {
     /// Dock the composed boxes (the least-squares gap closing `scores compose` runs after the
     /// optimisation) before scoring the output; `None` scores the optimiser's boxes as they are.
     pub docking: Option<crate::transfer::docking::DockingOptions>,
+    /// Attach the sources at their seams ([`crate::compose::attach`]), as `scores compose` does.
+    pub attach: bool,
+    /// Compose each shape's upper parts with its own lower parts, in place (the first `pairs`
+    /// shapes): a real shape should come back as it was.
+    pub in_place: bool,
 }
 
 impl Default for CrossOptions {
@@ -92,6 +97,8 @@ impl Default for CrossOptions {
             compose: ComposeOptions::default(),
             scorecard: ScorecardOptions::default(),
             docking: None,
+            attach: true,
+            in_place: false,
         }
     }
 }
@@ -107,9 +114,22 @@ pub struct PairSpec {
 
 /// Draws up to `pairs` distinct ordered pairs of different shapes (seeded) whose cut gives A
 /// some upper parts and B some lower parts. Fewer come back only when the shapes do not allow
-/// more.
+/// more. In place ([`CrossOptions::in_place`]): the first `pairs` shapes with both, each
+/// paired with itself.
 pub fn pick_pairs(shapes: &[Shape], opts: &CrossOptions) -> Vec<PairSpec> {
     let splits: Vec<(Vec<usize>, Vec<usize>)> = shapes.iter().map(|s| split_parts(s, opts.cut)).collect();
+    if opts.in_place {
+        return (0..shapes.len())
+            .filter(|&i| !splits[i].0.is_empty() && !splits[i].1.is_empty())
+            .take(opts.pairs)
+            .map(|i| PairSpec {
+                a: i,
+                b: i,
+                upper: splits[i].0.clone(),
+                lower: splits[i].1.clone(),
+            })
+            .collect();
+    }
     let uppers: Vec<usize> = (0..shapes.len()).filter(|&i| !splits[i].0.is_empty()).collect();
     let lowers: Vec<usize> = (0..shapes.len()).filter(|&i| !splits[i].1.is_empty()).collect();
     let possible = uppers.len() * lowers.len() - uppers.iter().filter(|i| lowers.contains(i)).count();
@@ -151,6 +171,11 @@ pub struct PairResult {
     /// How far composition moved the kept input parts: the mean corner distance between each
     /// output part and the input part of the same provenance, relative to the input diagonal.
     pub part_shift: f64,
+    /// Mean distance between the seam points and their targets before and after attaching
+    /// the sources ([`crate::compose::attach::AttachReport`]), relative to the diagonal (0
+    /// when the sources were not attached).
+    pub seam_gap_before: f64,
+    pub seam_gap_after: f64,
     pub seconds: f64,
 }
 
@@ -190,21 +215,25 @@ pub fn run_pair(
             ..Source::whole(b)
         },
     ];
-    let compose_opts = ComposeOptions {
+    let mut compose_opts = ComposeOptions {
         seed: opts.compose.seed.wrapping_add(index as u64),
         ..opts.compose.clone()
     };
+    let seed = compose_opts.seed;
     let context = |e: Error| match e {
         Error::Invalid { context, message } => Error::invalid(
             format!(
                 "pair {index} ({} parts {:?} + {} parts {:?}, composition seed {}): {context}",
-                a.id, spec.upper, b.id, spec.lower, compose_opts.seed
+                a.id, spec.upper, b.id, spec.lower, seed
             ),
             message,
         ),
         other => other,
     };
-    let mut input = assemble(&sources).map_err(context)?.shape;
+    let assembly = assemble(&sources).map_err(context)?;
+    compose_opts.attach = opts.attach;
+    let compose_opts = compose_opts.for_assembly(&assembly);
+    let mut input = assembly.shape;
     input.id = format!("pair{index:03}-input");
     input.category = a.category.clone();
     let comp = compose(model, &input, &compose_opts).map_err(context)?;
@@ -228,6 +257,8 @@ pub fn run_pair(
         added: comp.added.len(),
         removed: comp.removed.len(),
         part_shift: part_shift(&input, &output),
+        seam_gap_before: comp.attachment.as_ref().map_or(0.0, |a| a.residual_before),
+        seam_gap_after: comp.attachment.as_ref().map_or(0.0, |a| a.residual_after),
         seconds: start.elapsed().as_secs_f64(),
     };
     Ok(PairOutcome {
@@ -424,7 +455,7 @@ pub fn summarize(
 /// (`in_*`) and the output (`out_*`).
 pub fn to_csv(results: &[PairResult]) -> String {
     let mut out = String::from(
-        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seconds",
+        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seam_gap_before,seam_gap_after,seconds",
     );
     for side in ["in", "out"] {
         for f in Scorecard::CSV_FIELDS {
@@ -434,7 +465,7 @@ pub fn to_csv(results: &[PairResult]) -> String {
     out.push('\n');
     for r in results {
         out.push_str(&format!(
-            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.3},{},{}\n",
+            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.6},{:.6},{:.3},{},{}\n",
             r.pair,
             r.shape_a,
             r.shape_b,
@@ -446,6 +477,8 @@ pub fn to_csv(results: &[PairResult]) -> String {
             r.added,
             r.removed,
             r.part_shift,
+            r.seam_gap_before,
+            r.seam_gap_after,
             r.seconds,
             r.input.csv_row(),
             r.output.csv_row()

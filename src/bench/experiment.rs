@@ -578,9 +578,11 @@ mod tests {
         let trials = trials(&shapes, &suite, 2, &plan.noise_settings());
         assert_eq!(trials.len(), 3 * 2 * 2);
         let snap = Snap { reference };
+        // The test shapes' boxes stand apart: the prior alone judges them.
         let opts = ComposeOptions {
             iterations: 3,
             eta_threshold: 1.0,
+            energy: crate::compose::energy::EnergyWeights::prior_only(),
             ..ComposeOptions::default()
         };
         let methods = vec![

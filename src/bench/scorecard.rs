@@ -14,7 +14,7 @@
 
 use super::plausibility::{bilateral_symmetry_error, support_with};
 use crate::error::{Error, Result};
-use crate::geom::contact::{box_distance, overlap_volume, ContactGraph};
+use crate::geom::contact::{overlap_volume, ContactGraph};
 use crate::geom::Obb;
 use crate::structure::{Node, Shape};
 use serde::Serialize;
@@ -195,31 +195,12 @@ impl Scorecard {
     }
 }
 
-/// Longest edge of a minimum spanning tree of the box distances (Prim on the dense graph;
-/// shapes have tens of boxes).
+/// Longest edge of a minimum spanning tree of the box distances
+/// ([`crate::geom::contact::spanning_tree_gaps`]).
 pub fn connection_gap(boxes: &[Obb]) -> f64 {
-    let n = boxes.len();
-    if n < 2 {
-        return 0.0;
-    }
-    let mut in_tree = vec![false; n];
-    let mut best = vec![f64::INFINITY; n];
-    best[0] = 0.0;
-    let mut longest = 0.0f64;
-    for _ in 0..n {
-        let next = (0..n)
-            .filter(|&i| !in_tree[i])
-            .min_by(|&a, &b| best[a].total_cmp(&best[b]))
-            .expect("a box is left");
-        in_tree[next] = true;
-        longest = longest.max(best[next]);
-        for i in 0..n {
-            if !in_tree[i] {
-                best[i] = best[i].min(box_distance(&boxes[next], &boxes[i]));
-            }
-        }
-    }
-    longest
+    crate::geom::contact::spanning_tree_gaps(boxes)
+        .into_iter()
+        .fold(0.0, f64::max)
 }
 
 /// (symmetry nodes, explicit copies, mean absolute corner distance of a copy to its

@@ -73,6 +73,9 @@ pub struct Args {
     /// Keep parts where their boxes put them (no least-squares docking of adjacent parts).
     #[arg(long)]
     no_docking: bool,
+    /// Leave the sources where they were placed (no attachment at their seams).
+    #[arg(long)]
+    no_attach: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -108,6 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         edits_after_adjustment: args.edits_after_adjustment,
         synthesis_candidates: args.synthesis_candidates,
         seed: args.seed,
+        attach: !args.no_attach,
         ..Default::default()
     };
     options.resample_options.candidates = args.candidates;

@@ -14,8 +14,13 @@ enum StageArg {
     Vqvae,
     Denoise,
     Synth,
+    /// The corrector (added to a trained model; everything else stays as it is).
+    Fix,
     /// Only evaluate the model in --out on the test split.
     Eval,
+    /// Only measure how far adjustment moves clean training shapes (the noise floor below
+    /// which composition leaves a shape alone) and record it in the model's config.json.
+    Calibrate,
 }
 
 /// Baseline models trained by the same command.
@@ -48,6 +53,8 @@ pub struct Args {
     epochs_denoise: usize,
     #[arg(long, default_value_t = 20)]
     epochs_synth: usize,
+    #[arg(long, default_value_t = 30)]
+    epochs_fix: usize,
     /// Trees per optimisation step.
     #[arg(long, default_value_t = 64)]
     batch: usize,
@@ -117,6 +124,10 @@ pub struct Args {
     /// Measure the networks' throughput (nodes/second) instead of training.
     #[arg(long)]
     bench: bool,
+    /// Calibration: the share of clean training shapes whose adjustment moves no more than
+    /// the recorded noise floor.
+    #[arg(long, default_value_t = 0.99)]
+    floor_quantile: f64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -152,7 +163,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut model_cfg = model_cfg;
     let mut train_cfg = TrainConfig {
         seed: args.seed,
-        epochs: [args.epochs_vqvae, args.epochs_denoise, args.epochs_synth],
+        epochs: [
+            args.epochs_vqvae,
+            args.epochs_denoise,
+            args.epochs_synth,
+            args.epochs_fix,
+        ],
         batch: args.batch,
         contrastive: args.contrastive,
         contrastive_ratio: args.contrastive_ratio,
@@ -193,7 +209,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let out = args.out.clone().expect("clap requires --out");
-    if args.stage != StageArg::Eval {
+    if args.stage != StageArg::Eval && args.stage != StageArg::Calibrate {
         let mut trees = load(Split::Train)?;
         trees.truncate(args.limit.unwrap_or(usize::MAX));
         if trees.is_empty() {
@@ -204,7 +220,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             StageArg::Vqvae => vec![Stage::Vqvae],
             StageArg::Denoise => vec![Stage::Denoise],
             StageArg::Synth => vec![Stage::Synth],
-            StageArg::Eval => unreachable!(),
+            StageArg::Fix => vec![Stage::Fix],
+            StageArg::Eval | StageArg::Calibrate => unreachable!(),
         };
         let opts = TrainOptions {
             out: out.clone(),
@@ -227,7 +244,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             return Ok(());
         }
     }
-    let model = Model::load(&out).with_context(|| format!("loading the model in {}", out.display()))?;
+    let mut model = Model::load(&out).with_context(|| format!("loading the model in {}", out.display()))?;
+    if matches!(args.stage, StageArg::All | StageArg::Calibrate) {
+        let mut trees = load(Split::Train)?;
+        trees.truncate(args.limit.unwrap_or(usize::MAX).min(1000));
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&args.floor_quantile),
+            "--floor-quantile must be in 0..=1, got {}",
+            args.floor_quantile
+        );
+        let floor = train::adjustment_floor(&model, &trees, args.floor_quantile)?;
+        model.config.adjust_floor = Some(floor);
+        model.save(&out)?;
+        println!(
+            "adjustment noise floor: {floor:.4} of the diagonal ({:.0}th percentile over {} training shapes); recorded in {}",
+            100.0 * args.floor_quantile,
+            trees.len(),
+            out.join("config.json").display()
+        );
+        if args.stage == StageArg::Calibrate {
+            return Ok(());
+        }
+    }
     let tests = load(Split::Test)?;
     if tests.is_empty() {
         bail!("{}: no test shapes with hierarchies", args.data.display());

@@ -229,6 +229,92 @@ pub fn propose_removals(shape: &Shape) -> Vec<Edit> {
     out
 }
 
+/// A slab this thin (its thinnest side over its middle one) can be stacked on another.
+pub const SLAB_THINNESS: f64 = 0.35;
+
+/// Stacked slabs of different sources this close along their thin axis (relative to the shape
+/// diagonal) do one job.
+pub const STACK_GAP: f64 = 0.05;
+
+/// Slabs smaller than this (footprint diagonal relative to the shape diagonal) are details.
+pub const STACK_MIN_SIZE: f64 = 0.25;
+
+/// Two parts of different sources that do one part's job: slabs (a seat, a back) lying on
+/// each other, thin axes parallel, within [`STACK_GAP`] of each other, the smaller footprint
+/// mostly over the larger (a chair's seat and the other chair's seat that came along with its
+/// legs). Each pair is proposed twice, removing either part; evidence is the share of the
+/// smaller footprint covered. Composition lets the energy decide which of the two goes.
+/// Pairs for which `expected(p, q)` holds are left alone (a slab standing in for one that
+/// lay on the other in its own source: a cushion on a seat plate).
+pub fn propose_stacked(
+    shape: &Shape,
+    source_of: Option<&[usize]>,
+    expected: &dyn Fn(usize, usize) -> bool,
+) -> Vec<Edit> {
+    let Some(h) = &shape.hierarchy else {
+        return Vec::new();
+    };
+    let groups = source_groups(shape, source_of);
+    let mut source = vec![usize::MAX; shape.parts.len()];
+    for (g, parts) in groups.iter().enumerate() {
+        for &p in parts {
+            source[p] = g;
+        }
+    }
+    let parents = h.parents();
+    let removable: Vec<bool> = (0..shape.parts.len())
+        .map(|p| leaf_of(h, p).is_some_and(|l| editable(h, &parents, l)))
+        .collect();
+    let diag = shape.diagonal().max(1e-12);
+    let slab = |b: &Obb| -> Option<(usize, f64)> {
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&i, &j| b.lengths[i].total_cmp(&b.lengths[j]));
+        let (t, m, l) = (b.lengths[order[0]], b.lengths[order[1]], b.lengths[order[2]]);
+        (t <= SLAB_THINNESS * m && (m * m + l * l).sqrt() >= STACK_MIN_SIZE * diag)
+            .then_some((order[0], m * l))
+    };
+    let mut out = Vec::new();
+    for p in 0..shape.parts.len() {
+        for q in p + 1..shape.parts.len() {
+            if source[p] == source[q] || source[p] == usize::MAX || source[q] == usize::MAX || expected(p, q)
+            {
+                continue;
+            }
+            let (a, b) = (shape.parts[p].obb, shape.parts[q].obb);
+            let (Some((ta, area_a)), Some((tb, area_b))) = (slab(&a), slab(&b)) else {
+                continue;
+            };
+            let n = a.axes[ta];
+            if n.dot(&b.axes[tb]).abs() < 0.9 {
+                continue;
+            }
+            let gap = n.dot(&(b.center - a.center)).abs() - 0.5 * (a.lengths[ta] + b.lengths[tb]);
+            if gap > STACK_GAP * diag {
+                continue;
+            }
+            // b's footprint in a's frame, over a's.
+            let local: Vec<Vec3> = b.corners().iter().map(|c| a.to_local(c)).collect();
+            let mut covered = 1.0;
+            for k in (0..3).filter(|&k| k != ta) {
+                let lo = local.iter().map(|v| v[k]).fold(f64::INFINITY, f64::min);
+                let hi = local.iter().map(|v| v[k]).fold(f64::NEG_INFINITY, f64::max);
+                let h = a.lengths[k] * 0.5;
+                covered *= (hi.min(h) - lo.max(-h)).max(0.0);
+            }
+            let evidence = (covered / area_a.min(area_b).max(1e-12)).min(1.0);
+            for part in [p, q] {
+                if removable[part] {
+                    out.push(Edit {
+                        kind: EditKind::Remove { part },
+                        evidence,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image lands
 /// in free space (see [`propose`] for `reach`).
 pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {

@@ -39,6 +39,9 @@ pub struct Assembly {
     pub shape: Shape,
     /// Index of the source of every part.
     pub source_of: Vec<usize>,
+    /// Where chosen parts touched left-out parts of their sources, for attaching the sources
+    /// to each other ([`super::attach`]).
+    pub attachment: super::attach::Attachment,
 }
 
 /// The subtree of `h` induced by the parts `keep` (renumbered `0..keep.len()` in the order of
@@ -211,6 +214,7 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
     }
     let mut parts = Vec::new();
     let mut source_of = Vec::new();
+    let mut attachment = super::attach::Attachment::default();
     let mut hierarchy: Option<Hierarchy> = None;
     for (si, src) in sources.iter().enumerate() {
         let shape = src.shape;
@@ -274,9 +278,19 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
                 shape: shape.id.clone(),
                 part: p,
             });
+            attachment
+                .source_of
+                .insert(part.provenance.clone().expect("set above"), si);
             parts.push(part);
             source_of.push(si);
         }
+        attachment.seams.extend(super::attach::source_seams(
+            shape,
+            &chosen,
+            si,
+            (r, src.scale, &shift),
+            attachment.options.contact_tolerance,
+        ));
         let mut sub = match &shape.hierarchy {
             Some(h) => induced_hierarchy(h, &chosen).expect("non-empty selection"),
             None => {
@@ -310,7 +324,11 @@ pub fn assemble(sources: &[Source]) -> Result<Assembly> {
     );
     shape.category = sources[0].shape.category.clone();
     shape.validate()?;
-    Ok(Assembly { shape, source_of })
+    Ok(Assembly {
+        shape,
+        source_of,
+        attachment,
+    })
 }
 
 #[cfg(test)]

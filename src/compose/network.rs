@@ -54,6 +54,10 @@ impl CompositionModel for Model {
         Ok(adj)
     }
 
+    fn adjustment_floor(&self) -> Option<f64> {
+        self.config.adjust_floor
+    }
+
     fn refuses_synthesis(&self) -> Option<Error> {
         // The global baseline has no synthesis decoder: it cannot add or remove parts.
         self.config.ablations.global.then(super::baseline::no_synthesis)

@@ -34,6 +34,12 @@ pub trait CompositionModel: NodeScorer {
     fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment>;
     /// Re-synthesise the substructure rooted at `node` from its inner and outer codes.
     fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure>;
+    /// How far (mean corner distance of a box to its adjusted self, relative to the diagonal)
+    /// an adjustment moves shapes that need none: below this an adjustment is noise and
+    /// composition does not apply it (`None`: always tried).
+    fn adjustment_floor(&self) -> Option<f64> {
+        None
+    }
     /// Whether the model may change a shape's parts (flexible composition). `None` when it
     /// may; otherwise why not.
     fn refuses_synthesis(&self) -> Option<Error> {
@@ -98,6 +104,14 @@ pub struct ComposeOptions {
     /// Also propose edits on the whole shape after each adjustment (more holes found in noisy
     /// inputs, and more false ones: see docs/results.md).
     pub edits_after_adjustment: bool,
+    /// The energy composition lowers: the prior's VQ error plus detachment ([`super::energy`]).
+    pub energy: super::energy::EnergyWeights,
+    /// Attach the sources to each other at their seams ([`super::attach`]) before anything
+    /// else and after every kept adjustment (`None`: the sources stay as placed). Set from an
+    /// assembly by [`ComposeOptions::for_assembly`] when [`ComposeOptions::attach`] is on.
+    pub attachment: Option<super::attach::Attachment>,
+    /// Whether [`ComposeOptions::for_assembly`] attaches the sources.
+    pub attach: bool,
 }
 
 impl Default for ComposeOptions {
@@ -125,6 +139,21 @@ impl Default for ComposeOptions {
             single_source: false,
             source_of: None,
             edits_after_adjustment: false,
+            attachment: None,
+            attach: true,
+            energy: super::energy::EnergyWeights::default(),
+        }
+    }
+}
+
+impl ComposeOptions {
+    /// These options for composing an assembled input: each part's source (for holes within
+    /// sources) and, when [`ComposeOptions::attach`] is on, the seams to attach them at.
+    pub fn for_assembly(&self, assembly: &super::init::Assembly) -> ComposeOptions {
+        ComposeOptions {
+            source_of: Some(assembly.source_of.clone()),
+            attachment: self.attach.then(|| assembly.attachment.clone()),
+            ..self.clone()
         }
     }
 }
@@ -157,6 +186,8 @@ pub struct Composition {
     pub history: Vec<Shape>,
     /// Every kept re-synthesis or structural edit, in words.
     pub changes: Vec<String>,
+    /// What attaching the sources at the start did (when [`ComposeOptions::attachment`] is set).
+    pub attachment: Option<super::attach::AttachReport>,
 }
 
 /// eta(S_n) = (E_n / E_max)^alpha * (d_n / d_max)^(1 - alpha) for every internal node (0 at
@@ -191,6 +222,19 @@ pub fn floating_boxes(shape: &Shape) -> usize {
     let graph = crate::geom::contact::ContactGraph::build(&boxes, CONTACT_TOLERANCE);
     let largest = graph.components().iter().map(|c| c.len()).max().unwrap_or(0);
     boxes.len() - largest
+}
+
+/// Mean corner distance between the parts of two versions of a shape (same parts), relative
+/// to the first one's diagonal.
+pub fn mean_shift(before: &Shape, after: &Shape) -> f64 {
+    let n = before.parts.len().min(after.parts.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let sum: f64 = (0..n)
+        .map(|i| before.parts[i].obb.corner_distance(&after.parts[i].obb))
+        .sum();
+    sum / n as f64 / before.diagonal().max(1e-12)
 }
 
 /// Mean node error over the internal nodes of `h` (0 when there are none).
@@ -409,7 +453,12 @@ fn new_part_floats(shape: &Shape, source: &Obb, new: usize) -> bool {
     graph.neighbors(n).is_empty() && graph.neighbors(src).iter().any(|&j| j != n)
 }
 
-fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>, f64)> {
+/// Node errors and the energy ([`super::energy`]) of a shape under its own hierarchy.
+fn total_energy(
+    model: &dyn CompositionModel,
+    shape: &Shape,
+    weights: &super::energy::EnergyWeights,
+) -> Result<(Vec<f64>, f64)> {
     let h = shape
         .hierarchy
         .as_ref()
@@ -417,7 +466,7 @@ fn total_energy(model: &dyn CompositionModel, shape: &Shape) -> Result<(Vec<f64>
     let e = model
         .node_errors(&shape.boxes(), std::slice::from_ref(h))?
         .remove(0);
-    let total = energy(&e);
+    let total = super::energy::combine(energy(&e), shape, weights);
     Ok((e, total))
 }
 
@@ -466,8 +515,17 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             part: i,
         });
     }
-    let (_, initial_energy) = total_energy(model, &shape)?;
-    let mut current = initial_energy;
+    let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
+    let attachment = opts.attachment.as_ref().map(|a| {
+        let report = super::attach::attach(&mut shape, a);
+        super::attach::ground(&mut shape, a.options.ground_reach, a.options.ground_tolerance);
+        report
+    });
+    let mut current = if attachment.is_some() {
+        total_energy(model, &shape, &opts.energy)?.1
+    } else {
+        initial_energy
+    };
     let mut removed = Vec::new();
     let mut changes = Vec::new();
     let mut resyntheses = 0;
@@ -485,28 +543,37 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             let h = shape.hierarchy.as_ref().expect("has hierarchy");
             let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample_options, &mut rng)?;
             candidates_scored = out.candidates_scored;
-            energy_hierarchy = out.energy_after;
+            energy_hierarchy = super::energy::combine(out.energy_after, &shape, &opts.energy);
             shape.hierarchy = Some(out.hierarchy);
         }
         let t1 = std::time::Instant::now();
         let mut adjusted = shape.clone();
+        // An adjustment within the model's noise floor is reconstruction error, not a repair.
+        let mut decisive = true;
         if opts.adjust && settle {
             let adj = model.adjust(
                 &adjusted.boxes(),
                 adjusted.hierarchy.as_ref().expect("has hierarchy"),
             )?;
             apply_adjustment(&mut adjusted, &adj)?;
+            decisive = model
+                .adjustment_floor()
+                .is_none_or(|f| mean_shift(&shape, &adjusted) > f);
+            if let Some(a) = &opts.attachment {
+                super::attach::attach(&mut adjusted, a);
+                super::attach::ground(&mut adjusted, a.options.ground_reach, a.options.ground_tolerance);
+            }
         }
-        let (mut errors, mut after) = total_energy(model, &adjusted)?;
+        let (mut errors, mut after) = total_energy(model, &adjusted, &opts.energy)?;
         // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
         // more boxes floating is refused (a guard the paper does not have).
         // Checked only when the energy dropped (the contact graph is the costlier test).
         let keeps_contact = || !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(&shape);
-        if after < energy_hierarchy && keeps_contact() {
+        if decisive && after < energy_hierarchy && keeps_contact() {
             shape = adjusted;
         } else {
             after = energy_hierarchy;
-            errors = total_energy(model, &shape)?.0;
+            errors = total_energy(model, &shape, &opts.energy)?.0;
         }
         let mut resynthesized = 0;
         if resyntheses < opts.max_resyntheses && opts.eta_threshold < 1.0 {
@@ -524,32 +591,57 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             // kept. Only when none is, decoded substructures compete on their mean error.
             let mut candidates: Vec<Candidate> = Vec::new();
             if opts.structural_edits {
-                let proposed = if settle {
+                // (edit, why it was proposed)
+                let proposed: Vec<(super::edits::Edit, &str)> = if settle {
                     if opts.edits_after_adjustment {
                         super::edits::propose(&shape, reach)
+                            .into_iter()
+                            .map(|e| (e, "a duplicate"))
+                            .collect()
                     } else {
                         Vec::new()
                     }
                 } else {
-                    // On the input as placed: twins anywhere, holes within a source (across
-                    // roughly placed sources every symmetry shows holes).
-                    let mut edits = super::edits::propose_removals(&shape);
-                    edits.extend(if opts.single_source {
+                    // On the input as placed: twins anywhere, slabs of two sources doing one
+                    // job, holes within a source (across roughly placed sources every symmetry
+                    // shows holes).
+                    let mut edits: Vec<_> = super::edits::propose_removals(&shape)
+                        .into_iter()
+                        .map(|e| (e, "a duplicate"))
+                        .collect();
+                    if !opts.single_source {
+                        let expected = |p: usize, q: usize| {
+                            opts.attachment
+                                .as_ref()
+                                .is_some_and(|a| super::attach::replaces_neighbour(&shape, a, p, q, 0.9))
+                        };
+                        edits.extend(
+                            super::edits::propose_stacked(&shape, opts.source_of.as_deref(), &expected)
+                                .into_iter()
+                                .map(|e| (e, "stacked on a part of another source doing its job")),
+                        );
+                    }
+                    let completions = if opts.single_source {
                         super::edits::propose_completions(&shape, reach)
                     } else {
                         super::edits::propose_within_groups(&shape, reach, opts.source_of.as_deref())
-                    });
+                    };
+                    edits.extend(completions.into_iter().map(|e| (e, "")));
                     edits
                 };
-                let mut edits: Vec<_> = proposed
+                let mut ranked: Vec<(f64, f64, Candidate)> = Vec::new();
+                for (edit, why) in proposed
                     .into_iter()
-                    .filter(|e| e.evidence > opts.eta_threshold)
-                    .collect();
-                edits.sort_by(|a, b| b.evidence.total_cmp(&a.evidence));
-                for edit in edits {
-                    let Ok(trial) = super::edits::apply(&shape, &edit) else {
+                    .filter(|(e, _)| e.evidence > opts.eta_threshold)
+                {
+                    let Ok(mut trial) = super::edits::apply(&shape, &edit) else {
                         continue;
                     };
+                    // A removed part's neighbours attach to what is left.
+                    if let Some(a) = &opts.attachment {
+                        super::attach::attach(&mut trial, a);
+                        super::attach::ground(&mut trial, a.options.ground_reach, a.options.ground_tolerance);
+                    }
                     let completes = match edit.kind {
                         super::edits::EditKind::Complete { source, .. } => shape
                             .placed_boxes()
@@ -561,7 +653,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                         // A twin is the geometry's own verdict; the prior is not asked.
                         super::edits::EditKind::Remove { part } => (
                             vec![shape.parts[part].clone()],
-                            format!("removed part {part} (a duplicate)"),
+                            format!("removed part {part} ({why})"),
                             f64::INFINITY,
                         ),
                         super::edits::EditKind::Complete { symmetry, .. } => (
@@ -577,15 +669,24 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                             },
                         ),
                     };
-                    candidates.push(Candidate {
-                        shape: trial,
-                        removed,
-                        what: format!("{what}, evidence {:.2}", edit.evidence),
-                        bar,
-                        edit: true,
-                        completes,
-                    });
+                    // Between edits the geometry supports equally (either of two stacked
+                    // slabs), the lower energy goes first.
+                    let energy = total_energy(model, &trial, &opts.energy)?.1;
+                    ranked.push((
+                        edit.evidence,
+                        energy,
+                        Candidate {
+                            shape: trial,
+                            removed,
+                            what: format!("{what}, evidence {:.2}, energy {energy:.3}", edit.evidence),
+                            bar,
+                            edit: true,
+                            completes,
+                        },
+                    ));
                 }
+                ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
+                candidates.extend(ranked.into_iter().map(|(_, _, c)| c));
             }
             for node in synthesis_candidates(&h, &etas, opts)
                 .into_iter()
@@ -617,8 +718,8 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                     let adj = model.adjust(&c.shape.boxes(), &th)?;
                     apply_adjustment(&mut adjusted, &adj)?;
                 }
-                let (e_trial, _) = total_energy(model, &c.shape)?;
-                let (e_adj, _) = total_energy(model, &adjusted)?;
+                let (e_trial, _) = total_energy(model, &c.shape, &opts.energy)?;
+                let (e_adj, _) = total_energy(model, &adjusted, &opts.energy)?;
                 let (m_trial, m_adj) = (
                     mean_internal_error(&th, &e_trial),
                     mean_internal_error(&th, &e_adj),
@@ -657,7 +758,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 removed.extend(r);
                 resyntheses += 1;
                 resynthesized = 1;
-                after = total_energy(model, &shape)?.1;
+                after = total_energy(model, &shape, &opts.energy)?.1;
             }
         }
         let t2 = std::time::Instant::now();
@@ -694,6 +795,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         initial_energy,
         history,
         changes,
+        attachment,
     })
 }
 
@@ -973,8 +1075,10 @@ mod tests {
             Some(Hierarchy::chain(4)),
         );
         let model = Oracle { truth: truth.clone() };
+        // The layout's boxes stand apart: the prior alone judges it.
         let opts = ComposeOptions {
             eta_threshold: 1.0,
+            energy: super::super::energy::EnergyWeights::prior_only(),
             ..Default::default()
         };
         let out = compose(&model, &shape, &opts).unwrap();

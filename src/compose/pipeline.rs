@@ -236,8 +236,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
     })?;
     let options = ComposeOptions {
         single_source: job.options.single_source || job.sources.len() == 1,
-        source_of: Some(assembly.source_of.clone()),
-        ..job.options.clone()
+        ..job.options.for_assembly(&assembly)
     };
     let composition = compose(&model, &assembly.shape, &options)?;
 

@@ -300,6 +300,44 @@ pub fn shape_diagonal(boxes: &[Obb]) -> f64 {
     bounds_of(boxes).map_or(0.0, |(lo, hi)| (hi - lo).norm())
 }
 
+/// The edge lengths of a minimum spanning tree of the box distances ([`box_distance`]), in
+/// the order Prim's algorithm adds them (empty for fewer than two boxes): how far apart the
+/// pieces of a shape are, however they are grouped. Dense Prim (shapes have tens of boxes),
+/// with the bounds' gap as a cheap lower bound that skips most exact distances.
+pub fn spanning_tree_gaps(boxes: &[Obb]) -> Vec<f64> {
+    let n = boxes.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let mut in_tree = vec![false; n];
+    let mut best = vec![f64::INFINITY; n];
+    let mut out = Vec::with_capacity(n - 1);
+    let mut next = 0;
+    for step in 0..n {
+        in_tree[next] = true;
+        if step > 0 {
+            out.push(best[next]);
+        }
+        let mut pick = None;
+        for i in 0..n {
+            if in_tree[i] {
+                continue;
+            }
+            if aabb_gap(&boxes[next], &boxes[i]) < best[i] {
+                best[i] = best[i].min(box_distance(&boxes[next], &boxes[i]));
+            }
+            if pick.is_none_or(|p: usize| best[i] < best[p]) {
+                pick = Some(i);
+            }
+        }
+        match pick {
+            Some(p) => next = p,
+            None => break,
+        }
+    }
+    out
+}
+
 /// One edge of a [`ContactGraph`]: boxes `a < b` at `distance` apart.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactEdge {

@@ -4,6 +4,7 @@ pub mod contact;
 pub mod fit;
 pub mod mesh;
 pub mod obb;
+pub mod support;
 pub mod symmetry;
 
 pub use mesh::Mesh;

@@ -174,6 +174,15 @@ pub struct ModelConfig {
     pub normalizer: Normalizer,
     /// Category of the shapes the model was trained on (`chair`, `table`...), when known.
     pub category: Option<String>,
+    /// The model has a corrector ([`super::nets::Corrector`]): local adjustment adds a
+    /// predicted correction to each input box and symmetry instead of decoding them afresh.
+    pub corrector: bool,
+    /// How far one adjustment pass moves the boxes of clean training shapes that need no
+    /// adjustment (the mean corner distance of a box to its adjusted self over the shape
+    /// diagonal; by default the 99th percentile over shapes). Composition treats an adjustment that
+    /// moves a shape no more than this as reconstruction noise and leaves the shape as it is.
+    /// `None`: not measured (every adjustment is tried). Set by `scores train --stage calibrate`.
+    pub adjust_floor: Option<f64>,
 }
 
 impl Default for ModelConfig {
@@ -189,6 +198,8 @@ impl Default for ModelConfig {
             ablations: Ablations::default(),
             normalizer: Normalizer::default(),
             category: None,
+            corrector: false,
+            adjust_floor: None,
         }
     }
 }

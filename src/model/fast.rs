@@ -43,6 +43,8 @@ struct Nets<'a> {
     dec_sym: Mlp<'a>,
     dec_boxes: Mlp<'a>,
     dec_sym_params: Mlp<'a>,
+    /// The corrector's box and symmetry nets, when the model has them.
+    fix: Option<(Mlp<'a>, Mlp<'a>)>,
     book: &'a [f32],
     /// ||e||^2 of every entry.
     book_norms: Vec<f32>,
@@ -63,7 +65,7 @@ pub(crate) fn applies(model: &Model) -> bool {
 /// contiguous f32 CPU tensor).
 fn with_nets<R>(model: &Model, f: impl FnOnce(&Nets) -> R) -> Option<R> {
     let (enc, dec) = (&model.nets.enc, &model.nets.dec);
-    let mlps: [&nn::Mlp; 9] = [
+    let mut mlps: Vec<&nn::Mlp> = vec![
         &enc.boxes,
         &enc.adj,
         &enc.sym,
@@ -74,8 +76,12 @@ fn with_nets<R>(model: &Model, f: impl FnOnce(&Nets) -> R) -> Option<R> {
         &dec.boxes,
         &dec.sym_params,
     ];
+    if let Some(fix) = &model.nets.fix {
+        mlps.push(&fix.boxes);
+        mlps.push(&fix.syms);
+    }
     let mut tensors: Vec<&Tensor> = Vec::new();
-    for m in mlps {
+    for m in &mlps {
         for l in m.layers() {
             tensors.push(l.weight());
             tensors.push(l.bias());
@@ -113,10 +119,11 @@ fn with_nets<R>(model: &Model, f: impl FnOnce(&Nets) -> R) -> Option<R> {
             tanh_out: m.tanh_out(),
         }
     };
-    let [m0, m1, m2, m3, m4, m5, m6, m7, m8] = mlps;
-    let (enc_box, enc_adj, enc_sym) = (take(m0), take(m1), take(m2));
-    let (dec_root, dec_left, dec_right, dec_sym) = (take(m3), take(m4), take(m5), take(m6));
-    let (dec_boxes, dec_sym_params) = (take(m7), take(m8));
+    let (enc_box, enc_adj, enc_sym) = (take(mlps[0]), take(mlps[1]), take(mlps[2]));
+    let (dec_root, dec_left, dec_right, dec_sym) =
+        (take(mlps[3]), take(mlps[4]), take(mlps[5]), take(mlps[6]));
+    let (dec_boxes, dec_sym_params) = (take(mlps[7]), take(mlps[8]));
+    let fix = (mlps.len() == 11).then(|| (take(mlps[9]), take(mlps[10])));
     let book = *slices.last()?;
     let (entries, dim) = (model.book.size, model.book.dim);
     if book.len() != entries * dim || entries == 0 {
@@ -136,6 +143,7 @@ fn with_nets<R>(model: &Model, f: impl FnOnce(&Nets) -> R) -> Option<R> {
         dec_sym,
         dec_boxes,
         dec_sym_params,
+        fix,
         book,
         book_norms,
         entries,
@@ -324,6 +332,10 @@ pub(crate) struct Pass {
     /// Inner and outer row of every node of every tree (`u32::MAX` when unreachable).
     node_inner: Vec<Vec<u32>>,
     node_outer: Vec<Vec<u32>>,
+    /// The normalised input numbers of the leaf and symmetry inner rows (the corrector's
+    /// input).
+    leaf_params: HashMap<u32, [f32; BOX_SIZE]>,
+    sym_params: HashMap<u32, [f32; SYM_SIZE]>,
 }
 
 impl Pass {
@@ -336,6 +348,7 @@ impl Pass {
         let mut heights: Vec<u32> = Vec::new();
         let mut node_inner = Vec::with_capacity(forest.len());
         let mut sym_params = HashMap::new();
+        let mut leaf_params = HashMap::new();
         for tree in forest {
             let h = tree.hierarchy;
             let mut ids = vec![u32::MAX; h.nodes.len()];
@@ -363,8 +376,14 @@ impl Pass {
                 };
                 let next = up_nodes.len() as u32;
                 let row = *up_ids.entry(key).or_insert_with(|| {
-                    if let UpNode::Sym(_, p) = &node {
-                        sym_params.insert(next, *p);
+                    match &node {
+                        UpNode::Sym(_, p) => {
+                            sym_params.insert(next, *p);
+                        }
+                        UpNode::Leaf(p) => {
+                            leaf_params.insert(next, *p);
+                        }
+                        UpNode::Adj(..) => {}
                     }
                     up_nodes.push(node);
                     heights.push(height);
@@ -484,6 +503,8 @@ impl Pass {
             snap: snapped,
             node_inner,
             node_outer,
+            leaf_params,
+            sym_params,
         }
     }
 
@@ -586,21 +607,29 @@ pub(crate) fn heads(model: &Model, forest: &[TreeRef], snap: bool) -> Option<Hea
         let mut leaf_pairs: HashMap<(u32, u32), u32> = HashMap::new();
         let mut sym_pairs: HashMap<(u32, u32), u32> = HashMap::new();
         let (mut leaf_x, mut sym_x) = (Vec::new(), Vec::new());
+        // The corrector's inputs: the codes and the input numbers, row for row.
+        let (mut leaf_in, mut sym_in): (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
         let mut leaves = Vec::with_capacity(forest.len());
         let mut syms = Vec::with_capacity(forest.len());
         for (t, tree) in forest.iter().enumerate() {
             let (mut lv, mut sv) = (Vec::new(), Vec::new());
             for id in tree.hierarchy.post_order() {
                 let key = (pass.node_inner[t][id], pass.node_outer[t][id]);
-                let (map, x, list) = match tree.hierarchy.nodes[id] {
-                    Node::Leaf { .. } => (&mut leaf_pairs, &mut leaf_x, &mut lv),
-                    Node::Sym { .. } => (&mut sym_pairs, &mut sym_x, &mut sv),
+                let (map, x, inputs, list) = match tree.hierarchy.nodes[id] {
+                    Node::Leaf { .. } => (&mut leaf_pairs, &mut leaf_x, &mut leaf_in, &mut lv),
+                    Node::Sym { .. } => (&mut sym_pairs, &mut sym_x, &mut sym_in, &mut sv),
                     Node::Adj { .. } => continue,
                 };
+                let is_leaf = matches!(tree.hierarchy.nodes[id], Node::Leaf { .. });
                 let n = map.len() as u32;
                 let row = *map.entry(key).or_insert_with(|| {
                     x.extend_from_slice(pass.inner_row(key.0));
                     x.extend_from_slice(pass.outer_row(key.1));
+                    if is_leaf {
+                        inputs.extend_from_slice(&pass.leaf_params[&key.0]);
+                    } else {
+                        inputs.extend_from_slice(&pass.sym_params[&key.0]);
+                    }
                     n
                 });
                 list.push((id, row));
@@ -608,8 +637,16 @@ pub(crate) fn heads(model: &Model, forest: &[TreeRef], snap: bool) -> Option<Hea
             leaves.push(lv);
             syms.push(sv);
         }
-        let lb = nets.dec_boxes.forward(&leaf_x, leaf_x.len() / (2 * d));
-        let sp = nets.dec_sym_params.forward(&sym_x, sym_x.len() / (2 * d));
+        let (lb, sp) = match &nets.fix {
+            None => (
+                nets.dec_boxes.forward(&leaf_x, leaf_x.len() / (2 * d)),
+                nets.dec_sym_params.forward(&sym_x, sym_x.len() / (2 * d)),
+            ),
+            Some((fix_box, fix_sym)) => (
+                correct(fix_box, &leaf_x, &leaf_in, 2 * d, BOX_SIZE),
+                correct(fix_sym, &sym_x, &sym_in, 2 * d, SYM_SIZE),
+            ),
+        };
         let arr =
             |v: &[f32], r: u32, w: usize| -> Vec<f32> { v[r as usize * w..(r as usize + 1) * w].to_vec() };
         Heads {
@@ -631,6 +668,22 @@ pub(crate) fn heads(model: &Model, forest: &[TreeRef], snap: bool) -> Option<Hea
                 .collect(),
         }
     })
+}
+
+/// Input numbers plus the corrector's correction, row for row: rows of `codes` (`width` wide)
+/// and of `inputs` (`n` wide) concatenated are the net's input.
+fn correct(net: &Mlp, codes: &[f32], inputs: &[f32], width: usize, n: usize) -> Vec<f32> {
+    let m = inputs.len() / n;
+    let mut x = Vec::with_capacity(m * (width + n));
+    for (c, p) in codes.chunks_exact(width).zip(inputs.chunks_exact(n)) {
+        x.extend_from_slice(c);
+        x.extend_from_slice(p);
+    }
+    let mut y = net.forward(&x, m);
+    for (v, p) in y.iter_mut().zip(inputs) {
+        *v += p;
+    }
+    y
 }
 
 /// Synthesis codes [x_in, z_q(x_out)] of one node per tree, as [`Model::synthesis_codes`]

@@ -38,6 +38,10 @@ pub struct Forward {
     pub syms: Option<Tensor>,
     /// Node-type logits of every outer row, [num_down, 3].
     pub logits: Option<Tensor>,
+    /// The corrector's boxes and symmetry parameters (input plus correction, normalised),
+    /// when the model has one; rows as `boxes` and `syms`.
+    pub fixed_boxes: Option<Tensor>,
+    pub fixed_syms: Option<Tensor>,
 }
 
 pub(crate) fn idx(v: &[u32], dev: &Device) -> Result<Tensor> {
@@ -175,6 +179,7 @@ pub fn forward(model: &super::Model, plan: &Plan, mode: Snap, heads: bool, vq: b
         internal = Some(z);
     }
     let (mut boxes, mut syms, mut logits) = (None, None, None);
+    let (mut fixed_boxes, mut fixed_syms) = (None, None);
     if heads {
         let n = plan.num_leaves();
         let lo = select(&outer, &plan.leaf_down)?;
@@ -195,6 +200,11 @@ pub fn forward(model: &super::Model, plan: &Plan, mode: Snap, heads: bool, vq: b
             syms = Some(nets.dec.sym_params.forward(&input)?);
         }
         logits = Some(nets.dec.classify.forward(&outer)?);
+        if let Some(fix) = &nets.fix {
+            let (b, s) = corrected(fix, plan, &inner, &outer, dev, proto)?;
+            fixed_boxes = Some(b);
+            fixed_syms = s;
+        }
     }
     Ok(Forward {
         inner,
@@ -204,7 +214,37 @@ pub fn forward(model: &super::Model, plan: &Plan, mode: Snap, heads: bool, vq: b
         boxes,
         syms,
         logits,
+        fixed_boxes,
+        fixed_syms,
     })
+}
+
+/// The corrector's outputs: every leaf's input box plus its correction, and every symmetry
+/// node's input parameters plus theirs (normalised). The codes are detached: training the
+/// corrector leaves the prior as it is.
+pub fn corrected(
+    fix: &super::nets::Corrector,
+    plan: &Plan,
+    inner: &Tensor,
+    outer: &Tensor,
+    dev: &Device,
+    proto: &Tensor,
+) -> Result<(Tensor, Option<Tensor>)> {
+    let fe = ce("corrector");
+    let n = plan.num_leaves();
+    let li = inner.narrow(0, 0, n).map_err(&fe)?.detach();
+    let lo = select(outer, &plan.leaf_down)?.detach();
+    let lp = rows(&plan.leaf_boxes, BOX_SIZE, dev, proto)?;
+    let boxes = (&lp + fix.boxes.forward(&cat_cols(&[&li, &lo, &lp])?)?).map_err(&fe)?;
+    let syms = if plan.sym_up.is_empty() {
+        None
+    } else {
+        let si = select(inner, &plan.sym_up)?.detach();
+        let so = select(outer, &plan.sym_down)?.detach();
+        let sp = rows(&plan.sym_params, SYM_SIZE, dev, proto)?;
+        Some((&sp + fix.syms.forward(&cat_cols(&[&si, &so, &sp])?)?).map_err(&fe)?)
+    };
+    Ok((boxes, syms))
 }
 
 /// What the synthesis decoder predicts along given (target) trees.

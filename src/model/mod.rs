@@ -95,6 +95,18 @@ impl Model {
         })
     }
 
+    /// Adds a freshly initialised corrector ([`nets::Corrector`]) to a trained model (its
+    /// other weights stay as they are); a model that has one is returned unchanged.
+    pub fn with_corrector(mut self, seed: u64) -> Result<Self> {
+        if self.nets.fix.is_some() {
+            return Ok(self);
+        }
+        self.config.corrector = true;
+        self.ps.reseed(seed);
+        self.nets.fix = Some(nets::Corrector::new(&mut self.ps, &self.config)?);
+        Ok(self)
+    }
+
     pub fn device(&self) -> &Device {
         &self.ps.device
     }
@@ -292,7 +304,7 @@ impl Model {
         let plan = self.plan(forest)?;
         let mode = if snap { Snap::Hard } else { Snap::Off };
         let f = self.forward(&plan, mode, true, false)?;
-        let boxes = to_f32(f.boxes.as_ref().expect("heads"))?
+        let boxes = to_f32(f.fixed_boxes.as_ref().or(f.boxes.as_ref()).expect("heads"))?
             .to_vec2::<f32>()
             .map_err(ce("boxes"))?;
         let norm = &self.config.normalizer;
@@ -309,7 +321,7 @@ impl Model {
             };
             out[t].boxes[part] = box_from_params(&norm.denorm_box(b));
         }
-        if let Some(s) = &f.syms {
+        if let Some(s) = f.fixed_syms.as_ref().or(f.syms.as_ref()) {
             let syms = to_f32(s)?.to_vec2::<f32>().map_err(ce("symmetries"))?;
             for (&(t, id), p) in plan.sym_keys.iter().zip(&syms) {
                 let p = norm.denorm_sym(p);

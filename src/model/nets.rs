@@ -47,11 +47,35 @@ pub struct Synth {
     pub boxes: Mlp,
 }
 
+/// The corrector: from a node's inner and outer codes and its own input numbers, a correction
+/// to those numbers (boxes and symmetry parameters, normalised). Where a substructure is
+/// already plausible it learns to answer zero, so adjustment leaves it alone; the plain box
+/// decoder reconstructs every box afresh, with its reconstruction error.
+#[derive(Clone)]
+pub struct Corrector {
+    /// [leaf inner, leaf outer, 12 input numbers] -> correction of the 12 numbers.
+    pub boxes: Mlp,
+    /// [node inner, node outer, 8 input numbers] -> correction of the 8 numbers.
+    pub syms: Mlp,
+}
+
+impl Corrector {
+    pub fn new(ps: &mut ParamStore, c: &ModelConfig) -> Result<Self> {
+        let (f, h) = (c.feature, c.hidden);
+        Ok(Corrector {
+            boxes: Mlp::new(ps, "fix.box", &[2 * f + BOX_SIZE, h, h, BOX_SIZE], Out::Linear)?,
+            syms: Mlp::new(ps, "fix.sym", &[2 * f + SYM_SIZE, h, SYM_SIZE], Out::Linear)?,
+        })
+    }
+}
+
 #[derive(Clone)]
 pub struct Nets {
     pub enc: Encoder,
     pub dec: Decoder,
     pub gen: Synth,
+    /// Present when the config asks for a corrector.
+    pub fix: Option<Corrector>,
 }
 
 impl Nets {
@@ -85,6 +109,11 @@ impl Nets {
             sym: Mlp::new(ps, "gen.sym", &[g, 2 * h, g + SYM_SIZE], Out::Linear)?,
             boxes: Mlp::new(ps, "gen.box", &[g, h, BOX_SIZE], Out::Linear)?,
         };
-        Ok(Nets { enc, dec, gen })
+        let fix = if c.corrector {
+            Some(Corrector::new(ps, c)?)
+        } else {
+            None
+        };
+        Ok(Nets { enc, dec, gen, fix })
     }
 }

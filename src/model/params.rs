@@ -60,6 +60,11 @@ impl ParamStore {
         Ok(out)
     }
 
+    /// Restarts the initialisation stream (for parameters added to a trained model).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
     pub fn get(&self, name: &str) -> Option<&Var> {
         self.vars.get(name)
     }

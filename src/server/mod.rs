@@ -260,7 +260,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         },
     ];
     let assembly = assemble(&sources)?;
-    let input = assembly.shape;
+    let input = assembly.shape.clone();
     let start = std::time::Instant::now();
     let c = compose(
         &state.model,
@@ -268,9 +268,9 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         &ComposeOptions {
             eta_threshold: req.eta,
             iterations: req.iterations,
-            source_of: Some(assembly.source_of),
             ..Default::default()
-        },
+        }
+        .for_assembly(&assembly),
     )?;
     let seconds = start.elapsed().as_secs_f64();
     let by = ColorBy::Provenance {

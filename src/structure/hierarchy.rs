@@ -432,12 +432,23 @@ impl Hierarchy {
     /// all satisfy `moved`: the groups that move with those parts' boxes (the caller moves the
     /// boxes).
     pub fn translate_groups(&mut self, moved: &dyn Fn(usize) -> bool, shift: &crate::geom::Vec3) {
+        self.transform_groups(moved, &nalgebra::Matrix3::identity(), shift);
+    }
+
+    /// Maps the symmetry groups whose parts are all `moved` by `x -> linear * x + shift` (as
+    /// [`crate::geom::Symmetry::transformed`] does).
+    pub fn transform_groups(
+        &mut self,
+        moved: &dyn Fn(usize) -> bool,
+        linear: &nalgebra::Matrix3<f64>,
+        shift: &crate::geom::Vec3,
+    ) {
         let whole: Vec<bool> = (0..self.nodes.len())
             .map(|id| matches!(self.nodes[id], Node::Sym { .. }) && self.all_parts(id).into_iter().all(moved))
             .collect();
         for (node, whole) in self.nodes.iter_mut().zip(whole) {
             if let (Node::Sym { symmetry, .. }, true) = (node, whole) {
-                *symmetry = symmetry.transformed(&nalgebra::Matrix3::identity(), shift);
+                *symmetry = symmetry.transformed(linear, shift);
             }
         }
     }

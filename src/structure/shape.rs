@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Matrix4};
 use serde::{Deserialize, Serialize};
 
 /// Where a part came from.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Provenance {
     /// Id of the source shape.

@@ -105,6 +105,40 @@ fn chunks<T>(v: &[T], n: usize) -> impl Iterator<Item = &[T]> {
 
 /// Evaluates `model` on held-out trees. `per_shape` substructures are drawn per shape with
 /// the evaluation seed; noise is `noise` at full level.
+/// The adjustment noise floor of a model (see [`crate::model::ModelConfig::adjust_floor`]):
+/// the `quantile` of the per-shape mean corner move of one adjustment pass (parents snapped)
+/// over `trees`, each shape's moves relative to its diagonal.
+pub fn adjustment_floor(model: &Model, trees: &[Tree], quantile: f64) -> Result<f64> {
+    let mut per_shape = Vec::with_capacity(trees.len());
+    for c in chunks(trees, 64) {
+        let refs: Vec<TreeRef> = c.iter().map(Tree::as_ref).collect();
+        let adjusted = model.adjust(&refs, true)?;
+        for (t, a) in c.iter().zip(&adjusted) {
+            let leaves = t.hierarchy.leaf_parts(t.hierarchy.root);
+            if leaves.is_empty() {
+                continue;
+            }
+            let diag = crate::geom::contact::shape_diagonal(&t.boxes).max(1e-12);
+            let moved: f64 = leaves
+                .iter()
+                .map(|&p| t.boxes[p].corner_distance(&a.boxes[p]))
+                .sum::<f64>()
+                / leaves.len() as f64
+                / diag;
+            per_shape.push(moved);
+        }
+    }
+    if per_shape.is_empty() {
+        return Err(crate::error::Error::invalid(
+            "calibration",
+            "no shapes to measure",
+        ));
+    }
+    per_shape.sort_by(f64::total_cmp);
+    let q = quantile.clamp(0.0, 1.0);
+    Ok(per_shape[((per_shape.len() - 1) as f64 * q).round() as usize])
+}
+
 pub fn evaluate(
     model: &Model,
     tests: &[Tree],

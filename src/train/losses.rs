@@ -240,6 +240,45 @@ pub fn synthesis(
     })
 }
 
+/// The corrector stage: the corrected boxes and symmetry parameters of `inputs` against those
+/// of `targets` (same structure), parents snapped as in composition. Only the corrector
+/// learns (its inputs are detached).
+pub fn correction(
+    model: &Model,
+    inputs: &[TreeRef],
+    targets: &[TreeRef],
+    cfg: &TrainConfig,
+) -> Result<BatchLoss> {
+    let plan = model.plan(inputs)?;
+    let norm = &model.config.normalizer;
+    let (tb, ts) = plan.targets(targets, norm)?;
+    let dev = model.device();
+    let fe = ce("correction loss");
+    let f = model.forward(&plan, Snap::Hard, true, false)?;
+    let fixed = f
+        .fixed_boxes
+        .as_ref()
+        .ok_or_else(|| crate::error::Error::invalid("corrector stage", "the model has no corrector"))?;
+    let l_box = mse(fixed, &rows(&tb, BOX_SIZE, dev, &model.proto)?)?;
+    let mut terms = Terms {
+        boxes: scalar(&l_box)?,
+        nodes: plan.num_nodes(),
+        ..Terms::default()
+    };
+    let mut loss = (&l_box * cfg.w_box).map_err(&fe)?;
+    if let Some(s) = &f.fixed_syms {
+        let l = mse(s, &rows(&ts, SYM_SIZE, dev, &model.proto)?)?;
+        terms.syms = scalar(&l)?;
+        loss = (loss + (l * cfg.w_sym).map_err(&fe)?).map_err(&fe)?;
+    }
+    terms.total = scalar(&loss)?;
+    Ok(BatchLoss {
+        loss,
+        terms,
+        assignments: None,
+    })
+}
+
 /// Moves the codebook toward the batch's assignments (stage 1 only).
 pub fn update_codebook(model: &Model, a: &(Tensor, Tensor), rng: &mut impl Rng) -> Result<()> {
     let c = &model.config;

@@ -13,7 +13,7 @@ mod run;
 pub mod synthetic;
 
 pub use data::Tree;
-pub use eval::{evaluate, EvalReport};
+pub use eval::{adjustment_floor, evaluate, EvalReport};
 pub use noise::NoiseConfig;
 pub use run::{bench, fit_normalizer, train, BenchReport, LogRow, TrainOptions, TrainOutcome};
 
@@ -23,23 +23,27 @@ use serde::{Deserialize, Serialize};
 
 use crate::io::dataset::stable_hash;
 
-/// The three training stages.
+/// The training stages: the paper's three, and the corrector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     Vqvae,
     Denoise,
     Synth,
+    /// The corrector ([`crate::model::nets::Corrector`]): everything else frozen, it learns
+    /// to leave clean substructures alone and to move noisy, merged and cross-shape ones back.
+    Fix,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 3] = [Stage::Vqvae, Stage::Denoise, Stage::Synth];
+    pub const ALL: [Stage; 4] = [Stage::Vqvae, Stage::Denoise, Stage::Synth, Stage::Fix];
 
     pub fn name(self) -> &'static str {
         match self {
             Stage::Vqvae => "vqvae",
             Stage::Denoise => "denoise",
             Stage::Synth => "synth",
+            Stage::Fix => "fix",
         }
     }
 
@@ -53,12 +57,12 @@ impl Stage {
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     pub seed: u64,
-    /// Epochs of the VQ-VAE, denoising and synthesis stages.
-    pub epochs: [usize; 3],
+    /// Epochs of the VQ-VAE, denoising, synthesis and corrector stages.
+    pub epochs: [usize; 4],
     /// Trees per optimisation step.
     pub batch: usize,
     /// Adam learning rate of each stage.
-    pub lr: [f64; 3],
+    pub lr: [f64; 4],
     pub w_box: f64,
     pub w_sym: f64,
     pub w_type: f64,
@@ -79,6 +83,10 @@ pub struct TrainConfig {
     pub whole_share: f64,
     /// Stage 3: largest substructure (in leaves) to re-synthesise.
     pub synth_max_leaves: usize,
+    /// Corrector stage: shares of the samples that are clean (to be left alone) and
+    /// cross-shape hybrids ([`noise::crossed`]); the rest are noisy or merged as in stage 2.
+    pub fix_clean_share: f64,
+    pub fix_cross_share: f64,
     pub noise: NoiseConfig,
 }
 
@@ -86,9 +94,9 @@ impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             seed: 1,
-            epochs: [40, 40, 20],
+            epochs: [40, 40, 20, 30],
             batch: 64,
-            lr: [1e-3, 5e-4, 1e-3],
+            lr: [1e-3, 5e-4, 1e-3, 1e-3],
             w_box: 1.0,
             w_sym: 0.5,
             w_type: 0.1,
@@ -100,6 +108,8 @@ impl Default for TrainConfig {
             samples_per_shape: 2,
             whole_share: 0.25,
             synth_max_leaves: 12,
+            fix_clean_share: 0.3,
+            fix_cross_share: 0.4,
             noise: NoiseConfig::default(),
         }
     }

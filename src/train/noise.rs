@@ -36,6 +36,13 @@ pub struct NoiseConfig {
     /// Largest box noise level of merged samples (uniform up to it), in the units of
     /// [`crate::bench::structmerge::perturb_box`].
     pub merge_noise: f64,
+    /// Corrector stage: largest relative scale change of a group in a cross-shape sample
+    /// ([`crossed`]).
+    pub cross_scale: f64,
+    /// ... largest distance it moves, relative to the scale.
+    pub cross_distance: f64,
+    /// ... largest box noise level on top.
+    pub cross_noise: f64,
 }
 
 impl Default for NoiseConfig {
@@ -51,6 +58,9 @@ impl Default for NoiseConfig {
             merge: 0.0,
             merge_distance: 0.4,
             merge_noise: 0.1,
+            cross_scale: 0.3,
+            cross_distance: 0.2,
+            cross_noise: 0.02,
         }
     }
 }
@@ -183,6 +193,115 @@ pub fn merged(tree: &Tree, cfg: &NoiseConfig, scale: f64, rng: &mut impl Rng) ->
     }
     let na = a.len();
     noisy.hierarchy.translate_groups(&|p| p >= na, &shift);
+    Some((clean, noisy))
+}
+
+/// The height a tree is cut at into upper and lower parts: the centre of its seat (the
+/// widest box that is thinnest vertically), else the median box centre. y is up.
+pub fn cut_height(boxes: &[Obb]) -> Option<f64> {
+    let seat = boxes
+        .iter()
+        .filter_map(|b| {
+            let (lo, hi) = b.aabb();
+            let e: Vec3 = hi - lo;
+            (e.y <= e.x && e.y <= e.z).then_some((e.x * e.z, b.center.y))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    match seat {
+        Some((_, y)) => Some(y),
+        None => {
+            let mut ys: Vec<f64> = boxes.iter().map(|b| b.center.y).collect();
+            ys.sort_by(f64::total_cmp);
+            ys.get(ys.len() / 2).copied()
+        }
+    }
+}
+
+/// Box `b` under `x -> c + D (x - c) + t` with `D` diagonal (the centre exactly, each side
+/// scaled by the stretch of its axis).
+fn stretched(b: &Obb, d: &Vec3, c: &Vec3, t: &Vec3) -> Obb {
+    Obb {
+        center: c + d.component_mul(&(b.center - c)) + t,
+        lengths: Vec3::from_fn(|k, _| b.lengths[k] * d.component_mul(&b.axes[k]).norm()),
+        axes: b.axes,
+    }
+}
+
+/// A cross-shape corruption, like the input of a composition of two different shapes: the
+/// upper parts of `t` (cut at its seat) with the lower parts of `u` fitted into the bounds
+/// of `t`'s own lower parts (the target: a hybrid whose parts meet where `t`'s did), and the
+/// same hybrid with one of its two groups re-scaled (horizontally and vertically by up to
+/// `1 + cross_scale`) and re-placed (up to `cross_distance` of the scale, leaving a gap, an
+/// overlap or a sideways offset), every box noised a little (the input). Hierarchies are the
+/// groups' induced subtrees joined under a new root. `None` when either tree has no upper or
+/// no lower parts.
+pub fn crossed(t: &Tree, u: &Tree, cfg: &NoiseConfig, rng: &mut impl Rng) -> Option<(Tree, Tree)> {
+    use crate::bench::structmerge::perturb_box;
+    use crate::compose::init::induced_hierarchy;
+    let split = |tr: &Tree| -> Option<(Vec<usize>, Vec<usize>)> {
+        let h = cut_height(&tr.boxes)?;
+        let (up, low): (Vec<usize>, Vec<usize>) =
+            (0..tr.boxes.len()).partition(|&i| tr.boxes[i].center.y >= h);
+        (!up.is_empty() && !low.is_empty()).then_some((up, low))
+    };
+    let (t_up, t_low) = split(t)?;
+    let (_, u_low) = split(u)?;
+    let bounds = |tr: &Tree, parts: &[usize]| {
+        let b: Vec<Obb> = parts.iter().map(|&p| tr.boxes[p]).collect();
+        crate::geom::obb::bounds_of(&b).expect("parts")
+    };
+    let (tlo, thi) = bounds(t, &t_low);
+    let (ulo, uhi) = bounds(u, &u_low);
+    let (te, ue) = (thi - tlo, uhi - ulo);
+    // Horizontal scale shared by x and z (rotation groups about y stay groups).
+    let horizontal = ((te.x * te.z) / (ue.x * ue.z).max(1e-12)).sqrt().clamp(0.5, 2.0);
+    let vertical = (te.y / ue.y.max(1e-12)).clamp(0.5, 2.0);
+    let fit = Vec3::new(horizontal, vertical, horizontal);
+    let (uc, tc) = ((ulo + uhi) * 0.5, (tlo + thi) * 0.5);
+    let ha = induced_hierarchy(&t.hierarchy, &t_up)?;
+    let mut hb = induced_hierarchy(&u.hierarchy, &u_low)?;
+    let linear = nalgebra::Matrix3::from_diagonal(&fit);
+    hb.transform_groups(&|_| true, &linear, &(tc - linear * uc));
+    let na = t_up.len();
+    let hierarchy = Hierarchy::join(&ha, &hb, na).compacted();
+    let mut boxes: Vec<Obb> = t_up.iter().map(|&p| t.boxes[p]).collect();
+    boxes.extend(
+        u_low
+            .iter()
+            .map(|&p| stretched(&u.boxes[p], &fit, &uc, &(tc - uc))),
+    );
+    let clean = Tree { boxes, hierarchy };
+    let scale = scale_of(&clean.boxes);
+    // Corrupt one group as a whole.
+    let moved_lower = rng.random_bool(0.5);
+    let in_group = |i: usize| (i >= na) == moved_lower;
+    let group: Vec<Obb> = (0..clean.boxes.len())
+        .filter(|&i| in_group(i))
+        .map(|i| clean.boxes[i])
+        .collect();
+    let (glo, ghi) = crate::geom::obb::bounds_of(&group)?;
+    let gc = (glo + ghi) * 0.5;
+    let s = cfg.cross_scale.max(0.0);
+    let h = 1.0 + rng.random_range(-s..=s);
+    let v = 1.0 + rng.random_range(-s..=s) * 0.5;
+    let d = Vec3::new(h, v, h);
+    let shift = Vec3::new(
+        rng.random_range(-1.0..=1.0) * 0.5,
+        rng.random_range(-1.0..=1.0),
+        rng.random_range(-1.0..=1.0) * 0.5,
+    ) * (rng.random_range(0.0..=cfg.cross_distance.max(0.0)) * scale);
+    let level = rng.random_range(0.0..=cfg.cross_noise.max(0.0));
+    let mut noisy = clean.clone();
+    for (i, bx) in noisy.boxes.iter_mut().enumerate() {
+        if in_group(i) {
+            *bx = stretched(bx, &d, &gc, &shift);
+        }
+        *bx = perturb_box(bx, level, scale, rng);
+    }
+    let linear = nalgebra::Matrix3::from_diagonal(&d);
+    noisy
+        .hierarchy
+        .transform_groups(&in_group, &linear, &(gc - linear * gc + shift));
     Some((clean, noisy))
 }
 

@@ -125,6 +125,7 @@ fn params_of(model: &Model, stage: Stage) -> Vec<(String, candle_core::Var)> {
     match stage {
         Stage::Vqvae | Stage::Denoise => model.params().vars_with(&["enc.", "dec."]),
         Stage::Synth => model.params().vars_with(&["gen."]),
+        Stage::Fix => model.params().vars_with(&["fix."]),
     }
 }
 
@@ -195,6 +196,9 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
             },
         )
     };
+    if opts.stages.contains(&Stage::Fix) && !state.finished.contains(&Stage::Fix) {
+        model = model.with_corrector(opts.train.seed)?;
+    }
     let mut epochs_run = 0usize;
     for &stage in &opts.stages {
         if state.finished.contains(&stage) {
@@ -372,6 +376,47 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
                 }
             }
         }
+        Stage::Fix => {
+            for &i in &order {
+                let t = &trees[i];
+                let scale = noise::scale_of(&t.boxes);
+                for _ in 0..cfg.samples_per_shape {
+                    let r: f64 = rng.random();
+                    let pair = if r < cfg.fix_clean_share {
+                        let s = if rng.random_bool(cfg.whole_share.clamp(0.0, 1.0)) {
+                            t.clone()
+                        } else {
+                            t.random_internal(2, rng)
+                                .map_or_else(|| t.clone(), |n| t.subtree(n))
+                        };
+                        Some((s.clone(), s))
+                    } else if r < cfg.fix_clean_share + cfg.fix_cross_share {
+                        let u = &trees[rng.random_range(0..trees.len())];
+                        noise::crossed(t, u, &cfg.noise, rng)
+                    } else if rng.random_bool(0.5) {
+                        noise::merged(t, &cfg.noise, scale, rng)
+                    } else {
+                        let s = if rng.random_bool(cfg.whole_share.clamp(0.0, 1.0)) {
+                            t.clone()
+                        } else {
+                            t.random_internal(2, rng)
+                                .map_or_else(|| t.clone(), |n| t.subtree(n))
+                        };
+                        let level = rng.random_range(cfg.noise.min_scale..=1.0);
+                        let input = noise::noisy(&s, &cfg.noise, level, scale, rng);
+                        Some((s, input))
+                    };
+                    if let Some((target, input)) = pair {
+                        items.push(Item {
+                            input,
+                            target,
+                            clean: false,
+                            node: 0,
+                        });
+                    }
+                }
+            }
+        }
         Stage::Synth => {
             for &i in &order {
                 let t = &trees[i];
@@ -459,6 +504,7 @@ fn run_epoch(
                 let nodes: Vec<NodeId> = batch.iter().map(|i| i.node).collect();
                 losses::synthesis(model, &inputs, &nodes, &targets, cfg)?
             }
+            Stage::Fix => losses::correction(model, &inputs, &targets, cfg)?,
         };
         let grads = bl
             .loss

@@ -82,6 +82,17 @@ pub struct Args {
     /// Score the optimiser's boxes without the docking step `scores compose` runs after it.
     #[arg(long)]
     no_docking: bool,
+    /// Leave the sources as placed instead of attaching them at their seams.
+    #[arg(long)]
+    no_attach: bool,
+    /// Skip the network's local adjustment (hierarchy inference, attachment and structural
+    /// changes only).
+    #[arg(long)]
+    no_adjustment: bool,
+    /// Compose each shape's upper parts with its own lower parts, in place: a real shape
+    /// should come back as it was (the first --pairs shapes of the split).
+    #[arg(long)]
+    in_place: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -133,6 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             eta_threshold: args.eta,
             iterations: args.iterations,
             seed: args.seed,
+            adjust: !args.no_adjustment,
             ..Default::default()
         },
         scorecard: ScorecardOptions {
@@ -140,6 +152,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ground_tolerance: args.ground_tolerance,
         },
         docking: (!args.no_docking).then(scores::transfer::docking::DockingOptions::default),
+        attach: !args.no_attach,
+        in_place: args.in_place,
     };
     let pairs = pick_pairs(&shapes, &opts);
     anyhow::ensure!(

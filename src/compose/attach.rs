@@ -1,0 +1,943 @@
+//! Attachment at the seam: each source's parts move as a group (a translation and a scale per
+//! world axis about the group's centre) so that where a chosen part touched a part of its own
+//! shape that was left out, it now touches the part of another source that takes the left-out
+//! part's place (legs cut from under one seat meet the other seat where they met their own,
+//! a seat that lost its legs lands on the other chair's legs).
+//!
+//! Entry points: [`source_seams`] (what [`super::init::assemble`] records for every source) and
+//! [`attach`] (the solve, run by composition at the start and after every kept adjustment).
+//!
+//! The solve is a small weighted linear least-squares problem (six unknowns per source, the
+//! first source held still), re-linearised a few rounds: each round pairs every seam's
+//! left-out part with the most similar box of another source (corner distance, see
+//! [`Obb::corner_distance`]), maps the contact point to the same place on that box (in its
+//! frame, relative to its size), and down-weights seams whose counterpart is unlike the
+//! left-out part or that disagree with the rest (iteratively reweighted least squares).
+
+use crate::geom::contact::{aabb_gap, box_distance, closest_points};
+use crate::geom::{Obb, Symmetry, Vec3};
+use crate::structure::{Node, Provenance, Shape};
+use nalgebra::{DMatrix, DVector, Matrix3};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// One place where a part of a source touched another part of the same source, seen from the
+/// first: while the first is in the composition and the second is not (left out when the
+/// parts were chosen, or removed since), the first should touch whatever takes the second's
+/// place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seam {
+    /// Index of the source (in the order given to `assemble`).
+    pub source: usize,
+    /// The part (as its provenance names it, which survives structural edits).
+    pub part: Provenance,
+    /// Which placed copy of the part (0: its own box; else an implied symmetry instance).
+    pub instance: u32,
+    /// The part's box as assembled, the reference for its frame's labelling.
+    pub part_box: Obb,
+    /// The contact point in the part's frame over its half lengths.
+    pub on_part: Vec3,
+    /// The contact point relative to the part's nearest face (see [`FacePoint`]).
+    pub on_part_face: FacePoint,
+    /// The neighbour it touched, and which placed copy of it.
+    pub lost_part: Provenance,
+    pub lost_instance: u32,
+    /// The neighbour's box, placed as its source was in the assembly.
+    pub lost: Obb,
+    /// Where the contact lies on the left-out box: see [`FacePoint`].
+    pub on_lost: FacePoint,
+}
+
+/// A point near a box's surface, by the face it is nearest to: the face's axis and side, the
+/// point's coordinates along the other two axes over their half lengths, and its distance
+/// outside the face (negative inside). Mapped onto another box, the point keeps its place on
+/// the face relative to the face's size, and its depth in absolute terms: a leg sunk 1 cm into
+/// a thin seat plate sinks 1 cm into a thick cushion, not half way through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FacePoint {
+    pub axis: usize,
+    pub side: f64,
+    pub across: Vec3,
+    pub depth: f64,
+}
+
+impl FacePoint {
+    /// The point `p` (world) relative to the face of box `b` that faces `toward` (the other
+    /// box's centre: the face its direction leaves through). A point deep inside a thick box
+    /// belongs to the face the neighbour touched, not to whichever face happens to be nearer.
+    pub fn facing(b: &Obb, p: &Vec3, toward: &Vec3) -> FacePoint {
+        let local = b.to_local(p);
+        let h = b.half_lengths();
+        let dir = b.to_local(toward).component_div(&h.map(|v| v.max(1e-12)));
+        let axis = (0..3)
+            .max_by(|&i, &j| dir[i].abs().total_cmp(&dir[j].abs()))
+            .expect("three axes");
+        let side = if dir[axis] < 0.0 { -1.0 } else { 1.0 };
+        let across = Vec3::from_fn(|k, _| {
+            if k == axis {
+                0.0
+            } else {
+                local[k] / h[k].max(1e-12)
+            }
+        });
+        FacePoint {
+            axis,
+            side,
+            across,
+            depth: side * local[axis] - h[axis],
+        }
+    }
+
+    /// The same place on box `b`'s face (world), however deep the point was.
+    pub fn on_surface(&self, b: &Obb) -> Vec3 {
+        FacePoint {
+            depth: self.depth.max(0.0),
+            ..*self
+        }
+        .on(b)
+    }
+
+    /// The same place on box `b` (world).
+    pub fn on(&self, b: &Obb) -> Vec3 {
+        let h = b.half_lengths();
+        let local = Vec3::from_fn(|k, _| {
+            if k == self.axis {
+                self.side * (h[k] + self.depth).max(0.0)
+            } else {
+                self.across[k].clamp(-1.0, 1.0) * h[k]
+            }
+        });
+        b.to_world(&local)
+    }
+}
+
+/// Settings of the solve. Lengths are shares of the shape diagonal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AttachOptions {
+    /// Boxes of a source this close touched (when the seams are recorded).
+    pub contact_tolerance: f64,
+    /// Largest change of a source's scale along a world axis (0.4: between 0.6 and 1.4).
+    pub scale_limit: f64,
+    /// Weight of a squared horizontal scale change against the squared seam residuals.
+    pub scale_weight: f64,
+    /// Weight of a squared vertical (y) scale change: parts keep their height unless the seams
+    /// insist (a seat goes on top of other legs; the legs stay as long).
+    pub vertical_scale_weight: f64,
+    /// Weight of a squared translation (per unit diagonal).
+    pub translation_weight: f64,
+    /// Weight of lining up the mirror planes that two sources share.
+    pub plane_weight: f64,
+    /// A counterpart whose shape (its corners with the centres put together) is this far from
+    /// the left-out part's counts half.
+    pub shape_width: f64,
+    /// A counterpart whose centre is this far from the left-out part's counts half.
+    pub position_width: f64,
+    /// A seam whose residual is this large after a round counts half in the next.
+    pub robust_width: f64,
+    /// Re-linearisations (counterparts and weights are recomputed every round).
+    pub rounds: usize,
+    /// Parts that were sunk into each other in their source meet face to face (rather than
+    /// as deep as they were): less interpenetration across sources.
+    pub surface_contact: bool,
+    /// Legs whose foot stops at most this far above the floor (the lowest point of the shape)
+    /// are stretched down to it when the shape does not stand ([`ground`]); 0: never.
+    pub ground_reach: f64,
+    /// Corners this close to the lowest point rest on the ground (relative to the diagonal).
+    pub ground_tolerance: f64,
+}
+
+impl Default for AttachOptions {
+    fn default() -> Self {
+        AttachOptions {
+            contact_tolerance: 0.02,
+            scale_limit: 0.4,
+            scale_weight: 0.02,
+            vertical_scale_weight: 0.2,
+            translation_weight: 1e-3,
+            plane_weight: 10.0,
+            shape_width: 0.08,
+            position_width: 0.25,
+            robust_width: 0.06,
+            rounds: 4,
+            surface_contact: true,
+            ground_reach: 0.1,
+            ground_tolerance: 0.03,
+        }
+    }
+}
+
+/// What composition needs to attach sources: the seams (the contacts within each source
+/// that involve a chosen part), and which source each input part came from.
+#[derive(Debug, Clone, Default)]
+pub struct Attachment {
+    pub seams: Vec<Seam>,
+    /// The source of every input part, by provenance.
+    pub source_of: HashMap<Provenance, usize>,
+    pub options: AttachOptions,
+}
+
+/// Motion given to one source.
+#[derive(Debug, Clone, Serialize)]
+pub struct SourceMotion {
+    pub source: usize,
+    /// Translation, relative to the shape diagonal.
+    pub translation: [f64; 3],
+    /// Scale along the world axes (about the source's centre).
+    pub scale: [f64; 3],
+}
+
+/// What one solve did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct AttachReport {
+    pub seams: usize,
+    /// Seams whose part and a counterpart were found.
+    pub matched: usize,
+    /// Mean distance between the seam points and their targets, relative to the diagonal.
+    pub residual_before: f64,
+    pub residual_after: f64,
+    pub motions: Vec<SourceMotion>,
+}
+
+fn normalised_local(b: &Obb, p: &Vec3) -> Vec3 {
+    b.to_local(p)
+        .component_div(&b.half_lengths().map(|h| h.max(1e-12)))
+}
+
+fn from_normalised(b: &Obb, u: &Vec3) -> Vec3 {
+    b.to_world(&u.component_mul(&b.half_lengths()))
+}
+
+/// The seams of one source: for every pair of its placed boxes within `contact_tolerance` of
+/// its diagonal of which at least one belongs to a `chosen` part, the seam seen from each
+/// side, with their closest points. The source is placed in the assembly by
+/// `x -> scale * rotation * x + shift`.
+pub fn source_seams(
+    shape: &Shape,
+    chosen: &[usize],
+    source: usize,
+    (rotation, scale, shift): (&Matrix3<f64>, f64, &Vec3),
+    contact_tolerance: f64,
+) -> Vec<Seam> {
+    let place = |b: &Obb| {
+        let turned = b.transformed(rotation, &Vec3::zeros());
+        Obb {
+            center: rotation * b.center * scale + shift,
+            lengths: b.lengths * scale,
+            axes: turned.axes,
+        }
+    };
+    let place_point = |p: &Vec3| rotation * p * scale + shift;
+    let placed = shape.placed_boxes();
+    let tol = contact_tolerance * shape.diagonal();
+    let is_chosen = |p: usize| chosen.contains(&p);
+    let provenance = |p: usize| Provenance {
+        shape: shape.id.clone(),
+        part: p,
+    };
+    // Every contact of the source: (box, box, point on the first, point on the second).
+    let mut contacts: Vec<(usize, usize, Vec3, Vec3)> = Vec::new();
+    for (i, k) in placed.iter().enumerate() {
+        for (j, l) in placed.iter().enumerate().skip(i + 1) {
+            if k.part == l.part || aabb_gap(&k.obb, &l.obb) > tol || box_distance(&k.obb, &l.obb) > tol {
+                continue;
+            }
+            let c = closest_points(&k.obb, &l.obb);
+            contacts.push((i, j, place_point(&c.on_a), place_point(&c.on_b)));
+            contacts.push((j, i, place_point(&c.on_b), place_point(&c.on_a)));
+        }
+    }
+    let boxes: Vec<Obb> = placed.iter().map(|b| place(&b.obb)).collect();
+    let seam = |a: usize, on_a: &Vec3, toward: &Vec3, b: usize, on_b: &Vec3, from: &Vec3| Seam {
+        source,
+        part: provenance(placed[a].part),
+        instance: placed[a].instance,
+        part_box: boxes[a],
+        on_part: normalised_local(&boxes[a], on_a),
+        on_part_face: FacePoint::facing(&boxes[a], on_a, toward),
+        lost_part: provenance(placed[b].part),
+        lost_instance: placed[b].instance,
+        lost: boxes[b],
+        on_lost: FacePoint::facing(&boxes[b], on_b, from),
+    };
+    let mut seams = Vec::new();
+    for &(a, b, on_a, on_b) in &contacts {
+        if !is_chosen(placed[a].part) {
+            continue;
+        }
+        seams.push(seam(a, &on_a, &boxes[b].center, b, &on_b, &boxes[a].center));
+    }
+    seams
+}
+
+/// Which scales of a source may differ: symmetry groups must stay groups under the scaling.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ScaleFreedom {
+    /// x, y and z independently.
+    PerAxis,
+    /// The two axes across world axis k together (a rotation about axis k).
+    Across(usize),
+    Uniform,
+}
+
+impl ScaleFreedom {
+    /// Basis of the allowed scale changes (3 x m).
+    fn basis(self) -> Vec<Vec3> {
+        match self {
+            ScaleFreedom::PerAxis => vec![Vec3::x(), Vec3::y(), Vec3::z()],
+            ScaleFreedom::Across(k) => {
+                let mut across = Vec3::repeat(1.0);
+                across[k] = 0.0;
+                let mut along = Vec3::zeros();
+                along[k] = 1.0;
+                vec![across, along]
+            }
+            ScaleFreedom::Uniform => vec![Vec3::repeat(1.0)],
+        }
+    }
+}
+
+fn world_axis(v: &Vec3) -> Option<usize> {
+    (0..3).find(|&k| v[k].abs() > 1.0 - 1e-3)
+}
+
+/// Symmetry groups whose parts all come from `source` decide how it may be scaled.
+fn scale_freedom(shape: &Shape, part_source: &[Option<usize>], source: usize) -> ScaleFreedom {
+    let Some(h) = &shape.hierarchy else {
+        return ScaleFreedom::PerAxis;
+    };
+    let mut freedom = ScaleFreedom::PerAxis;
+    for (id, node) in h.nodes.iter().enumerate() {
+        let Node::Sym { symmetry, .. } = node else {
+            continue;
+        };
+        if !h.all_parts(id).iter().any(|&p| part_source[p] == Some(source)) {
+            continue;
+        }
+        let needs = match symmetry {
+            Symmetry::Reflect { normal, .. } => {
+                world_axis(normal).map_or(ScaleFreedom::Uniform, |_| ScaleFreedom::PerAxis)
+            }
+            Symmetry::Rotate { axis, .. } => {
+                world_axis(axis).map_or(ScaleFreedom::Uniform, ScaleFreedom::Across)
+            }
+            Symmetry::Translate { .. } => ScaleFreedom::PerAxis,
+        };
+        freedom = match (freedom, needs) {
+            (f, ScaleFreedom::PerAxis) => f,
+            (ScaleFreedom::PerAxis, n) => n,
+            (a, b) if a == b => a,
+            _ => ScaleFreedom::Uniform,
+        };
+    }
+    freedom
+}
+
+/// A seam with its current points and counterpart.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeamMatch {
+    /// Index into [`Attachment::seams`].
+    pub seam: usize,
+    pub source: usize,
+    /// The placed box (index into [`Shape::placed_boxes`]) standing in for the left-out part.
+    pub counterpart: usize,
+    pub target_source: usize,
+    /// The seam point on the chosen part and where it should be.
+    pub p: Vec3,
+    pub q: Vec3,
+    /// How much the seam counts (1 for a counterpart just like the left-out part).
+    pub weight: f64,
+}
+
+type Linearised = SeamMatch;
+
+/// Box `b` under `x -> c + D (x - c) + t` (D diagonal): the centre exactly, each side length
+/// scaled by the stretch of its axis (exact for boxes along the world axes).
+fn scale_box(b: &Obb, d: &Vec3, c: &Vec3, t: &Vec3) -> Obb {
+    let center = c + d.component_mul(&(b.center - c)) + t;
+    let lengths = Vec3::from_fn(|k, _| b.lengths[k] * d.component_mul(&b.axes[k]).norm());
+    Obb {
+        center,
+        lengths,
+        ..*b
+    }
+}
+
+/// The source of every part of `shape` (by provenance; `None` for synthesised parts).
+pub fn part_sources(shape: &Shape, attachment: &Attachment) -> Vec<Option<usize>> {
+    shape
+        .parts
+        .iter()
+        .map(|p| {
+            p.provenance
+                .as_ref()
+                .and_then(|v| attachment.source_of.get(v).copied())
+        })
+        .collect()
+}
+
+/// Whether part `q` of `shape` stands in for a neighbour that part `p` had in its own source
+/// (or the other way round): `q` is the counterpart, at least `like` alike
+/// ([`SeamMatch::weight`]), of one of the open seams of `p`.
+pub fn replaces_neighbour(shape: &Shape, attachment: &Attachment, p: usize, q: usize, like: f64) -> bool {
+    let placed = shape.placed_boxes();
+    let prov = |i: usize| shape.parts[i].provenance.as_ref();
+    seam_matches(shape, attachment).iter().any(|m| {
+        let seam = &attachment.seams[m.seam];
+        let c = placed[m.counterpart].part;
+        m.weight >= like
+            && ((Some(&seam.part) == prov(p) && c == q) || (Some(&seam.part) == prov(q) && c == p))
+    })
+}
+
+/// Every seam whose part is still there, with its counterpart in the shape as it stands.
+pub fn seam_matches(shape: &Shape, attachment: &Attachment) -> Vec<SeamMatch> {
+    let part_source = part_sources(shape, attachment);
+    linearise(shape, attachment, &part_source, shape.diagonal().max(1e-12))
+}
+
+fn linearise(
+    shape: &Shape,
+    attachment: &Attachment,
+    part_source: &[Option<usize>],
+    diag: f64,
+) -> Vec<Linearised> {
+    let opts = &attachment.options;
+    let placed = shape.placed_boxes();
+    let placed_source: Vec<Option<usize>> = placed.iter().map(|b| part_source[b.part]).collect();
+    let index: HashMap<(&Provenance, u32), usize> = placed
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            shape.parts[b.part]
+                .provenance
+                .as_ref()
+                .map(|p| ((p, b.instance), i))
+        })
+        .collect();
+    let mut out = Vec::new();
+    for (si, seam) in attachment.seams.iter().enumerate() {
+        // Open only while the part is there and its neighbour is not.
+        let Some(&k) = index.get(&(&seam.part, seam.instance)) else {
+            continue;
+        };
+        if index.contains_key(&(&seam.lost_part, seam.lost_instance)) {
+            continue;
+        }
+        let kb = placed[k].obb.relabeled_like(&seam.part_box);
+        let (deep_p, surface_p) = (
+            from_normalised(&kb, &seam.on_part),
+            seam.on_part_face.on_surface(&kb),
+        );
+        // The left-out box follows its chosen neighbour rigidly.
+        let r = kb.rotation() * seam.part_box.rotation().transpose();
+        let lost = Obb {
+            center: kb.center + r * (seam.lost.center - seam.part_box.center),
+            lengths: seam.lost.lengths,
+            axes: seam.lost.axes.map(|a| r * a),
+        };
+        // The counterpart most like the left-out part, ties (the two halves of a split seat)
+        // going to the one whose target is nearest the seam point. Parts that were sunk into
+        // each other stay as deep as they were on a counterpart just like the left-out part,
+        // and meet face to face on an unlike one ([`AttachOptions::surface_contact`]).
+        let best = (0..placed.len())
+            .filter(|&j| placed_source[j].is_some_and(|s| s != seam.source))
+            .map(|j| {
+                let u = unlikeness(&lost, &placed[j].obb, diag, opts);
+                let like = (-u).exp();
+                let c = placed[j].obb.relabeled_like(&lost);
+                let (p, q) = if opts.surface_contact {
+                    // Only a near-identical counterpart keeps the depth.
+                    let keep = like.powi(DEPTH_SHARPNESS);
+                    let q = seam.on_lost.on_surface(&c).lerp(&seam.on_lost.on(&c), keep);
+                    (surface_p.lerp(&deep_p, keep), q)
+                } else {
+                    (deep_p, seam.on_lost.on(&c))
+                };
+                let reach = (p - q).norm() / (opts.position_width * diag).max(1e-12);
+                (u + reach * reach, like, p, q, j)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((_, like, p, q, j)) = best else { continue };
+        out.push(Linearised {
+            seam: si,
+            counterpart: j,
+            source: seam.source,
+            target_source: placed_source[j].expect("filtered"),
+            p,
+            q,
+            weight: like,
+        });
+    }
+    // A left-out part touched by several boxes (a seat slab on four legs) counts once per
+    // box pair it had, split among them, so many small contacts do not outvote one big one.
+    let mut shared: HashMap<(usize, [i64; 3]), usize> = HashMap::new();
+    let key = |l: &Linearised| {
+        let c = attachment.seams[l.seam].lost.center * 1e6;
+        (l.source, [c.x as i64, c.y as i64, c.z as i64])
+    };
+    for l in &out {
+        *shared.entry(key(l)).or_default() += 1;
+    }
+    for l in &mut out {
+        l.weight /= shared[&key(l)] as f64;
+    }
+    out
+}
+
+/// How the depth kept falls with unlikeness: `likeness ^ DEPTH_SHARPNESS` of it.
+pub const DEPTH_SHARPNESS: i32 = 4;
+
+/// How unlike a left-out box a candidate counterpart is: squared shape and position distances
+/// over their widths (0 for the same box; 1 when one of them is at its width).
+fn unlikeness(lost: &Obb, candidate: &Obb, diag: f64, opts: &AttachOptions) -> f64 {
+    let centred = candidate.translated(&(lost.center - candidate.center));
+    let shape = lost.corner_distance(&centred) / (opts.shape_width * diag).max(1e-12);
+    let position = (lost.center - candidate.center).norm() / (opts.position_width * diag).max(1e-12);
+    shape * shape + position * position
+}
+
+fn source_boxes(shape: &Shape, part_source: &[Option<usize>], source: usize) -> Vec<Obb> {
+    shape
+        .placed_boxes()
+        .iter()
+        .filter(|b| part_source[b.part] == Some(source))
+        .map(|b| b.obb)
+        .collect()
+}
+
+/// Whether `boxes` are mirror images of each other across the plane through `centre` normal to
+/// world axis `k`: every mirrored box lands within [`MIRROR_TOLERANCE`] of the diagonal
+/// (corner distance) of a box, on average.
+fn mirrored(boxes: &[Obb], k: usize, centre: &Vec3, diag: f64) -> bool {
+    if boxes.is_empty() {
+        return false;
+    }
+    let mut h = Matrix3::identity();
+    h[(k, k)] = -1.0;
+    let offset = centre - h * centre;
+    let error: f64 = boxes
+        .iter()
+        .map(|b| {
+            let m = b.transformed(&h, &offset);
+            boxes
+                .iter()
+                .map(|o| m.corner_distance(o))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum::<f64>()
+        / boxes.len() as f64;
+    error <= MIRROR_TOLERANCE * diag
+}
+
+/// See [`mirrored`].
+pub const MIRROR_TOLERANCE: f64 = 0.03;
+
+fn centre_of(shape: &Shape, part_source: &[Option<usize>], source: usize) -> Option<Vec3> {
+    let boxes: Vec<Obb> = shape
+        .placed_boxes()
+        .iter()
+        .filter(|b| part_source[b.part] == Some(source))
+        .map(|b| b.obb)
+        .collect();
+    crate::geom::obb::bounds_of(&boxes).map(|(lo, hi)| (lo + hi) * 0.5)
+}
+
+/// Moves every source but the first as a group so the seams close (see the module docs).
+/// Symmetry groups within a source move with it. Returns what was done; a shape without seams
+/// that find counterparts is left as it is.
+pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
+    let opts = attachment.options;
+    let part_source = part_sources(shape, attachment);
+    let diag = shape.diagonal().max(1e-12);
+    let mut report = AttachReport {
+        seams: attachment.seams.len(),
+        ..Default::default()
+    };
+    let sources: Vec<usize> = {
+        let mut s: Vec<usize> = part_source.iter().flatten().copied().collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    };
+    let Some(&anchor) = sources.first() else {
+        return report;
+    };
+    let free: Vec<usize> = sources.iter().copied().filter(|&s| s != anchor).collect();
+    let bases: Vec<Vec<Vec3>> = free
+        .iter()
+        .map(|&s| scale_freedom(shape, &part_source, s).basis())
+        .collect();
+    // Column offset of each free source's unknowns: 3 translations, then its scale basis.
+    let mut offset = Vec::with_capacity(free.len());
+    let mut n = 0;
+    for b in &bases {
+        offset.push(n);
+        n += 3 + b.len();
+    }
+    let slot = |s: usize| free.iter().position(|&f| f == s);
+    let mut cumulative: HashMap<usize, (Vec3, Vec3)> = free
+        .iter()
+        .map(|&s| (s, (Vec3::zeros(), Vec3::repeat(1.0))))
+        .collect();
+    // Per seam: how well it closed in the previous round.
+    let mut robust: HashMap<usize, f64> = HashMap::new();
+    for round in 0..opts.rounds.max(1) {
+        let lin = linearise(shape, attachment, &part_source, diag);
+        let residual = |l: &Linearised| (l.p - l.q).norm() / diag;
+        if round == 0 {
+            report.matched = lin.len();
+            report.residual_before = mean(lin.iter().map(residual));
+        }
+        if lin.is_empty() || n == 0 {
+            break;
+        }
+        let weights: Vec<f64> = lin
+            .iter()
+            .map(|l| l.weight * robust.get(&l.seam).copied().unwrap_or(1.0))
+            .collect();
+        let centres: Vec<Vec3> = free
+            .iter()
+            .map(|&s| centre_of(shape, &part_source, s).unwrap_or_default())
+            .collect();
+        // Mirror planes (x or z) that the anchor and a free source both have: their centres
+        // line up along that axis (bilateral symmetry survives the merge).
+        let anchor_boxes = source_boxes(shape, &part_source, anchor);
+        let anchor_centre = centre_of(shape, &part_source, anchor).unwrap_or_default();
+        let mut planes: Vec<(usize, usize, f64)> = Vec::new();
+        for (f, &s) in free.iter().enumerate() {
+            let boxes = source_boxes(shape, &part_source, s);
+            for k in [0, 2] {
+                if mirrored(&anchor_boxes, k, &anchor_centre, diag) && mirrored(&boxes, k, &centres[f], diag)
+                {
+                    planes.push((f, k, anchor_centre[k] - centres[f][k]));
+                }
+            }
+        }
+        // Rows: 3 per seam (scaled by diag so the unknowns are relative), the planes, then
+        // regularisers.
+        let rows = 3 * lin.len() + planes.len() + n;
+        let mut a = DMatrix::<f64>::zeros(rows, n);
+        let mut b = DVector::<f64>::zeros(rows);
+        for (i, l) in lin.iter().enumerate() {
+            let w = weights[i].sqrt();
+            for k in 0..3 {
+                let row = 3 * i + k;
+                b[row] = -w * (l.p[k] - l.q[k]) / diag;
+                for (point, s, sign) in [(l.p, l.source, 1.0), (l.q, l.target_source, -1.0)] {
+                    let Some(f) = slot(s) else { continue };
+                    let o = offset[f];
+                    // Translation in units of the diagonal.
+                    a[(row, o + k)] += sign * w;
+                    for (m, basis) in bases[f].iter().enumerate() {
+                        a[(row, o + 3 + m)] += sign * w * basis[k] * (point[k] - centres[f][k]) / diag;
+                    }
+                }
+            }
+        }
+        let mut row = 3 * lin.len();
+        for &(f, k, shift) in &planes {
+            a[(row, offset[f] + k)] = opts.plane_weight.sqrt();
+            b[row] = opts.plane_weight.sqrt() * shift / diag;
+            row += 1;
+        }
+        for (f, basis) in bases.iter().enumerate() {
+            for k in 0..3 {
+                a[(row, offset[f] + k)] = opts.translation_weight.sqrt();
+                row += 1;
+            }
+            for dir in basis {
+                // A basis direction along y alone is the vertical scale.
+                let w = if dir.x == 0.0 && dir.z == 0.0 {
+                    opts.vertical_scale_weight
+                } else {
+                    opts.scale_weight
+                };
+                a[(
+                    row,
+                    offset[f] + 3 + basis.iter().position(|b| b == dir).expect("in basis"),
+                )] = w.sqrt();
+                row += 1;
+            }
+        }
+        let ata = a.transpose() * &a;
+        let atb = a.transpose() * &b;
+        let Some(x) = ata.cholesky().map(|c| c.solve(&atb)) else {
+            break;
+        };
+        let mut moves: Vec<(usize, Vec3, Vec3, Vec3)> = Vec::new();
+        for (f, &s) in free.iter().enumerate() {
+            let o = offset[f];
+            let t = Vec3::new(x[o], x[o + 1], x[o + 2]) * diag;
+            let mut e = Vec3::zeros();
+            for (m, basis) in bases[f].iter().enumerate() {
+                e += basis * x[o + 3 + m];
+            }
+            let (cum_t, cum_d) = cumulative[&s];
+            // Keep the total scale within the limit.
+            let total = cum_d.component_mul(&(Vec3::repeat(1.0) + e));
+            let clamped = total.map(|v| v.clamp(1.0 - opts.scale_limit, 1.0 + opts.scale_limit));
+            let d = clamped.component_div(&cum_d);
+            cumulative.insert(s, (cum_t + t, clamped));
+            moves.push((s, d, centres[f], t));
+        }
+        apply_motions(shape, &part_source, &moves);
+        // Weights for the next round from how well each seam closed.
+        robust = linearise(shape, attachment, &part_source, diag)
+            .iter()
+            .map(|l| {
+                let r = (l.p - l.q).norm() / (opts.robust_width * diag);
+                (l.seam, 1.0 / (1.0 + r * r))
+            })
+            .collect();
+    }
+    let fin = linearise(shape, attachment, &part_source, diag);
+    report.residual_after = mean(fin.iter().map(|l| (l.p - l.q).norm() / diag));
+    report.motions = free
+        .iter()
+        .map(|s| {
+            let (t, d) = cumulative[s];
+            SourceMotion {
+                source: *s,
+                translation: (t / diag).into(),
+                scale: d.into(),
+            }
+        })
+        .collect();
+    report
+}
+
+/// Gaps under a foot smaller than this share of the diagonal count as standing on the floor.
+pub const GROUND_TOLERANCE: f64 = 0.005;
+
+/// Whether a shape stands: its centre of mass over the support polygon of the box corners
+/// within `ground_tolerance` of the diagonal of its lowest point.
+fn stands(shape: &Shape, ground_tolerance: f64) -> (bool, f64) {
+    let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    let s = crate::geom::support::support_with(&boxes, ground_tolerance);
+    (s.stands, s.margin)
+}
+
+/// When a shape does not stand ([`stands`] with `ground_tolerance`), stretches every leg-like
+/// part (a box whose longest axis points within 45 degrees of up and is at least 1.5 times
+/// its other sides) whose foot stops short of the floor, by at most `reach` of the diagonal,
+/// down to it, its upper end kept in place; kept when the shape then stands better. Legs of
+/// one chair under the seat of another at a different height, or unequal legs in the data,
+/// otherwise leave the shape on two legs. A shape that stands is left alone. Symmetry copies
+/// follow their generator. Returns the number of parts stretched.
+pub fn ground(shape: &mut Shape, reach: f64, ground_tolerance: f64) -> usize {
+    if reach <= 0.0 {
+        return 0;
+    }
+    let (standing, margin) = stands(shape, ground_tolerance);
+    if standing {
+        return 0;
+    }
+    let placed = shape.placed_boxes();
+    let Some(floor) = placed.iter().map(|b| b.obb.aabb().0.y).min_by(f64::total_cmp) else {
+        return 0;
+    };
+    let diag = shape.diagonal().max(1e-12);
+    // Each part's lowest placed copy (copies of a mirrored pair stand at the same height).
+    let mut lowest = vec![f64::INFINITY; shape.parts.len()];
+    for b in &placed {
+        lowest[b.part] = lowest[b.part].min(b.obb.aabb().0.y);
+    }
+    let mut grounded = shape.clone();
+    let mut stretched = 0;
+    for (i, part) in grounded.parts.iter_mut().enumerate() {
+        let gap = lowest[i] - floor;
+        if !(gap > GROUND_TOLERANCE * diag && gap <= reach * diag) {
+            continue;
+        }
+        let b = part.obb;
+        let long = (0..3)
+            .max_by(|&x, &y| b.lengths[x].total_cmp(&b.lengths[y]))
+            .expect("three axes");
+        let up = b.axes[long].y;
+        let others = (0..3)
+            .filter(|&k| k != long)
+            .map(|k| b.lengths[k])
+            .fold(0.0, f64::max);
+        if up.abs() < std::f64::consts::FRAC_1_SQRT_2 || b.lengths[long] < 1.5 * others {
+            continue;
+        }
+        // The lower end of the long axis moves down by `gap`; the upper end stays.
+        let down = b.axes[long] * -up.signum();
+        let extra = gap / up.abs();
+        part.obb.lengths[long] += extra;
+        part.obb.center += down * (extra * 0.5);
+        stretched += 1;
+    }
+    if stretched > 0 && stands(&grounded, ground_tolerance).1 > margin {
+        *shape = grounded;
+        stretched
+    } else {
+        0
+    }
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        s / n as f64
+    }
+}
+
+/// Applies `x -> c + D (x - c) + t` to every part of each moved source and to the symmetry
+/// groups wholly inside it.
+fn apply_motions(shape: &mut Shape, part_source: &[Option<usize>], moves: &[(usize, Vec3, Vec3, Vec3)]) {
+    for &(s, d, c, t) in moves {
+        for (i, part) in shape.parts.iter_mut().enumerate() {
+            if part_source[i] == Some(s) {
+                part.obb = scale_box(&part.obb, &d, &c, &t);
+            }
+        }
+        if let Some(h) = shape.hierarchy.as_mut() {
+            let linear = Matrix3::from_diagonal(&d);
+            let shift = c - linear * c + t;
+            let inside: Vec<bool> = (0..h.nodes.len())
+                .map(|id| {
+                    matches!(h.nodes[id], Node::Sym { .. })
+                        && h.all_parts(id).iter().all(|&p| part_source[p] == Some(s))
+                })
+                .collect();
+            for (id, node) in h.nodes.iter_mut().enumerate() {
+                if let (true, Node::Sym { symmetry, .. }) = (inside[id], node) {
+                    *symmetry = symmetry.transformed(&linear, &shift);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compose::init::{assemble, Source};
+    use crate::compose::optimize::floating_boxes;
+    use crate::geom::Symmetry;
+    use crate::structure::{Hierarchy, Node, Part};
+
+    /// A seat (part 0) and a back (part 1) on four legs (2..=5) at (+-x, +-z), seat top at
+    /// `height`, legs `leg` long: every part a leaf of a chain.
+    fn chair(id: &str, x: f64, z: f64, height: f64, leg: f64) -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let seat_y = height - 0.025;
+        let mut parts = vec![
+            b([0.0, seat_y, 0.0], [2.0 * x + 0.1, 0.05, 2.0 * z + 0.1]),
+            b([-x, height + 0.3, 0.0], [0.05, 0.6, 2.0 * z + 0.1]),
+        ];
+        for (sx, sz) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+            parts.push(b([sx * x, height - 0.05 - leg / 2.0, sz * z], [0.04, leg, 0.04]));
+        }
+        Shape::new(id, parts, Some(Hierarchy::chain(6)))
+    }
+
+    #[test]
+    fn legs_of_another_chair_end_up_under_the_seat_touching_it() {
+        // A: a wide seat high up; B: narrow legs set close together, shorter.
+        let a = chair("a", 0.3, 0.25, 0.5, 0.45);
+        let b = chair("b", 0.22, 0.18, 0.4, 0.35);
+        let asm = assemble(&[
+            Source {
+                parts: Some(vec![0, 1]),
+                ..Source::whole(&a)
+            },
+            Source {
+                parts: Some(vec![2, 3, 4, 5]),
+                ..Source::whole(&b)
+            },
+        ])
+        .unwrap();
+        let mut shape = asm.shape.clone();
+        assert!(floating_boxes(&shape) > 0, "the legs start apart from the seat");
+        let report = attach(&mut shape, &asm.attachment);
+        assert_eq!(report.matched, 8, "{report:?}");
+        // (B's legs ask for the seat's corners, A's seat for A's leg positions: a compromise.)
+        assert!(report.residual_after < 0.2 * report.residual_before, "{report:?}");
+        assert_eq!(floating_boxes(&shape), 0);
+        // The seat (source 0, the anchor) did not move; each leg's top meets the seat's bottom
+        // under its corner, the legs' spread stretched towards the seat's.
+        assert_eq!(shape.parts[0].obb, asm.shape.parts[0].obb);
+        let seat = shape.parts[0].obb;
+        let seat_bottom = seat.center.y - 0.025;
+        for leg in &shape.parts[2..] {
+            let top = leg.obb.center.y + leg.obb.lengths.y / 2.0;
+            assert!((top - seat_bottom).abs() < 0.01, "{top} vs {seat_bottom}");
+            let (dx, dz) = (
+                (leg.obb.center.x - seat.center.x).abs(),
+                (leg.obb.center.z - seat.center.z).abs(),
+            );
+            // Spread out from B's (0.22, 0.18) to about A's (0.3, 0.25), within the seat.
+            assert!(dx > 0.27 && dx < 0.35 && dz > 0.22 && dz < 0.3, "{dx} {dz}");
+        }
+        // Legs keep their length (no vertical stretch was needed).
+        assert!((shape.parts[2].obb.lengths.y - 0.35).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_source_with_a_rotation_group_scales_alike_across_its_axis() {
+        let mut s = chair("r", 0.2, 0.2, 0.5, 0.4);
+        let mut h = Hierarchy::leaf(2);
+        let g = h.push(Node::Sym {
+            child: 0,
+            symmetry: Symmetry::Rotate {
+                axis: Vec3::y(),
+                point: Vec3::zeros(),
+                count: 4,
+            },
+            copies: vec![],
+        });
+        let seat = h.push(Node::Leaf { part: 0 });
+        let back = h.push(Node::Leaf { part: 1 });
+        let top = h.push(Node::Adj {
+            left: seat,
+            right: back,
+        });
+        h.root = h.push(Node::Adj { left: top, right: g });
+        s.parts.truncate(3);
+        s.hierarchy = Some(h);
+        let sources = [0usize, 0, 1];
+        assert_eq!(scale_freedom(&s, &sources.map(Some), 1), ScaleFreedom::Across(1));
+        assert_eq!(scale_freedom(&s, &sources.map(Some), 0), ScaleFreedom::PerAxis);
+    }
+
+    #[test]
+    fn a_face_point_keeps_its_depth_on_a_thicker_box() {
+        let thin = Obb::axis_aligned(Vec3::zeros(), Vec3::new(1.0, 0.04, 1.0));
+        let thick = Obb::axis_aligned(Vec3::new(0.0, 0.5, 0.0), Vec3::new(2.0, 0.4, 2.0));
+        // 1 cm into the thin plate's bottom, a quarter of the way to its +x side.
+        let p = FacePoint::facing(&thin, &Vec3::new(0.125, -0.01, 0.0), &Vec3::new(0.1, -0.5, 0.0));
+        assert_eq!((p.axis, p.side), (1, -1.0));
+        assert!((p.depth + 0.01).abs() < 1e-12);
+        let q = p.on(&thick);
+        assert!((q - Vec3::new(0.25, 0.31, 0.0)).norm() < 1e-12, "{q:?}");
+    }
+
+    #[test]
+    fn grounding_stretches_short_legs_only_when_the_shape_does_not_stand() {
+        // Two legs 6 cm short: the chair stands on the other two only.
+        let mut s = chair("g", 0.25, 0.25, 0.5, 0.45);
+        for i in [2, 4] {
+            s.parts[i].obb.lengths.y -= 0.06;
+            s.parts[i].obb.center.y += 0.03;
+        }
+        assert!(!stands(&s, 0.03).0);
+        assert_eq!(ground(&mut s, 0.1, 0.03), 2);
+        assert!(stands(&s, 0.03).0);
+        for leg in &s.parts[2..] {
+            assert!((leg.obb.aabb().0.y - s.parts[3].obb.aabb().0.y).abs() < 1e-9);
+            // The top stays under the seat.
+            assert!((leg.obb.aabb().1.y - 0.45).abs() < 1e-9);
+        }
+        // A chair that stands (on three legs, the short one in front) is left as it is.
+        let mut fine = chair("f", 0.25, 0.25, 0.5, 0.45);
+        fine.parts[5].obb.lengths.y -= 0.06;
+        fine.parts[5].obb.center.y += 0.03;
+        let before = fine.clone();
+        assert_eq!(ground(&mut fine, 0.1, 0.03), 0);
+        assert_eq!(fine, before);
+    }
+}
