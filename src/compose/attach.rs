@@ -144,6 +144,9 @@ pub struct AttachOptions {
     pub ground_reach: f64,
     /// Corners this close to the lowest point rest on the ground (relative to the diagonal).
     pub ground_tolerance: f64,
+    /// Groups of boxes floating at most this far (relative to the diagonal) from the rest of
+    /// the shape are moved to touch it ([`reattach`]); 0: never.
+    pub reattach_gap: f64,
 }
 
 impl Default for AttachOptions {
@@ -160,8 +163,9 @@ impl Default for AttachOptions {
             robust_width: 0.06,
             rounds: 4,
             surface_contact: true,
-            ground_reach: 0.1,
+            ground_reach: 0.2,
             ground_tolerance: 0.03,
+            reattach_gap: 0.25,
         }
     }
 }
@@ -771,6 +775,113 @@ pub fn ground(shape: &mut Shape, reach: f64, ground_tolerance: f64) -> usize {
     if stretched > 0 && stands(&grounded, ground_tolerance).1 > margin {
         *shape = grounded;
         stretched
+    } else {
+        0
+    }
+}
+
+/// What follows attaching the sources: floating groups moved to touch ([`reattach`]), then
+/// legs grounded ([`ground`]).
+pub fn settle(shape: &mut Shape, opts: &AttachOptions) {
+    // A group that moved may bring the next within reach.
+    for _ in 0..REATTACH_ROUNDS {
+        if reattach(shape, opts.reattach_gap) == 0 {
+            break;
+        }
+    }
+    ground(shape, opts.ground_reach, opts.ground_tolerance);
+}
+
+/// Most [`reattach`] passes in [`settle`].
+pub const REATTACH_ROUNDS: usize = 3;
+
+/// Boxes this close (relative to the diagonal) touch, for [`reattach`] (as composition's
+/// floating count has it).
+pub const REATTACH_CONTACT: f64 = 0.02;
+
+/// Moves every group of boxes that floats (a component of the contact graph other than the
+/// largest) by at most `max_gap` of the diagonal from the largest, until it touches it: wheels
+/// hanging under a base, a rail of one chair beside the legs of another. A part moves as its
+/// own box does; a symmetry copy's move is its generator's mapped by the group, so a group
+/// moves only when all its floating copies ask for the same generator move, and not at all
+/// when one of its copies already touches the rest. Kept only when fewer boxes float after.
+/// Returns the number of parts moved.
+pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
+    if max_gap <= 0.0 {
+        return 0;
+    }
+    let floating = |s: &Shape| -> (
+        usize,
+        Vec<Vec<usize>>,
+        usize,
+        Vec<crate::structure::shape::Instance>,
+    ) {
+        let inst = s.instances();
+        let boxes: Vec<Obb> = inst.iter().map(|i| i.obb).collect();
+        let comps = crate::geom::contact::ContactGraph::build(&boxes, REATTACH_CONTACT).components();
+        let volume = |c: &[usize]| c.iter().map(|&i| boxes[i].volume()).sum::<f64>();
+        let main = (0..comps.len())
+            .max_by(|&a, &b| {
+                comps[a]
+                    .len()
+                    .cmp(&comps[b].len())
+                    .then(volume(&comps[a]).total_cmp(&volume(&comps[b])))
+            })
+            .unwrap_or(0);
+        let n = boxes.len() - comps.get(main).map_or(0, Vec::len);
+        (n, comps, main, inst)
+    };
+    let (before, comps, main, inst) = floating(shape);
+    if before == 0 {
+        return 0;
+    }
+    let diag = shape.diagonal().max(1e-12);
+    let in_main: std::collections::HashSet<usize> = comps[main].iter().map(|&i| inst[i].part).collect();
+    // The moves each part's own box is asked for, one per floating copy.
+    let mut asks: HashMap<usize, Vec<Vec3>> = HashMap::new();
+    for (ci, c) in comps.iter().enumerate() {
+        if ci == main {
+            continue;
+        }
+        let mut best: Option<(f64, Vec3)> = None;
+        for &i in c {
+            for &j in &comps[main] {
+                if aabb_gap(&inst[i].obb, &inst[j].obb) > best.map_or(max_gap * diag, |b| b.0) {
+                    continue;
+                }
+                let cp = closest_points(&inst[i].obb, &inst[j].obb);
+                if cp.distance <= max_gap * diag && best.is_none_or(|b| cp.distance < b.0) {
+                    best = Some((cp.distance, cp.on_b - cp.on_a));
+                }
+            }
+        }
+        let Some((_, t)) = best else { continue };
+        for &i in c {
+            if let Some(inverse) = inst[i].linear.try_inverse() {
+                asks.entry(inst[i].part).or_default().push(inverse * t);
+            }
+        }
+    }
+    let mut trial = shape.clone();
+    let mut moved = 0;
+    for (part, ask) in asks {
+        if in_main.contains(&part) {
+            continue;
+        }
+        // Copies of a group ask for about the same move when the group floats as a whole
+        // (its axis or plane a little off the part it hangs from): their mean; otherwise none.
+        let mean = ask.iter().sum::<Vec3>() / ask.len() as f64;
+        if ask
+            .iter()
+            .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
+        {
+            trial.parts[part].obb.center += mean;
+            moved += 1;
+        }
+    }
+    if moved > 0 && floating(&trial).0 < before {
+        *shape = trial;
+        moved
     } else {
         0
     }

@@ -518,7 +518,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
     let attachment = opts.attachment.as_ref().map(|a| {
         let report = super::attach::attach(&mut shape, a);
-        super::attach::ground(&mut shape, a.options.ground_reach, a.options.ground_tolerance);
+        super::attach::settle(&mut shape, &a.options);
         report
     });
     let mut current = if attachment.is_some() {
@@ -561,7 +561,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                 .is_none_or(|f| mean_shift(&shape, &adjusted) > f);
             if let Some(a) = &opts.attachment {
                 super::attach::attach(&mut adjusted, a);
-                super::attach::ground(&mut adjusted, a.options.ground_reach, a.options.ground_tolerance);
+                super::attach::settle(&mut adjusted, &a.options);
             }
         }
         let (mut errors, mut after) = total_energy(model, &adjusted, &opts.energy)?;
@@ -640,7 +640,7 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
                     // A removed part's neighbours attach to what is left.
                     if let Some(a) = &opts.attachment {
                         super::attach::attach(&mut trial, a);
-                        super::attach::ground(&mut trial, a.options.ground_reach, a.options.ground_tolerance);
+                        super::attach::settle(&mut trial, &a.options);
                     }
                     let completes = match edit.kind {
                         super::edits::EditKind::Complete { source, .. } => shape
