@@ -127,6 +127,10 @@ pub struct AttachOptions {
     pub translation_weight: f64,
     /// Weight of lining up the mirror planes that two sources share.
     pub plane_weight: f64,
+    /// Weight of a squared turn about the up axis (radians).
+    pub yaw_weight: f64,
+    /// Largest turn about the up axis (radians).
+    pub yaw_limit: f64,
     /// A counterpart whose shape (its corners with the centres put together) is this far from
     /// the left-out part's counts half.
     pub shape_width: f64,
@@ -158,6 +162,8 @@ impl Default for AttachOptions {
             vertical_scale_weight: 0.2,
             translation_weight: 1e-3,
             plane_weight: 10.0,
+            yaw_weight: 0.05,
+            yaw_limit: std::f64::consts::FRAC_PI_4,
             shape_width: 0.08,
             position_width: 0.25,
             robust_width: 0.06,
@@ -188,6 +194,8 @@ pub struct SourceMotion {
     pub translation: [f64; 3],
     /// Scale along the world axes (about the source's centre).
     pub scale: [f64; 3],
+    /// Turn about the up axis (through the source's centre), degrees.
+    pub yaw_degrees: f64,
 }
 
 /// What one solve did.
@@ -200,6 +208,9 @@ pub struct AttachReport {
     pub residual_before: f64,
     pub residual_after: f64,
     pub motions: Vec<SourceMotion>,
+    /// Whether composition kept the attached placement (it keeps whichever of attached,
+    /// only settled, or as given has the lowest energy).
+    pub applied: bool,
 }
 
 fn normalised_local(b: &Obb, p: &Vec3) -> Vec3 {
@@ -571,17 +582,19 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
         .iter()
         .map(|&s| scale_freedom(shape, &part_source, s).basis())
         .collect();
-    // Column offset of each free source's unknowns: 3 translations, then its scale basis.
+    // Column offset of each free source's unknowns: 3 translations, its scale basis, then a
+    // turn about the up axis.
     let mut offset = Vec::with_capacity(free.len());
     let mut n = 0;
     for b in &bases {
         offset.push(n);
-        n += 3 + b.len();
+        n += 4 + b.len();
     }
+    let yaw_col = |f: usize| offset[f] + 3 + bases[f].len();
     let slot = |s: usize| free.iter().position(|&f| f == s);
-    let mut cumulative: HashMap<usize, (Vec3, Vec3)> = free
+    let mut cumulative: HashMap<usize, (Vec3, Vec3, f64)> = free
         .iter()
-        .map(|&s| (s, (Vec3::zeros(), Vec3::repeat(1.0))))
+        .map(|&s| (s, (Vec3::zeros(), Vec3::repeat(1.0), 0.0)))
         .collect();
     // Per seam: how well it closed in the previous round.
     let mut robust: HashMap<usize, f64> = HashMap::new();
@@ -618,7 +631,7 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
             }
         }
         // Rows: 3 per seam (scaled by diag so the unknowns are relative), the planes, then
-        // regularisers.
+        // regularisers (one per unknown).
         let rows = 3 * lin.len() + planes.len() + n;
         let mut a = DMatrix::<f64>::zeros(rows, n);
         let mut b = DVector::<f64>::zeros(rows);
@@ -635,6 +648,9 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
                     for (m, basis) in bases[f].iter().enumerate() {
                         a[(row, o + 3 + m)] += sign * w * basis[k] * (point[k] - centres[f][k]) / diag;
                     }
+                    // d/dyaw of R(yaw) (x - c) at yaw 0: y x (x - c).
+                    let turn = Vec3::y().cross(&(point - centres[f]));
+                    a[(row, yaw_col(f))] += sign * w * turn[k] / diag;
                 }
             }
         }
@@ -662,13 +678,17 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
                 )] = w.sqrt();
                 row += 1;
             }
+            // A source mirrored like the anchor is already turned the same way.
+            let aligned = planes.iter().any(|p| p.0 == f);
+            a[(row, yaw_col(f))] = if aligned { 1e3 } else { opts.yaw_weight.sqrt() };
+            row += 1;
         }
         let ata = a.transpose() * &a;
         let atb = a.transpose() * &b;
         let Some(x) = ata.cholesky().map(|c| c.solve(&atb)) else {
             break;
         };
-        let mut moves: Vec<(usize, Vec3, Vec3, Vec3)> = Vec::new();
+        let mut moves: Vec<Motion> = Vec::new();
         for (f, &s) in free.iter().enumerate() {
             let o = offset[f];
             let t = Vec3::new(x[o], x[o + 1], x[o + 2]) * diag;
@@ -676,13 +696,20 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
             for (m, basis) in bases[f].iter().enumerate() {
                 e += basis * x[o + 3 + m];
             }
-            let (cum_t, cum_d) = cumulative[&s];
-            // Keep the total scale within the limit.
+            let (cum_t, cum_d, cum_yaw) = cumulative[&s];
+            // Keep the total scale and turn within their limits.
             let total = cum_d.component_mul(&(Vec3::repeat(1.0) + e));
             let clamped = total.map(|v| v.clamp(1.0 - opts.scale_limit, 1.0 + opts.scale_limit));
             let d = clamped.component_div(&cum_d);
-            cumulative.insert(s, (cum_t + t, clamped));
-            moves.push((s, d, centres[f], t));
+            let yaw = (cum_yaw + x[yaw_col(f)]).clamp(-opts.yaw_limit, opts.yaw_limit) - cum_yaw;
+            cumulative.insert(s, (cum_t + t, clamped, cum_yaw + yaw));
+            moves.push(Motion {
+                source: s,
+                scale: d,
+                yaw,
+                centre: centres[f],
+                translation: t,
+            });
         }
         apply_motions(shape, &part_source, &moves);
         // Weights for the next round from how well each seam closed.
@@ -699,11 +726,12 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
     report.motions = free
         .iter()
         .map(|s| {
-            let (t, d) = cumulative[s];
+            let (t, d, yaw) = cumulative[s];
             SourceMotion {
                 source: *s,
                 translation: (t / diag).into(),
                 scale: d.into(),
+                yaw_degrees: yaw.to_degrees(),
             }
         })
         .collect();
@@ -896,22 +924,34 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// Applies `x -> c + D (x - c) + t` to every part of each moved source and to the symmetry
-/// groups wholly inside it.
-fn apply_motions(shape: &mut Shape, part_source: &[Option<usize>], moves: &[(usize, Vec3, Vec3, Vec3)]) {
-    for &(s, d, c, t) in moves {
+/// One round's motion of a source: `x -> c + D R (x - c) + t` with `R` a turn by `yaw` about
+/// the up axis through `c` and `D` the per-axis scale.
+struct Motion {
+    source: usize,
+    scale: Vec3,
+    yaw: f64,
+    centre: Vec3,
+    translation: Vec3,
+}
+
+/// Applies each motion to every part of its source and to the symmetry groups wholly inside it.
+fn apply_motions(shape: &mut Shape, part_source: &[Option<usize>], moves: &[Motion]) {
+    for m in moves {
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), m.yaw);
+        let c = m.centre;
         for (i, part) in shape.parts.iter_mut().enumerate() {
-            if part_source[i] == Some(s) {
-                part.obb = scale_box(&part.obb, &d, &c, &t);
+            if part_source[i] == Some(m.source) {
+                let turned = part.obb.rotated_about(&turn, &c);
+                part.obb = scale_box(&turned, &m.scale, &c, &m.translation);
             }
         }
         if let Some(h) = shape.hierarchy.as_mut() {
-            let linear = Matrix3::from_diagonal(&d);
-            let shift = c - linear * c + t;
+            let linear = Matrix3::from_diagonal(&m.scale) * turn.matrix();
+            let shift = c - linear * c + m.translation;
             let inside: Vec<bool> = (0..h.nodes.len())
                 .map(|id| {
                     matches!(h.nodes[id], Node::Sym { .. })
-                        && h.all_parts(id).iter().all(|&p| part_source[p] == Some(s))
+                        && h.all_parts(id).iter().all(|&p| part_source[p] == Some(m.source))
                 })
                 .collect();
             for (id, node) in h.nodes.iter_mut().enumerate() {

@@ -516,16 +516,28 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         });
     }
     let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
-    let attachment = opts.attachment.as_ref().map(|a| {
-        let report = super::attach::attach(&mut shape, a);
-        super::attach::settle(&mut shape, &a.options);
-        report
-    });
-    let mut current = if attachment.is_some() {
-        total_energy(model, &shape, &opts.energy)?.1
-    } else {
-        initial_energy
-    };
+    // Attaching the sources, or only settling them (floating groups moved to touch, legs
+    // grounded), or neither: whichever the energy prefers.
+    let mut current = initial_energy;
+    let mut attachment = None;
+    if let Some(a) = &opts.attachment {
+        let mut attached = shape.clone();
+        let mut report = super::attach::attach(&mut attached, a);
+        super::attach::settle(&mut attached, &a.options);
+        let mut settled = shape.clone();
+        super::attach::settle(&mut settled, &a.options);
+        let e_attached = total_energy(model, &attached, &opts.energy)?.1;
+        let e_settled = total_energy(model, &settled, &opts.energy)?.1;
+        if e_attached <= e_settled.min(initial_energy) {
+            shape = attached;
+            current = e_attached;
+            report.applied = true;
+        } else if e_settled < initial_energy {
+            shape = settled;
+            current = e_settled;
+        }
+        attachment = Some(report);
+    }
     let mut removed = Vec::new();
     let mut changes = Vec::new();
     let mut resyntheses = 0;

@@ -93,6 +93,8 @@ pub struct ComposeReport {
     pub retrieval: Option<RetrievalReport>,
     /// Gaps between adjacent parts before and after docking (when enabled).
     pub docking: Option<DockingReport>,
+    /// How the sources were attached at their seams (when they were).
+    pub attachment: Option<super::attach::AttachReport>,
     pub log: Vec<super::optimize::IterationLog>,
 }
 
@@ -370,6 +372,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         meshes,
         retrieval,
         docking,
+        attachment: composition.attachment.clone(),
         log: composition.log.clone(),
     };
     write_file(

@@ -46,7 +46,7 @@ pub struct DockingOptions {
 impl Default for DockingOptions {
     fn default() -> Self {
         DockingOptions {
-            contact_tol: 0.03,
+            contact_tol: 0.02,
             scales: true,
             translation_weight: 0.01,
             scale_weight: 0.05,
