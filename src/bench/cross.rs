@@ -176,6 +176,8 @@ pub struct PairResult {
     /// when the sources were not attached).
     pub seam_gap_before: f64,
     pub seam_gap_after: f64,
+    /// Whether composition kept the attached placement (see [`crate::compose::attach::AttachReport::applied`]).
+    pub attached: bool,
     pub seconds: f64,
 }
 
@@ -259,6 +261,7 @@ pub fn run_pair(
         part_shift: part_shift(&input, &output),
         seam_gap_before: comp.attachment.as_ref().map_or(0.0, |a| a.residual_before),
         seam_gap_after: comp.attachment.as_ref().map_or(0.0, |a| a.residual_after),
+        attached: comp.attachment.as_ref().is_some_and(|a| a.applied),
         seconds: start.elapsed().as_secs_f64(),
     };
     Ok(PairOutcome {
@@ -349,6 +352,8 @@ pub struct CrossSummary {
     pub resynthesized: f64,
     /// Mean [`PairResult::part_shift`].
     pub mean_part_shift: f64,
+    /// Fraction of pairs whose attached placement composition kept.
+    pub attached: f64,
     pub measures: Vec<MeasureSummary>,
 }
 
@@ -447,6 +452,7 @@ pub fn summarize(
         mean_final_energy: mean_sem(&results.iter().map(|r| r.final_energy).collect::<Vec<_>>()).0,
         resynthesized: results.iter().filter(|r| r.added + r.removed > 0).count() as f64 / n,
         mean_part_shift: mean_sem(&results.iter().map(|r| r.part_shift).collect::<Vec<_>>()).0,
+        attached: results.iter().filter(|r| r.attached).count() as f64 / n,
         measures,
     }
 }
@@ -455,7 +461,7 @@ pub fn summarize(
 /// (`in_*`) and the output (`out_*`).
 pub fn to_csv(results: &[PairResult]) -> String {
     let mut out = String::from(
-        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seam_gap_before,seam_gap_after,seconds",
+        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seam_gap_before,seam_gap_after,attached,seconds",
     );
     for side in ["in", "out"] {
         for f in Scorecard::CSV_FIELDS {
@@ -465,7 +471,7 @@ pub fn to_csv(results: &[PairResult]) -> String {
     out.push('\n');
     for r in results {
         out.push_str(&format!(
-            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.6},{:.6},{:.3},{},{}\n",
+            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.6},{:.6},{},{:.3},{},{}\n",
             r.pair,
             r.shape_a,
             r.shape_b,
@@ -479,6 +485,7 @@ pub fn to_csv(results: &[PairResult]) -> String {
             r.part_shift,
             r.seam_gap_before,
             r.seam_gap_after,
+            u8::from(r.attached),
             r.seconds,
             r.input.csv_row(),
             r.output.csv_row()

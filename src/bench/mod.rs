@@ -1,6 +1,7 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines, plausibility measures and speed.
 
 pub mod cross;
+pub mod energy;
 pub mod experiment;
 pub mod merge;
 pub mod plausibility;

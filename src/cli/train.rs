@@ -92,6 +92,10 @@ pub struct Args {
     /// Stage 2: largest box noise level of merged samples.
     #[arg(long, default_value_t = 0.1)]
     merge_noise: f64,
+    /// Stage 2: fraction of noisy samples that are the shape with its lower parts lowered or
+    /// pushed in, or its upper parts slid aside (negatives that teach the prior contact).
+    #[arg(long, default_value_t = 0.0)]
+    detach_fraction: f64,
     /// Stage 2 and 3: samples drawn per shape and epoch.
     #[arg(long, default_value_t = 2)]
     samples_per_shape: usize,
@@ -179,6 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             merge: args.merge_fraction,
             merge_distance: args.merge_distance,
             merge_noise: args.merge_noise,
+            detach: args.detach_fraction,
             ..Default::default()
         },
         ..TrainConfig::default()

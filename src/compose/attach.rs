@@ -315,6 +315,27 @@ fn world_axis(v: &Vec3) -> Option<usize> {
     (0..3).find(|&k| v[k].abs() > 1.0 - 1e-3)
 }
 
+/// Whether a source has a mirror group (wholly its own) whose vertical plane is turned away
+/// from both world axes x and z by more than 5 degrees.
+fn askew(shape: &Shape, part_source: &[Option<usize>], source: usize) -> bool {
+    let Some(h) = &shape.hierarchy else {
+        return false;
+    };
+    let limit = 5f64.to_radians().sin();
+    h.nodes.iter().enumerate().any(|(id, node)| {
+        let Node::Sym {
+            symmetry: Symmetry::Reflect { normal, .. },
+            ..
+        } = node
+        else {
+            return false;
+        };
+        normal.y.abs() < 0.3
+            && normal.x.abs().min(normal.z.abs()) > limit
+            && h.all_parts(id).iter().all(|&p| part_source[p] == Some(source))
+    })
+}
+
 /// Symmetry groups whose parts all come from `source` decide how it may be scaled.
 fn scale_freedom(shape: &Shape, part_source: &[Option<usize>], source: usize) -> ScaleFreedom {
     let Some(h) = &shape.hierarchy else {
@@ -591,6 +612,7 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
         n += 4 + b.len();
     }
     let yaw_col = |f: usize| offset[f] + 3 + bases[f].len();
+    let turns: Vec<bool> = free.iter().map(|&s| askew(shape, &part_source, s)).collect();
     let slot = |s: usize| free.iter().position(|&f| f == s);
     let mut cumulative: HashMap<usize, (Vec3, Vec3, f64)> = free
         .iter()
@@ -678,9 +700,10 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
                 )] = w.sqrt();
                 row += 1;
             }
-            // A source mirrored like the anchor is already turned the same way.
-            let aligned = planes.iter().any(|p| p.0 == f);
-            a[(row, yaw_col(f))] = if aligned { 1e3 } else { opts.yaw_weight.sqrt() };
+            // Only a source whose own mirror planes stand askew of the world axes may turn
+            // (datasets put shapes along the axes; PSB meshes face anywhere).
+            let held = planes.iter().any(|p| p.0 == f) || !turns[f];
+            a[(row, yaw_col(f))] = if held { 1e3 } else { opts.yaw_weight.sqrt() };
             row += 1;
         }
         let ata = a.transpose() * &a;

@@ -517,7 +517,10 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
     }
     let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
     // Attaching the sources, or only settling them (floating groups moved to touch, legs
-    // grounded), or neither: whichever the energy prefers.
+    // grounded), or neither: whichever stands and holds together best (the physical terms of
+    // the energy; attached first among equals). The prior is not asked here: on cross-shape
+    // merges it often preferred the unattached placement, legs hanging and all (see
+    // docs/results.md).
     let mut current = initial_energy;
     let mut attachment = None;
     if let Some(a) = &opts.attachment {
@@ -526,16 +529,17 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
         super::attach::settle(&mut attached, &a.options);
         let mut settled = shape.clone();
         super::attach::settle(&mut settled, &a.options);
-        let e_attached = total_energy(model, &attached, &opts.energy)?.1;
-        let e_settled = total_energy(model, &settled, &opts.energy)?.1;
-        if e_attached <= e_settled.min(initial_energy) {
-            shape = attached;
-            current = e_attached;
-            report.applied = true;
-        } else if e_settled < initial_energy {
-            shape = settled;
-            current = e_settled;
+        let mut best: Option<(f64, Shape, bool)> = None;
+        for (candidate, is_attached) in [(attached, true), (settled, false), (shape.clone(), false)] {
+            let e = super::energy::physical(&candidate, &opts.energy);
+            if best.as_ref().is_none_or(|b| e < b.0 - 1e-9) {
+                best = Some((e, candidate, is_attached));
+            }
         }
+        let (_, chosen, is_attached) = best.expect("three candidates");
+        shape = chosen;
+        current = total_energy(model, &shape, &opts.energy)?.1;
+        report.applied = is_attached;
         attachment = Some(report);
     }
     let mut removed = Vec::new();

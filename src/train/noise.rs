@@ -43,6 +43,9 @@ pub struct NoiseConfig {
     pub cross_distance: f64,
     /// ... largest box noise level on top.
     pub cross_noise: f64,
+    /// Stage 2: fraction of noisy samples that are the shape itself with a group of parts
+    /// detached or pushed in ([`detached`]): negatives that teach the prior contact.
+    pub detach: f64,
 }
 
 impl Default for NoiseConfig {
@@ -61,6 +64,7 @@ impl Default for NoiseConfig {
             cross_scale: 0.3,
             cross_distance: 0.2,
             cross_noise: 0.02,
+            detach: 0.0,
         }
     }
 }
@@ -303,6 +307,45 @@ pub fn crossed(t: &Tree, u: &Tree, cfg: &NoiseConfig, rng: &mut impl Rng) -> Opt
         .hierarchy
         .transform_groups(&in_group, &linear, &(gc - linear * gc + shift));
     Some((clean, noisy))
+}
+
+/// The tree with one group of parts, cut at the seat ([`cut_height`]), moved off the rest as
+/// a merge of two shapes can leave it: the lower parts lowered by 3 to 15% of the scale (legs
+/// hanging under the seat), or raised by 2 to 8% (legs through the seat), or the upper parts
+/// slid along x or z by 5 to 15% (a seat beside its legs). Same hierarchy and part numbering;
+/// symmetry groups inside the moved group move with it. `None` when the cut leaves either
+/// group empty.
+pub fn detached(t: &Tree, rng: &mut impl Rng) -> Option<Tree> {
+    let h = cut_height(&t.boxes)?;
+    let upper: Vec<bool> = t.boxes.iter().map(|b| b.center.y >= h).collect();
+    if upper.iter().all(|&u| u) || upper.iter().all(|&u| !u) {
+        return None;
+    }
+    let scale = scale_of(&t.boxes);
+    let (moved_upper, shift) = match rng.random_range(0..3) {
+        0 => (false, Vec3::new(0.0, -rng.random_range(0.03..=0.15) * scale, 0.0)),
+        1 => (false, Vec3::new(0.0, rng.random_range(0.02..=0.08) * scale, 0.0)),
+        _ => {
+            let d = rng.random_range(0.05..=0.15) * scale * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            (
+                true,
+                if rng.random_bool(0.5) {
+                    Vec3::new(d, 0.0, 0.0)
+                } else {
+                    Vec3::new(0.0, 0.0, d)
+                },
+            )
+        }
+    };
+    let mut out = t.clone();
+    let moved = |p: usize| upper.get(p).is_some_and(|&u| u == moved_upper);
+    for (p, b) in out.boxes.iter_mut().enumerate() {
+        if moved(p) {
+            b.center += shift;
+        }
+    }
+    out.hierarchy.translate_groups(&moved, &shift);
+    Some(out)
 }
 
 /// Parent of every node.

@@ -337,6 +337,23 @@ fn items_for(stage: Stage, trees: &[Tree], cfg: &TrainConfig, rng: &mut impl Rng
                     let Some(n) = t.random_internal(2, rng) else {
                         continue;
                     };
+                    if cfg.noise.detach > 0.0 && rng.random_bool(cfg.noise.detach.min(1.0)) {
+                        if let Some(input) = noise::detached(t, rng) {
+                            items.push(Item {
+                                input: t.clone(),
+                                target: t.clone(),
+                                clean: true,
+                                node: 0,
+                            });
+                            items.push(Item {
+                                input,
+                                target: t.clone(),
+                                clean: false,
+                                node: 0,
+                            });
+                            continue;
+                        }
+                    }
                     if cfg.noise.merge > 0.0 && rng.random_bool(cfg.noise.merge.min(1.0)) {
                         if let Some((clean, input)) = noise::merged(t, &cfg.noise, scale, rng) {
                             items.push(Item {

@@ -55,6 +55,10 @@ pub struct Args {
     /// Which shapes of the dataset to draw pairs from.
     #[arg(long, value_enum, default_value = "test")]
     split: SplitArg,
+    /// Only the shapes of this category (datasets that mix several, e.g. ShapeAssembly's
+    /// chair, table and storage).
+    #[arg(long)]
+    category: Option<String>,
     /// Where to cut each shape into upper (from A) and lower (from B) parts.
     #[arg(long, value_enum, default_value = "seat")]
     cut: Cut,
@@ -119,7 +123,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.out.display()
         );
     }
-    let index = DatasetIndex::load(&args.data)?;
+    let mut index = DatasetIndex::load(&args.data)?;
+    if let Some(cat) = &args.category {
+        index = scores::train::data::select_category(&index, cat)
+            .map_err(|e| anyhow::anyhow!("--category {cat} in {}: {e}", args.data.display()))?;
+    }
     let split = match args.split {
         SplitArg::Test => Some(Split::Test),
         SplitArg::Train => Some(Split::Train),
@@ -233,10 +241,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!(
-        "energy {:.3} -> {:.3}; {:.0}% of pairs re-synthesised parts; kept parts moved {:.4} of the diagonal on average",
+        "energy {:.3} -> {:.3}; {:.0}% of pairs re-synthesised parts; {:.0}% kept attached; kept parts moved {:.4} of the diagonal on average",
         summary.mean_initial_energy,
         summary.mean_final_energy,
         100.0 * summary.resynthesized,
+        100.0 * summary.attached,
         summary.mean_part_shift
     );
     println!("results in {}", dir.display());

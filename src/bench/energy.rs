@@ -1,0 +1,373 @@
+//! Does the composition energy see contact? Real shapes are compared with themselves with their
+//! lower parts (cut at the seat, as [`super::cross`] cuts them) lowered by a share of the
+//! diagonal: the lowered shape should score worse. Energies are computed as composition computes
+//! them, each configuration under its own inferred hierarchy ([`infer_hierarchy`], seeded),
+//! with the full energy ([`EnergyWeights`]) and with the prior alone.
+//!
+//! [`fit_detachment_weight`] fits the detachment weight on training shapes from the same kind
+//! of corruption (lower parts lowered, or the upper parts slid sideways, by 2 to 15% of the
+//! diagonal): the smallest weight that makes the energy rise for a given share of them.
+
+use super::cross::{split_parts, CutRule};
+use crate::compose::energy::{combine, detachment, EnergyWeights};
+use crate::compose::resample::{energy, infer_hierarchy, NodeScorer, ResampleOptions};
+use crate::error::Result;
+use crate::geom::Vec3;
+use crate::structure::Shape;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Settings of the check.
+#[derive(Debug, Clone)]
+pub struct EnergyCheckOptions {
+    /// How far the lower parts are lowered, shares of the diagonal.
+    pub drops: Vec<f64>,
+    pub cut: CutRule,
+    pub weights: EnergyWeights,
+    pub resample: ResampleOptions,
+    pub seed: u64,
+}
+
+impl Default for EnergyCheckOptions {
+    fn default() -> Self {
+        EnergyCheckOptions {
+            drops: vec![0.05, 0.10],
+            cut: CutRule::Seat,
+            weights: EnergyWeights::default(),
+            resample: ResampleOptions::default(),
+            seed: 0,
+        }
+    }
+}
+
+/// One configuration's energy: the prior's part (VQ error summed over the inferred hierarchy)
+/// and the whole.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Energy {
+    pub prior: f64,
+    pub total: f64,
+}
+
+/// One shape: its energy as it is and with its lower parts lowered by each drop.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapeEnergies {
+    pub shape: String,
+    pub original: Energy,
+    pub lowered: Vec<Energy>,
+}
+
+/// Per drop: the share of shapes that score worse lowered, with the full energy and with the
+/// prior alone, and the mean relative change of each.
+#[derive(Debug, Clone, Serialize)]
+pub struct DropSummary {
+    pub drop: f64,
+    pub shapes: usize,
+    pub worse_total: f64,
+    pub worse_prior: f64,
+    pub mean_change_total: f64,
+    pub mean_change_prior: f64,
+}
+
+/// The shape with the parts `lower` moved down by `dy` (symmetry groups within them with them).
+pub fn lowered(shape: &Shape, lower: &[usize], dy: f64) -> Shape {
+    let mut s = shape.clone();
+    let shift = Vec3::new(0.0, -dy, 0.0);
+    for &p in lower {
+        s.parts[p].obb.center += shift;
+    }
+    if let Some(h) = s.hierarchy.as_mut() {
+        h.translate_groups(&|p| lower.contains(&p), &shift);
+    }
+    s
+}
+
+/// The energy of a shape under the hierarchy inferred for it from its own (seeded).
+pub fn energy_of(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions) -> Result<Energy> {
+    let h = shape
+        .hierarchy
+        .as_ref()
+        .ok_or_else(|| crate::Error::invalid(format!("shape {}", shape.id), "has no hierarchy"))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample, &mut rng)?;
+    let mut inferred = shape.clone();
+    inferred.hierarchy = Some(out.hierarchy);
+    let one = std::slice::from_ref(inferred.hierarchy.as_ref().expect("set"));
+    let prior = energy(&model.node_errors(&inferred.boxes(), one)?[0]);
+    Ok(Energy {
+        prior,
+        total: combine(prior, &inferred, &opts.weights),
+    })
+}
+
+/// Energies of every shape with lower parts (others are skipped), in parallel.
+pub fn check(
+    model: &(dyn NodeScorer + Sync),
+    shapes: &[Shape],
+    opts: &EnergyCheckOptions,
+) -> Result<Vec<ShapeEnergies>> {
+    shapes
+        .par_iter()
+        .filter_map(|s| {
+            let (upper, lower) = split_parts(s, opts.cut);
+            (!upper.is_empty() && !lower.is_empty()).then_some((s, lower))
+        })
+        .map(|(s, lower)| {
+            let diag = s.diagonal();
+            let original = energy_of(model, s, opts)?;
+            let lowered = opts
+                .drops
+                .iter()
+                .map(|&d| energy_of(model, &lowered(s, &lower, d * diag), opts))
+                .collect::<Result<Vec<_>>>()?;
+            Ok(ShapeEnergies {
+                shape: s.id.clone(),
+                original,
+                lowered,
+            })
+        })
+        .collect()
+}
+
+/// Per-drop shares of shapes scoring worse and mean relative changes.
+pub fn summarize(results: &[ShapeEnergies], drops: &[f64]) -> Vec<DropSummary> {
+    let n = results.len().max(1) as f64;
+    drops
+        .iter()
+        .enumerate()
+        .map(|(k, &drop)| {
+            let share =
+                |f: &dyn Fn(&ShapeEnergies) -> bool| results.iter().filter(|r| f(r)).count() as f64 / n;
+            let change = |f: &dyn Fn(&Energy) -> f64| {
+                results
+                    .iter()
+                    .map(|r| (f(&r.lowered[k]) - f(&r.original)) / f(&r.original).abs().max(1e-12))
+                    .sum::<f64>()
+                    / n
+            };
+            DropSummary {
+                drop,
+                shapes: results.len(),
+                worse_total: share(&|r| r.lowered[k].total > r.original.total),
+                worse_prior: share(&|r| r.lowered[k].prior > r.original.prior),
+                mean_change_total: change(&|e| e.total),
+                mean_change_prior: change(&|e| e.prior),
+            }
+        })
+        .collect()
+}
+
+/// What the fit found.
+#[derive(Debug, Clone, Serialize)]
+pub struct WeightFit {
+    /// Corruptions that detached something (the others say nothing about the weight).
+    pub corruptions: usize,
+    /// Of those, the share the prior alone already scores worse.
+    pub prior_worse: f64,
+    /// The smallest weight scoring `coverage` of them worse.
+    pub weight: f64,
+    pub coverage: f64,
+}
+
+/// The detachment weight that makes `coverage` of detaching corruptions of `shapes` score worse
+/// than the shape itself: for each corruption (lower parts lowered, or upper parts slid along x
+/// or z, by 2 to 15% of the diagonal) the weight `w` with `prior change + w * detachment
+/// change = 0`; the `coverage` quantile of those (0 when the prior alone is enough). Each
+/// configuration is scored under the shape's own hierarchy (what the prior was trained on).
+pub fn fit_detachment_weight(
+    model: &(dyn NodeScorer + Sync),
+    shapes: &[Shape],
+    coverage: f64,
+    tolerance: f64,
+    seed: u64,
+) -> Result<WeightFit> {
+    let needed: Vec<Option<(f64, bool)>> = shapes
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| -> Result<Option<(f64, bool)>> {
+            let (upper, lower) = split_parts(s, CutRule::Seat);
+            let Some(h) = &s.hierarchy else { return Ok(None) };
+            if upper.is_empty() || lower.is_empty() {
+                return Ok(None);
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
+            let diag = s.diagonal();
+            let amount = rng.random_range(0.02..=0.15) * diag;
+            let corrupted = match rng.random_range(0..3) {
+                0 => lowered(s, &lower, amount),
+                k => {
+                    let mut c = s.clone();
+                    let shift = if k == 1 {
+                        Vec3::new(amount, 0.0, 0.0)
+                    } else {
+                        Vec3::new(0.0, 0.0, amount)
+                    };
+                    for &p in &upper {
+                        c.parts[p].obb.center += shift;
+                    }
+                    if let Some(h) = c.hierarchy.as_mut() {
+                        h.translate_groups(&|p| upper.contains(&p), &shift);
+                    }
+                    c
+                }
+            };
+            let prior = |x: &Shape| -> Result<f64> {
+                Ok(energy(
+                    &model.node_errors(&x.boxes(), std::slice::from_ref(h))?[0],
+                ))
+            };
+            let d_det = detachment(&corrupted, tolerance) - detachment(s, tolerance);
+            if d_det <= 1e-9 {
+                return Ok(None);
+            }
+            let d_prior = prior(&corrupted)? - prior(s)?;
+            Ok(Some(((-d_prior / d_det).max(0.0), d_prior > 0.0)))
+        })
+        .collect::<Result<_>>()?;
+    let mut ws: Vec<f64> = needed.iter().flatten().map(|&(w, _)| w).collect();
+    let prior_worse = needed.iter().flatten().filter(|(_, worse)| *worse).count();
+    if ws.is_empty() {
+        return Err(crate::Error::invalid(
+            "weight fit",
+            "no corruption detached anything",
+        ));
+    }
+    ws.sort_by(f64::total_cmp);
+    let q = coverage.clamp(0.0, 1.0);
+    Ok(WeightFit {
+        corruptions: ws.len(),
+        prior_worse: prior_worse as f64 / ws.len() as f64,
+        weight: ws[((ws.len() - 1) as f64 * q).round() as usize],
+        coverage: q,
+    })
+}
+
+/// Bars: the share of shapes scoring worse lowered, per drop, full energy and prior alone.
+pub fn chart(summary: &[DropSummary]) -> Result<crate::render::RgbImage> {
+    use crate::plot::{BarChart, BarSeries};
+    let mut c = BarChart::new(format!(
+        "Lowered lower parts score worse ({} shapes)",
+        summary.first().map_or(0, |s| s.shapes)
+    ));
+    c.x_label = "lowered by (share of the diagonal)".into();
+    c.y_label = "share of shapes scoring worse".into();
+    c.categories = summary.iter().map(|s| format!("{:.2}", s.drop)).collect();
+    c.series = vec![
+        BarSeries::new(
+            "prior alone (paper)",
+            summary.iter().map(|s| s.worse_prior).collect(),
+        ),
+        BarSeries::new(
+            "prior + detachment + support",
+            summary.iter().map(|s| s.worse_total).collect(),
+        ),
+    ];
+    c.render()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Obb;
+    use crate::structure::{Hierarchy, Node, NodeId, Part};
+
+    /// Every node errs 1: only the physical terms tell configurations apart.
+    struct Flat;
+    impl NodeScorer for Flat {
+        fn node_errors(&self, _b: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            Ok(hs
+                .iter()
+                .map(|h| {
+                    (0..h.nodes.len())
+                        .map(|id: NodeId| {
+                            if matches!(h.nodes[id], Node::Leaf { .. }) {
+                                0.0
+                            } else {
+                                1.0
+                            }
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+
+    fn stool() -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let mut parts = vec![b([0.0, 0.5, 0.0], [0.6, 0.05, 0.6])];
+        for (x, z) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+            parts.push(b([x, 0.2375, z], [0.05, 0.475, 0.05]));
+        }
+        Shape::new("stool", parts, Some(Hierarchy::chain(5)))
+    }
+
+    #[test]
+    fn lowered_legs_score_worse_with_the_physical_terms_only() {
+        let shapes = vec![stool()];
+        let opts = EnergyCheckOptions::default();
+        let r = check(&Flat, &shapes, &opts).unwrap();
+        assert_eq!(r.len(), 1);
+        let s = summarize(&r, &opts.drops);
+        assert_eq!(s.len(), 2);
+        for d in &s {
+            assert_eq!(d.worse_total, 1.0, "{d:?}");
+            assert_eq!(d.worse_prior, 0.0, "{d:?}");
+        }
+        // The legs moved down, nothing else.
+        let low = lowered(&shapes[0], &[1, 2, 3, 4], 0.1);
+        assert!((low.parts[1].obb.center.y - 0.1375).abs() < 1e-12);
+        assert_eq!(low.parts[0], shapes[0].parts[0]);
+    }
+
+    /// Node error = the mean height of the node's boxes: lower is "better", so the prior
+    /// prefers legs hanging low and only a large enough detachment weight says otherwise.
+    struct Heights;
+    impl NodeScorer for Heights {
+        fn node_errors(&self, b: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            Ok(hs
+                .iter()
+                .map(|h| {
+                    (0..h.nodes.len())
+                        .map(|id: NodeId| {
+                            if matches!(h.nodes[id], Node::Leaf { .. }) {
+                                return 0.0;
+                            }
+                            let p = h.leaf_parts(id);
+                            1.0 + p.iter().map(|&i| b[i].center.y).sum::<f64>() / p.len() as f64
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn the_fitted_weight_makes_detached_shapes_score_worse() {
+        let shapes: Vec<Shape> = (0..40).map(|_| stool()).collect();
+        // A prior blind to contact needs no weight beyond zero to be ordered...
+        let flat = fit_detachment_weight(&Flat, &shapes, 0.99, 0.01, 3).unwrap();
+        assert!(flat.corruptions > 0);
+        assert_eq!((flat.prior_worse, flat.weight), (0.0, 0.0));
+        // ... one that prefers low legs needs a positive one, and with it they score worse.
+        let fit = fit_detachment_weight(&Heights, &shapes, 0.99, 0.01, 3).unwrap();
+        assert!(fit.weight > 0.0 && fit.prior_worse < 0.5, "{fit:?}");
+        // Scored under the shape's own hierarchy, as the fit scores them.
+        let opts = EnergyCheckOptions {
+            weights: EnergyWeights {
+                detachment: fit.weight * 1.01,
+                ..EnergyWeights::default()
+            },
+            resample: ResampleOptions {
+                rounds: 0,
+                ..ResampleOptions::default()
+            },
+            ..Default::default()
+        };
+        let s = summarize(&check(&Heights, &shapes[..1], &opts).unwrap(), &opts.drops);
+        assert!(
+            s.iter().all(|d| d.worse_total == 1.0 && d.worse_prior == 0.0),
+            "{s:?}"
+        );
+    }
+}

@@ -1,0 +1,143 @@
+//! `scores bench energy`: does the composition energy see contact? Real test shapes against
+//! themselves with their lower parts lowered; `--fit` fits the detachment weight on the
+//! training shapes first.
+
+use anyhow::Context;
+use scores::bench::cross::CutRule;
+use scores::bench::energy::{chart, check, fit_detachment_weight, summarize, EnergyCheckOptions};
+use scores::compose::energy::EnergyWeights;
+use scores::error::write_file;
+use scores::io::{DatasetIndex, Split};
+use scores::model::Model;
+use scores::render::save_png;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset folder (with index.json).
+    #[arg(long)]
+    data: PathBuf,
+    /// Trained model folder.
+    #[arg(long, default_value = "models/chair")]
+    model: PathBuf,
+    /// Test shapes to check (the first ones of the split).
+    #[arg(long, default_value_t = 200)]
+    shapes: usize,
+    /// How far the lower parts are lowered, shares of the diagonal (comma separated).
+    #[arg(long, default_value = "0.05,0.1", value_delimiter = ',')]
+    drops: Vec<f64>,
+    /// Also fit the detachment weight on this many training shapes (0: no fit) and check with it.
+    #[arg(long, default_value_t = 0)]
+    fit: usize,
+    /// The share of detaching corruptions the fitted weight must score worse.
+    #[arg(long, default_value_t = 0.99)]
+    coverage: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder: energy.csv, energy.json, energy.png.
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Replace the results of an earlier run.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.shapes > 0, "--shapes must be at least 1");
+    anyhow::ensure!(
+        args.drops.iter().all(|d| d.is_finite() && *d > 0.0),
+        "--drops must be positive numbers, got {:?}",
+        args.drops
+    );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.coverage),
+        "--coverage must be in 0..=1, got {}",
+        args.coverage
+    );
+    if args.out.join("energy.json").exists() && !args.force {
+        anyhow::bail!(
+            "{} holds results of an earlier run; choose another folder or pass --force",
+            args.out.display()
+        );
+    }
+    let model =
+        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
+    let mut weights = EnergyWeights::default();
+    let fit = if args.fit > 0 {
+        let mut train = index.load_shapes(&args.data, Some(Split::Train))?;
+        train.truncate(args.fit);
+        let fit = fit_detachment_weight(&model, &train, args.coverage, weights.tolerance, args.seed)?;
+        println!(
+            "fit on {} detaching corruptions of {} training shapes: weight {:.2} scores {:.0}% of them worse (the prior alone {:.1}%)",
+            fit.corruptions,
+            train.len(),
+            fit.weight,
+            100.0 * fit.coverage,
+            100.0 * fit.prior_worse
+        );
+        weights.detachment = fit.weight;
+        Some(fit)
+    } else {
+        None
+    };
+    let mut shapes = index.load_shapes(&args.data, Some(Split::Test))?;
+    shapes.truncate(args.shapes);
+    let opts = EnergyCheckOptions {
+        drops: args.drops.clone(),
+        cut: CutRule::Seat,
+        weights,
+        seed: args.seed,
+        ..Default::default()
+    };
+    let start = std::time::Instant::now();
+    let results = check(&model, &shapes, &opts)?;
+    let summary = summarize(&results, &opts.drops);
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut csv = String::from("shape,prior,total");
+    for d in &opts.drops {
+        csv.push_str(&format!(",prior_lowered_{d},total_lowered_{d}"));
+    }
+    csv.push('\n');
+    for r in &results {
+        csv.push_str(&format!(
+            "{},{:.6},{:.6}",
+            r.shape, r.original.prior, r.original.total
+        ));
+        for e in &r.lowered {
+            csv.push_str(&format!(",{:.6},{:.6}", e.prior, e.total));
+        }
+        csv.push('\n');
+    }
+    write_file(args.out.join("energy.csv"), csv.as_bytes())?;
+    let json = serde_json::json!({
+        "weights": opts.weights,
+        "fit": fit,
+        "summary": summary,
+        "seconds": start.elapsed().as_secs_f64(),
+    });
+    write_file(
+        args.out.join("energy.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    save_png(&chart(&summary)?, &args.out.join("energy.png"))?;
+    println!(
+        "{} test shapes, detachment weight {:.1}, support weight {:.1} ({:.1} s)",
+        results.len(),
+        opts.weights.detachment,
+        opts.weights.support,
+        start.elapsed().as_secs_f64()
+    );
+    for s in &summary {
+        println!(
+            "lowered by {:.2} of the diagonal: worse in {:.1}% (prior alone {:.1}%); energy {:+.1}% (prior alone {:+.1}%)",
+            s.drop,
+            100.0 * s.worse_total,
+            100.0 * s.worse_prior,
+            100.0 * s.mean_change_total,
+            100.0 * s.mean_change_prior
+        );
+    }
+    println!("results in {}", args.out.display());
+    Ok(())
+}
