@@ -44,38 +44,39 @@ fn stacked(gap_share: f64) -> Shape {
 }
 
 #[test]
-fn docking_closes_a_two_percent_gap_between_boxes() {
-    let mut shape = stacked(0.02);
+fn docking_closes_a_gap_within_the_contact_tolerance() {
+    // 1.5% of the diagonal: within the 2% the project counts as contact.
+    let mut shape = stacked(0.015);
     let diag = shape.diagonal();
     let before = box_distance(&shape.parts[0].obb, &shape.parts[1].obb);
-    assert!((before / diag - 0.02).abs() < 1e-6, "{}", before / diag);
+    assert!((before / diag - 0.015).abs() < 1e-6, "{}", before / diag);
     let mut meshes = vec![None, None];
     let report = dock(&mut shape, &mut meshes, &DockingOptions::default(), &|_, _| true);
     assert_eq!(report.pairs.len(), 1);
-    assert!((report.gap_before_max_pct - 2.0).abs() < 1e-4, "{report:?}");
-    assert!(report.gap_after_max_pct < 0.02, "{report:?}");
+    assert!((report.gap_before_max_pct - 1.5).abs() < 1e-4, "{report:?}");
+    assert!(report.gap_after_max_pct < 0.015, "{report:?}");
     let after = box_distance(&shape.parts[0].obb, &shape.parts[1].obb);
     assert!(after / diag < 2e-4, "boxes still {} apart", after / diag);
     // Both parts moved toward each other, neither jumped: the move is about the gap.
-    assert!(report.max_translation_pct < 2.0, "{report:?}");
+    assert!(report.max_translation_pct < 1.5, "{report:?}");
     assert_eq!(report.moved_parts, 2);
 }
 
 #[test]
 fn docking_closes_gaps_between_meshes_and_moves_the_meshes() {
     let mut shape = stacked(0.0);
-    // The meshes fill their boxes but the top one is 2% of the diagonal short at the bottom
-    // face: boxes touch, meshes do not.
+    // The meshes fill their boxes but the top one is 1.5% of the diagonal short at the
+    // bottom face: boxes touch, meshes do not.
     let diag = shape.diagonal();
     let top = shape.parts[1].obb;
     let short = Obb::axis_aligned(
-        top.center + Vec3::new(0.0, 0.01 * diag, 0.0),
-        top.lengths - Vec3::new(0.0, 0.02 * diag, 0.0),
+        top.center + Vec3::new(0.0, 0.0075 * diag, 0.0),
+        top.lengths - Vec3::new(0.0, 0.015 * diag, 0.0),
     );
     let mut meshes = vec![Some(box_mesh(&shape.parts[0].obb)), Some(box_mesh(&short))];
     let report = dock(&mut shape, &mut meshes, &DockingOptions::default(), &|_, _| true);
     assert_eq!(report.pairs.len(), 1);
-    assert!((report.gap_before_max_pct - 2.0).abs() < 1e-3, "{report:?}");
+    assert!((report.gap_before_max_pct - 1.5).abs() < 1e-3, "{report:?}");
     assert!(report.gap_after_max_pct < 0.05, "{report:?}");
     let (lo_top, _) = meshes[1].as_ref().unwrap().bounds().unwrap();
     let (_, hi_bottom) = meshes[0].as_ref().unwrap().bounds().unwrap();
@@ -87,13 +88,13 @@ fn docking_closes_gaps_between_meshes_and_moves_the_meshes() {
 
 #[test]
 fn docking_respects_the_pair_filter_and_far_parts() {
-    let mut shape = stacked(0.02);
+    let mut shape = stacked(0.015);
     let orig = shape.clone();
     let mut meshes = vec![None, None];
     let report = dock(&mut shape, &mut meshes, &DockingOptions::default(), &|_, _| false);
     assert!(report.pairs.is_empty());
     assert_eq!(shape, orig);
-    // 10% apart is not an adjacency (tolerance 3%): nothing moves.
+    // 10% apart is not an adjacency (tolerance 2%): nothing moves.
     let mut far = stacked(0.10);
     let orig = far.clone();
     let report = dock(&mut far, &mut meshes, &DockingOptions::default(), &|_, _| true);
@@ -148,8 +149,8 @@ fn mirror_error(shape: &Shape) -> f64 {
 #[test]
 fn symmetric_legs_stay_symmetric_while_docking() {
     let mut meshes = vec![None, None, None];
-    // Both legs 2% short: a symmetric problem stays symmetric, and both gaps close.
-    let mut even = seat_and_legs([0.05, 0.05], true, false);
+    // Both legs short: a symmetric problem stays symmetric, and both gaps close.
+    let mut even = seat_and_legs([0.035, 0.035], true, false);
     let r = dock(&mut even, &mut meshes, &DockingOptions::default(), &|_, _| true);
     assert_eq!(r.pairs.len(), 2, "{r:?}");
     assert!(r.gap_after_max_pct < 0.05, "{r:?}");
@@ -157,11 +158,11 @@ fn symmetric_legs_stay_symmetric_while_docking() {
     // A stretcher pulls the left leg sideways: alone it moves and its mirror image does not;
     // in a reflection group the right leg moves the mirrored way.
     let mut meshes = vec![None, None, None, None];
-    let mut free = seat_and_legs([0.05, 0.05], false, true);
+    let mut free = seat_and_legs([0.035, 0.035], false, true);
     let r = dock(&mut free, &mut meshes, &DockingOptions::default(), &|_, _| true);
     assert_eq!(r.pairs.len(), 3, "{r:?}");
     assert!(mirror_error(&free) > 0.01, "{}", mirror_error(&free));
-    let mut grouped = seat_and_legs([0.05, 0.05], true, true);
+    let mut grouped = seat_and_legs([0.035, 0.035], true, true);
     let r = dock(&mut grouped, &mut meshes, &DockingOptions::default(), &|_, _| {
         true
     });

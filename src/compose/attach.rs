@@ -913,22 +913,38 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
             }
         }
     }
+    // Copies of a group ask for about the same move when the group floats as a whole (its
+    // axis or plane a little off the part it hangs from): their mean; otherwise none.
+    let agreed: HashMap<usize, Vec3> = asks
+        .iter()
+        .filter(|(part, _)| !in_main.contains(part))
+        .filter_map(|(&part, ask)| {
+            let mean = ask.iter().sum::<Vec3>() / ask.len() as f64;
+            ask.iter()
+                .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
+                .then_some((part, mean))
+        })
+        .collect();
+    // A group moves whole or not at all: moving some of its parts would break it apart.
+    let mut movable: std::collections::HashSet<usize> = std::collections::HashSet::new();
+    for (ci, c) in comps.iter().enumerate() {
+        if ci != main && c.iter().all(|&i| agreed.contains_key(&inst[i].part)) {
+            movable.extend(c.iter().map(|&i| inst[i].part));
+        }
+    }
+    // ... and a part in several groups (copies of one generator) only when all of them move.
+    movable.retain(|&part| {
+        comps
+            .iter()
+            .enumerate()
+            .filter(|(ci, c)| *ci != main && c.iter().any(|&i| inst[i].part == part))
+            .all(|(_, c)| c.iter().all(|&i| agreed.contains_key(&inst[i].part)))
+    });
     let mut trial = shape.clone();
     let mut moved = 0;
-    for (part, ask) in asks {
-        if in_main.contains(&part) {
-            continue;
-        }
-        // Copies of a group ask for about the same move when the group floats as a whole
-        // (its axis or plane a little off the part it hangs from): their mean; otherwise none.
-        let mean = ask.iter().sum::<Vec3>() / ask.len() as f64;
-        if ask
-            .iter()
-            .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
-        {
-            trial.parts[part].obb.center += mean;
-            moved += 1;
-        }
+    for part in movable {
+        trial.parts[part].obb.center += agreed[&part];
+        moved += 1;
     }
     if moved > 0 && floating(&trial).0 < before {
         *shape = trial;

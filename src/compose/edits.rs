@@ -244,6 +244,8 @@ pub const STACK_MIN_SIZE: f64 = 0.25;
 /// mostly over the larger (a chair's seat and the other chair's seat that came along with its
 /// legs). Each pair is proposed twice, removing either part; evidence is the share of the
 /// smaller footprint covered. Composition lets the energy decide which of the two goes.
+/// Also proposed: removing a part buried in a larger part of another source (evidence: the
+/// share of its volume inside).
 /// Pairs for which `expected(p, q)` holds are left alone (a slab standing in for one that
 /// lay on the other in its own source: a cushion on a seat plate).
 pub fn propose_stacked(
@@ -312,8 +314,31 @@ pub fn propose_stacked(
             }
         }
     }
+    // A part of one source buried in a larger part of another (a seat rail that stood inside
+    // its own thick seat, now inside the other chair's): its job is done by the larger one.
+    for p in 0..shape.parts.len() {
+        if !removable[p] || source[p] == usize::MAX {
+            continue;
+        }
+        let a = shape.parts[p].obb;
+        let buried = (0..shape.parts.len())
+            .filter(|&q| q != p && source[q] != source[p] && source[q] != usize::MAX && !expected(p, q))
+            .filter(|&q| shape.parts[q].obb.volume() > a.volume())
+            .map(|q| overlap_volume(&a, &shape.parts[q].obb) / a.volume().max(1e-12))
+            .fold(0.0, f64::max);
+        if buried >= BURIED_SHARE {
+            out.push(Edit {
+                kind: EditKind::Remove { part: p },
+                evidence: buried.min(1.0),
+            });
+        }
+    }
     out
 }
+
+/// A part with at least this share of its volume inside a larger part of another source is
+/// buried in it ([`propose_stacked`]).
+pub const BURIED_SHARE: f64 = 0.7;
 
 /// Completions: a symmetry that maps most of its boxes onto boxes, and a box whose image lands
 /// in free space (see [`propose`] for `reach`).
