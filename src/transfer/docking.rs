@@ -25,8 +25,10 @@ use std::path::Path;
 /// Settings of the docking fit. Lengths are shares of the shape diagonal.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DockingOptions {
-    /// Parts whose boxes and geometry are at most this far apart are adjacent.
+    /// Parts whose boxes are at most this far apart are adjacent...
     pub contact_tol: f64,
+    /// ... when their geometry is at most this far apart (meshes stop short of their boxes).
+    pub geometry_tol: f64,
     /// Also fit a scale per box axis (else translations only).
     pub scales: bool,
     /// Weight of ||translation||^2 (per unit diagonal) against the squared gaps.
@@ -47,6 +49,7 @@ impl Default for DockingOptions {
     fn default() -> Self {
         DockingOptions {
             contact_tol: 0.02,
+            geometry_tol: 0.04,
             scales: true,
             translation_weight: 0.01,
             scale_weight: 0.05,
@@ -182,7 +185,8 @@ pub fn dock(
         if !keep_pair(e.a, e.b) {
             continue;
         }
-        if let Some((_, _, d)) = closest(&geos0[e.a], &geos0[e.b], (&boxes0[e.a], &boxes0[e.b]), tol) {
+        let reach = opts.geometry_tol.max(opts.contact_tol) * diag;
+        if let Some((_, _, d)) = closest(&geos0[e.a], &geos0[e.b], (&boxes0[e.a], &boxes0[e.b]), reach) {
             pairs.push((e.a, e.b, d));
         }
     }
@@ -273,7 +277,8 @@ pub fn dock(
             j
         };
         for &(a, b, _) in &pairs {
-            let Some((p, q, _)) = closest(&geos[a], &geos[b], (&boxes[a], &boxes[b]), tol * 2.0) else {
+            let reach = opts.geometry_tol.max(opts.contact_tol) * diag * 2.0;
+            let Some((p, q, _)) = closest(&geos[a], &geos[b], (&boxes[a], &boxes[b]), reach) else {
                 continue;
             };
             add(&[(a, jac(a, &p, 1.0)), (b, jac(b, &q, -1.0))], p - q, 1.0);
