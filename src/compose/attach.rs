@@ -568,6 +568,31 @@ fn mirrored(boxes: &[Obb], k: usize, centre: &Vec3, diag: f64) -> bool {
 /// See [`mirrored`].
 pub const MIRROR_TOLERANCE: f64 = 0.03;
 
+/// A point on the axis of a rotation group about the up axis whose parts all come from
+/// `source` (the largest such group), placed where its copies are.
+fn vertical_axis_point(shape: &Shape, part_source: &[Option<usize>], source: usize) -> Option<Vec3> {
+    let h = shape.hierarchy.as_ref()?;
+    h.nodes
+        .iter()
+        .enumerate()
+        .filter_map(|(id, node)| {
+            let Node::Sym {
+                symmetry: Symmetry::Rotate { axis, point, .. },
+                ..
+            } = node
+            else {
+                return None;
+            };
+            let parts = h.all_parts(id);
+            (axis.y.abs() > 1.0 - 1e-3
+                && !parts.is_empty()
+                && parts.iter().all(|&p| part_source[p] == Some(source)))
+            .then_some((parts.len(), *point))
+        })
+        .max_by_key(|&(n, _)| n)
+        .map(|(_, point)| point)
+}
+
 fn centre_of(shape: &Shape, part_source: &[Option<usize>], source: usize) -> Option<Vec3> {
     let boxes: Vec<Obb> = shape
         .placed_boxes()
@@ -642,13 +667,22 @@ pub fn attach(shape: &mut Shape, attachment: &Attachment) -> AttachReport {
         // line up along that axis (bilateral symmetry survives the merge).
         let anchor_boxes = source_boxes(shape, &part_source, anchor);
         let anchor_centre = centre_of(shape, &part_source, anchor).unwrap_or_default();
+        // A source turned about a vertical axis (a swivel base) is symmetric about every
+        // vertical plane through that axis, however its copies happen to fall.
+        let anchor_axis = vertical_axis_point(shape, &part_source, anchor);
         let mut planes: Vec<(usize, usize, f64)> = Vec::new();
         for (f, &s) in free.iter().enumerate() {
             let boxes = source_boxes(shape, &part_source, s);
+            let axis = vertical_axis_point(shape, &part_source, s);
             for k in [0, 2] {
-                if mirrored(&anchor_boxes, k, &anchor_centre, diag) && mirrored(&boxes, k, &centres[f], diag)
-                {
-                    planes.push((f, k, anchor_centre[k] - centres[f][k]));
+                let anchor_at = anchor_axis
+                    .map(|a| a[k])
+                    .or_else(|| mirrored(&anchor_boxes, k, &anchor_centre, diag).then_some(anchor_centre[k]));
+                let free_at = axis
+                    .map(|a| a[k])
+                    .or_else(|| mirrored(&boxes, k, &centres[f], diag).then_some(centres[f][k]));
+                if let (Some(want), Some(at)) = (anchor_at, free_at) {
+                    planes.push((f, k, want - at));
                 }
             }
         }
@@ -1104,6 +1138,90 @@ mod tests {
         assert!((p.depth + 0.01).abs() < 1e-12);
         let q = p.on(&thick);
         assert!((q - Vec3::new(0.25, 0.31, 0.0)).norm() < 1e-12, "{q:?}");
+    }
+
+    /// A swivel base of five legs (one towards -z, so no mirror across z) under a column, and
+    /// its seat, which stood `seat_shift` ahead of the column in z.
+    fn swivel(seat_shift: f64) -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let mut parts = vec![
+            b([0.0, 0.475, seat_shift], [0.5, 0.05, 0.5]),
+            b([0.0, 0.25, 0.0], [0.06, 0.4, 0.06]),
+        ];
+        let axis_point = Vec3::new(0.0, 0.05, 0.0);
+        parts.push(b([0.0, 0.03, -0.15], [0.04, 0.04, 0.3]));
+        let mut h = Hierarchy::leaf(2);
+        let legs = h.push(Node::Sym {
+            child: 0,
+            symmetry: Symmetry::Rotate {
+                axis: Vec3::y(),
+                point: axis_point,
+                count: 5,
+            },
+            copies: vec![],
+        });
+        let column = h.push(Node::Leaf { part: 1 });
+        let base = h.push(Node::Adj {
+            left: column,
+            right: legs,
+        });
+        let seat = h.push(Node::Leaf { part: 0 });
+        h.root = h.push(Node::Adj {
+            left: seat,
+            right: base,
+        });
+        Shape::new("swivel", parts, Some(h))
+    }
+
+    #[test]
+    fn a_swivel_base_lines_its_axis_up_with_the_other_sources_mirror_plane() {
+        // The seat over B's base stood 0.1 ahead of its column, so the seam alone would put
+        // the column 0.1 behind the middle of A's seat; A's mirror plane (normal z) holds it in
+        // the middle.
+        let a = chair("a", 0.3, 0.25, 0.5, 0.45);
+        let b = swivel(0.1);
+        let asm = assemble(&[
+            Source {
+                parts: Some(vec![0, 1]),
+                ..Source::whole(&a)
+            },
+            Source {
+                parts: Some(vec![1, 2]),
+                offset: Vec3::new(0.05, -0.05, 0.07),
+                ..Source::whole(&b)
+            },
+        ])
+        .unwrap();
+        let mut shape = asm.shape.clone();
+        let part_source = part_sources(&shape, &asm.attachment);
+        let before = vertical_axis_point(&shape, &part_source, 1).expect("B's legs turn about y");
+        let seat_before = shape.parts[0].obb.center;
+        assert!(
+            (before.z - seat_before.z).abs() > 0.04,
+            "{before} under {seat_before}"
+        );
+        assert!(vertical_axis_point(&shape, &part_source, 0).is_none());
+        attach(&mut shape, &asm.attachment);
+        let after = vertical_axis_point(&shape, &part_source, 1).unwrap();
+        let seat = shape.parts[0].obb.center;
+        assert!(
+            (after.z - seat.z).abs() < 0.01,
+            "axis at z {} under a seat at {}",
+            after.z,
+            seat.z
+        );
+        let column = shape.parts.iter().find(|p| {
+            p.provenance
+                .as_ref()
+                .is_some_and(|v| v.shape == "swivel" && v.part == 1)
+        });
+        let column = column.expect("the column is kept").obb;
+        assert!((column.center.z - seat.z).abs() < 0.01, "{}", column.center.z);
+        let top = column.center.y + column.lengths.y / 2.0;
+        assert!(
+            (top - (seat.y - 0.025)).abs() < 0.02,
+            "the column meets the seat: {top}"
+        );
     }
 
     #[test]
