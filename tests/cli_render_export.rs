@@ -183,3 +183,44 @@ fn export_refuses_inputs_and_unknown_formats() {
         stderr(&o)
     );
 }
+
+#[test]
+fn train_refuses_options_out_of_range_before_reading_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, value, says) in [
+        ("--merge-noise", "inf", "--merge-noise must be a finite number"),
+        (
+            "--merge-distance",
+            "inf",
+            "--merge-distance must be a finite number",
+        ),
+        (
+            "--merge-fraction",
+            "2",
+            "--merge-fraction must be between 0 and 1",
+        ),
+        (
+            "--detach-fraction",
+            "-0.1",
+            "--detach-fraction must be between 0 and 1",
+        ),
+        ("--batch", "0", "--batch must be at least 1"),
+    ] {
+        let o = scores(
+            dir.path(),
+            &[
+                "train",
+                "--data",
+                "no-such-dataset",
+                "--out",
+                "m",
+                &format!("{flag}={value}"),
+            ],
+        );
+        assert!(!o.status.success(), "{flag} {value}");
+        let e = stderr(&o);
+        assert!(e.contains(says), "{flag} {value}: {e}");
+        assert_ne!(o.status.code(), Some(101), "panicked: {e}");
+        assert!(!dir.path().join("m").exists());
+    }
+}

@@ -134,7 +134,44 @@ pub struct Args {
     floor_quantile: f64,
 }
 
+/// Checks the options before anything is read or written.
+fn validate(args: &Args) -> anyhow::Result<()> {
+    let fraction = |name: &str, v: f64| {
+        anyhow::ensure!(
+            v.is_finite() && (0.0..=1.0).contains(&v),
+            "{name} must be between 0 and 1, got {v}"
+        );
+        Ok(())
+    };
+    let non_negative = |name: &str, v: f64| {
+        anyhow::ensure!(
+            v.is_finite() && v >= 0.0,
+            "{name} must be a finite number >= 0, got {v}"
+        );
+        Ok(())
+    };
+    fraction("--merge-fraction", args.merge_fraction)?;
+    fraction("--detach-fraction", args.detach_fraction)?;
+    non_negative("--merge-distance", args.merge_distance)?;
+    non_negative("--merge-noise", args.merge_noise)?;
+    non_negative("--contrastive", args.contrastive)?;
+    non_negative("--contrastive-ratio", args.contrastive_ratio)?;
+    non_negative("--contrastive-margin", args.contrastive_margin)?;
+    non_negative("--commitment", args.commitment as f64)?;
+    for (name, v) in [
+        ("--batch", args.batch),
+        ("--feature", args.feature),
+        ("--hidden", args.hidden),
+        ("--codebook", args.codebook),
+        ("--samples-per-shape", args.samples_per_shape),
+    ] {
+        anyhow::ensure!(v > 0, "{name} must be at least 1");
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    validate(&args)?;
     let mut index = DatasetIndex::load(&args.data)?;
     if let Some(cat) = &args.category {
         index = data::select_category(&index, cat)

@@ -39,6 +39,12 @@ const MI_UTF8: u32 = 16;
 /// claims more is corrupt and is refused before any inflating.
 const MAX_DEFLATE_RATIO: usize = 1032;
 
+/// Largest decompressed element accepted (the GRASS files inflate to under 8 MiB).
+pub const MAX_DECOMPRESSED_BYTES: usize = 256 << 20;
+
+/// Most values a matrix may hold (each becomes 8 bytes; GRASS's largest has 885 600).
+pub const MAX_MATRIX_VALUES: usize = 32 << 20;
+
 /// One real numeric matrix, converted to `f64`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MatMatrix {
@@ -361,6 +367,15 @@ impl Parser<'_> {
         } else {
             (self.u32_at(&head, 4) as usize).div_ceil(8) * 8 + 8
         };
+        if total > MAX_DECOMPRESSED_BYTES {
+            return Err(self.err(
+                Origin::File,
+                at,
+                format!(
+                    "compressed element claims {total} bytes, more than the {MAX_DECOMPRESSED_BYTES} this reader accepts"
+                ),
+            ));
+        }
         let most = data.len().saturating_mul(MAX_DEFLATE_RATIO) + 64;
         if total > most {
             return Err(self.err(
@@ -470,6 +485,13 @@ impl Parser<'_> {
         }
 
         let count = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        if count.is_none_or(|n| n > MAX_MATRIX_VALUES) {
+            return Err(self.err(
+                origin,
+                dims_tag.start,
+                format!("`{name}` is {dims:?}: more than the {MAX_MATRIX_VALUES} values this reader accepts"),
+            ));
+        }
         let real = self.tag(buf, name_tag.next, limit, origin)?;
         let size = element_size(real.ty).ok_or_else(|| {
             self.err(
@@ -673,6 +695,22 @@ mod tests {
         // A char array, which is listed as skipped.
         f.extend(w.matrix("txt", 4, &[1, 2], 4, &[104, 0, 105, 0]));
         f
+    }
+
+    #[test]
+    fn a_matrix_too_large_to_widen_is_refused_before_conversion() {
+        // 40 M int8 zeros compress to about 40 KB; widened to f64 they would take 320 MB (the
+        // issue's 1 MB file asked for 8 GB).
+        let w = Writer { big: false };
+        let n = MAX_MATRIX_VALUES + 8 * 1024 * 1024;
+        let mut f = w.header();
+        f.extend(w.compressed(&w.matrix("boxes", 6, &[1, n as i32], MI_INT8, &vec![0u8; n])));
+        assert!(f.len() < 1 << 20, "{} bytes", f.len());
+        let e = MatFile::parse(&f, Path::new("big.mat")).unwrap_err().to_string();
+        assert!(
+            e.contains("big.mat") && e.contains("values this reader accepts"),
+            "{e}"
+        );
     }
 
     #[test]

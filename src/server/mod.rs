@@ -311,27 +311,139 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     }))
 }
 
+/// Largest request body accepted (a composition request is a few hundred bytes).
+pub const MAX_BODY: usize = 64 * 1024;
+/// Time a client has to send its whole request body.
+pub const BODY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Serves [`respond`] on `addr` (e.g. "127.0.0.1:8080") until the process ends.
 pub fn serve(state: State, addr: &str) -> Result<()> {
-    let server = tiny_http::Server::http(addr)
+    let listener = std::net::TcpListener::bind(addr)
         .map_err(|e| Error::invalid(format!("address {addr}"), format!("cannot listen: {e}")))?;
-    for mut request in server.incoming_requests() {
-        let mut body = Vec::new();
-        if std::io::Read::read_to_end(&mut request.as_reader(), &mut body).is_err() {
-            continue;
-        }
-        let method = request.method().as_str().to_string();
-        let reply = respond(&state, &method, request.url(), &body);
-        let header = tiny_http::Header::from_bytes(&b"Content-Type"[..], reply.content_type.as_bytes())
-            .expect("valid header");
-        let response = tiny_http::Response::from_data(reply.body)
-            .with_status_code(reply.status)
-            .with_header(header);
-        if let Err(e) = request.respond(response) {
-            tracing::warn!("answering a request failed: {e}");
+    serve_listener(state, listener)
+}
+
+/// Serves [`respond`] on a bound listener. Each request is answered on its own task, its
+/// body read within [`BODY_TIMEOUT`] and at most [`MAX_BODY`] bytes, and the work done on a
+/// blocking thread whose panic becomes a 500: one slow, huge or failing request cannot stall
+/// the others. Requests whose Host (or Origin) is not this server are refused (DNS rebinding,
+/// cross-site posts).
+pub fn serve_listener(state: State, listener: std::net::TcpListener) -> Result<()> {
+    let local = listener
+        .local_addr()
+        .map_err(|e| Error::invalid("server", format!("listener has no address: {e}")))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| Error::invalid("server", format!("cannot configure the listener: {e}")))?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Error::invalid("server", format!("cannot start the runtime: {e}")))?;
+    let shared = std::sync::Arc::new(Served {
+        state,
+        hosts: allowed_hosts(&local),
+    });
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::from_std(listener)
+            .map_err(|e| Error::invalid("server", format!("cannot use the listener: {e}")))?;
+        let app = axum::Router::new()
+            .fallback(handle)
+            .with_state(shared)
+            .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY));
+        axum::serve(listener, app)
+            .await
+            .map_err(|e| Error::invalid("server", format!("serving failed: {e}")))
+    })
+}
+
+struct Served {
+    state: State,
+    /// Host header values this server answers to; `None`: any (bound to every interface).
+    hosts: Option<Vec<String>>,
+}
+
+fn allowed_hosts(local: &std::net::SocketAddr) -> Option<Vec<String>> {
+    if local.ip().is_unspecified() {
+        return None;
+    }
+    let port = local.port();
+    let mut hosts = vec![local.to_string(), format!("localhost:{port}")];
+    if local.ip().is_loopback() {
+        hosts.extend([format!("127.0.0.1:{port}"), format!("[::1]:{port}")]);
+    }
+    Some(hosts)
+}
+
+fn plain(status: u16, message: &str) -> axum::response::Response {
+    to_response(Reply::error(status, message))
+}
+
+fn to_response(reply: Reply) -> axum::response::Response {
+    let status = axum::http::StatusCode::from_u16(reply.status)
+        .unwrap_or(axum::http::StatusCode::INTERNAL_SERVER_ERROR);
+    (
+        status,
+        [(axum::http::header::CONTENT_TYPE, reply.content_type)],
+        reply.body,
+    )
+        .into_response()
+}
+
+use axum::response::IntoResponse;
+
+async fn handle(
+    axum::extract::State(served): axum::extract::State<std::sync::Arc<Served>>,
+    request: axum::extract::Request,
+) -> axum::response::Response {
+    let (parts, body) = request.into_parts();
+    if let Some(hosts) = &served.hosts {
+        let header = |name| {
+            parts
+                .headers
+                .get(name)
+                .and_then(|v: &axum::http::HeaderValue| v.to_str().ok())
+        };
+        let host_ok = header(axum::http::header::HOST).is_some_and(|h| hosts.iter().any(|a| a == h));
+        let origin_ok = header(axum::http::header::ORIGIN)
+            .is_none_or(|o| hosts.iter().any(|a| o == format!("http://{a}")));
+        if !host_ok || !origin_ok {
+            return plain(
+                403,
+                "this server answers only to its own address (Host or Origin differs)",
+            );
         }
     }
-    Ok(())
+    let declared = parts
+        .headers
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > MAX_BODY as u64) {
+        return plain(413, &format!("the request body is larger than {MAX_BODY} bytes"));
+    }
+    let body = match tokio::time::timeout(BODY_TIMEOUT, axum::body::to_bytes(body, MAX_BODY)).await {
+        Err(_) => return plain(408, "the request body did not arrive in time"),
+        Ok(Err(_)) => {
+            return plain(
+                413,
+                &format!("the request body is larger than {MAX_BODY} bytes or broken off"),
+            )
+        }
+        Ok(Ok(b)) => b,
+    };
+    let method = parts.method.as_str().to_string();
+    let url = parts
+        .uri
+        .path_and_query()
+        .map(|p| p.as_str().to_string())
+        .unwrap_or_else(|| "/".into());
+    let worker = served.clone();
+    match tokio::task::spawn_blocking(move || respond(&worker.state, &method, &url, &body)).await {
+        Ok(reply) => to_response(reply),
+        Err(e) => {
+            tracing::error!("a request handler failed: {e}");
+            plain(500, "internal error while answering this request")
+        }
+    }
 }
 
 const PAGE: &str = r##"<!doctype html>
@@ -500,5 +612,92 @@ mod tests {
             assert!(m.contains(what), "{m}");
         }
         assert_eq!(respond(&s, "GET", "/api/result/999.png", b"").status, 404);
+    }
+
+    /// Starts the server on a free port of 127.0.0.1 (the thread runs until the tests end).
+    fn running() -> std::net::SocketAddr {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
+        let model = Model::load(&dir).expect("the shipped chair model is in the repository");
+        let shapes = vec![Shape::new(
+            "c0",
+            random_chair(0).boxes.iter().map(|b| Part::from_obb(*b)).collect(),
+            None,
+        )];
+        let state = State::new(model, shapes).unwrap();
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        std::thread::spawn(move || serve_listener(state, listener));
+        addr
+    }
+
+    /// Sends `request` and reads the answer's status line (within `limit`).
+    fn exchange(addr: std::net::SocketAddr, request: &[u8], limit: std::time::Duration) -> String {
+        use std::io::{Read, Write};
+        let mut c = std::net::TcpStream::connect(addr).unwrap();
+        c.set_read_timeout(Some(limit)).unwrap();
+        c.write_all(request).unwrap();
+        let mut answer = Vec::new();
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = c.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            answer.extend_from_slice(&buf[..n]);
+            if answer.windows(4).any(|w| w == b"\r\n\r\n") {
+                break;
+            }
+        }
+        String::from_utf8_lossy(&answer)
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_string()
+    }
+
+    #[test]
+    fn a_stalled_upload_does_not_stall_other_clients() {
+        use std::io::Write;
+        let addr = running();
+        let host = format!("Host: {addr}\r\n");
+        // Half a body, then silence (the socket stays open).
+        let mut stalled = std::net::TcpStream::connect(addr).unwrap();
+        stalled
+            .write_all(
+                format!("POST /api/compose HTTP/1.1\r\n{host}Content-Length: 2000\r\n\r\n{{\"a\":")
+                    .as_bytes(),
+            )
+            .unwrap();
+        let t = std::time::Instant::now();
+        let get = format!("GET /api/shapes HTTP/1.1\r\n{host}Connection: close\r\n\r\n");
+        let status = exchange(addr, get.as_bytes(), std::time::Duration::from_secs(5));
+        assert!(status.contains(" 200"), "{status:?}");
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(3),
+            "{:?}",
+            t.elapsed()
+        );
+        drop(stalled);
+    }
+
+    #[test]
+    fn oversized_bodies_and_foreign_hosts_are_refused() {
+        let addr = running();
+        let limit = std::time::Duration::from_secs(5);
+        let huge = format!(
+            "POST /api/compose HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 400000000\r\nConnection: close\r\n\r\n{{}}"
+        );
+        let status = exchange(addr, huge.as_bytes(), limit);
+        assert!(status.contains(" 413"), "{status:?}");
+        let foreign = "GET /api/shapes HTTP/1.1\r\nHost: evil.example:80\r\nConnection: close\r\n\r\n";
+        assert!(exchange(addr, foreign.as_bytes(), limit).contains(" 403"));
+        let cross_site = format!(
+            "GET /api/shapes HTTP/1.1\r\nHost: {addr}\r\nOrigin: http://evil.example\r\nConnection: close\r\n\r\n"
+        );
+        assert!(exchange(addr, cross_site.as_bytes(), limit).contains(" 403"));
+        let local = format!(
+            "GET /api/shapes HTTP/1.1\r\nHost: localhost:{}\r\nConnection: close\r\n\r\n",
+            addr.port()
+        );
+        assert!(exchange(addr, local.as_bytes(), limit).contains(" 200"));
     }
 }
