@@ -11,6 +11,7 @@ use crate::render::{
     encode_png, palette_color, part_colors, render_items, ColorBy, RenderItem, RenderOptions, View,
 };
 use crate::structure::Shape;
+use axum::response::IntoResponse;
 use serde::Deserialize;
 use std::collections::{HashMap, VecDeque};
 use std::sync::Mutex;
@@ -346,10 +347,7 @@ pub fn serve_listener(state: State, listener: std::net::TcpListener) -> Result<(
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::from_std(listener)
             .map_err(|e| Error::invalid("server", format!("cannot use the listener: {e}")))?;
-        let app = axum::Router::new()
-            .fallback(handle)
-            .with_state(shared)
-            .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY));
+        let app = axum::Router::new().fallback(handle).with_state(shared);
         axum::serve(listener, app)
             .await
             .map_err(|e| Error::invalid("server", format!("serving failed: {e}")))
@@ -388,8 +386,6 @@ fn to_response(reply: Reply) -> axum::response::Response {
     )
         .into_response()
 }
-
-use axum::response::IntoResponse;
 
 async fn handle(
     axum::extract::State(served): axum::extract::State<std::sync::Arc<Served>>,
