@@ -45,6 +45,7 @@ fn trained_global(trees: &[Tree]) -> (tempfile::TempDir, Model) {
         },
         stages: Stage::ALL.to_vec(),
         resume: false,
+        force: false,
         progress: false,
         stop_after: None,
     };

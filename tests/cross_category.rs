@@ -66,6 +66,8 @@ fn compose(
         docking: true,
         rotations: vec![],
         auto_orient: false,
+        pictures: true,
+        extra_files: vec![],
     };
     let (composition, report) = run(&job).unwrap();
     let written = scores::io::load_shape(out.join("composed.json")).unwrap();
@@ -193,6 +195,8 @@ fn foreign_sources_need_any_category() {
         docking: true,
         rotations: vec![],
         auto_orient: false,
+        pictures: true,
+        extra_files: vec![],
     };
     let err = run(&job).unwrap_err().to_string();
     assert!(

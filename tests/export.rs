@@ -303,17 +303,14 @@ fn huge_coordinates_are_refused_by_f32_formats() {
         ))],
         None,
     );
-    let parts = placed_parts(&shape, None, true).unwrap();
-    for e in [
-        to_glb(&shape, &parts, &[]).unwrap_err(),
-        to_ply(&shape, &parts, &[], false).unwrap_err(),
-    ] {
-        assert!(
-            e.to_string().contains("part 0") && e.to_string().contains("32-bit"),
-            "{e}"
-        );
-    }
-    // OBJ keeps f64 text, exactly.
-    let (objects, _, _) = parse_obj(&to_obj(&shape, &parts, None));
-    assert_eq!(objects[0].1[0][0], 1e300 - 0.5);
+    // Beyond the coordinate limit every format refuses the shape before writing, by part.
+    let e = placed_parts(&shape, None, true).unwrap_err().to_string();
+    assert!(e.contains("part 0") && e.contains("at most 1e6"), "{e}");
+    // Within it, OBJ keeps f64 text exactly.
+    let mut near = shape.clone();
+    near.parts[0].obb.center.x = 999_999.25;
+    let parts = placed_parts(&near, None, true).unwrap();
+    let (objects, _, _) = parse_obj(&to_obj(&near, &parts, None));
+    assert_eq!(objects[0].1[0][0], 999_999.25 - 0.5);
+    assert!(to_glb(&near, &parts, &[]).is_ok() && to_ply(&near, &parts, &[], false).is_ok());
 }

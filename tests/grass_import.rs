@@ -100,7 +100,7 @@ fn imports_the_grass_chairs() {
 
     // Nothing is overwritten without `overwrite`.
     let e = grass::import(&dir, &out, &opts).unwrap_err().to_string();
-    assert!(e.contains("not empty"), "{e}");
+    assert!(e.contains("--force"), "{e}");
 }
 
 #[test]

@@ -177,6 +177,7 @@ fn training_lowers_the_loss_and_the_model_reloads_identically() {
         train: quick_train_config([12, 2, 3, 2]),
         stages: Stage::ALL.to_vec(),
         resume: false,
+        force: false,
         progress: false,
         stop_after: None,
     };
@@ -204,7 +205,7 @@ fn training_lowers_the_loss_and_the_model_reloads_identically() {
     assert!(synth[2] < synth[0], "synthesis loss should fall: {synth:?}");
     assert!(out.join("log.csv").exists());
     assert!(out.join("loss_vqvae.png").exists());
-    assert!(out.join("checkpoint/state.json").exists());
+    assert!(out.join("checkpoint/current/state.json").exists());
 
     // Save/load round trip: identical outputs.
     let loaded = Model::load(&out).unwrap();
@@ -222,7 +223,7 @@ fn training_lowers_the_loss_and_the_model_reloads_identically() {
 
     // Running again into the same folder refuses instead of overwriting.
     let err = train::train(&opts, &trees).err().unwrap().to_string();
-    assert!(err.contains("--resume"), "{err}");
+    assert!(err.contains("--force"), "{err}");
 
     // Evaluation runs and reports sane numbers.
     let r = train::evaluate(&loaded, &test, &TrainConfig::default().noise, 2, 1).unwrap();
@@ -242,6 +243,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
         train: quick_train_config([3, 2, 2, 1]),
         stages: Stage::ALL.to_vec(),
         resume,
+        force: false,
         progress: false,
         stop_after: stop,
     };
@@ -264,6 +266,45 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     let mut other = mk("cut", None, true);
     other.train.seed = 12;
     assert!(train::train(&other, &trees).is_err());
+
+    // A kill between the two renames of a checkpoint, with the model file already a step
+    // ahead: the resume still repeats no epoch.
+    let k = train::train(&mk("kill", Some(3), false), &trees).unwrap();
+    assert!(!k.complete);
+    let kill = dir.path().join("kill");
+    let err = Model::load(&kill).err().expect("an unfinished model is refused");
+    assert!(err.to_string().contains("not finished"), "{err}");
+    std::fs::rename(kill.join("checkpoint/current"), kill.join("checkpoint/previous")).unwrap();
+    let ahead = train::train(&mk("ahead", Some(4), false), &trees).unwrap();
+    ahead.model.save_unfinished(&kill).unwrap();
+    let k = train::train(&mk("kill", None, true), &trees).unwrap();
+    assert_eq!(weights(&full.model), weights(&k.model));
+    assert_eq!(strip(&full.log), strip(&k.log));
+
+    // A finished model is not replaced or trained further without force; with force a later
+    // stage keeps the log of the earlier ones.
+    let again = mk("full", None, false);
+    let err = train::train(&again, &trees).err().expect("refused without force");
+    assert!(err.to_string().contains("--force"), "{err}");
+    let mut further = mk("full", None, false);
+    further.stages = vec![Stage::Synth];
+    further.force = true;
+    let f = train::train(&further, &trees).unwrap();
+    assert_eq!(
+        f.log.len(),
+        full.log.len() + 2,
+        "the earlier epochs' log was lost"
+    );
+    // Weights changed behind the config's back are refused.
+    let w = dir.path().join("full/model.safetensors");
+    let mut bytes = std::fs::read(&w).unwrap();
+    let n = bytes.len();
+    bytes[n - 1] ^= 1;
+    std::fs::write(&w, bytes).unwrap();
+    let err = Model::load(dir.path().join("full"))
+        .err()
+        .expect("tampered weights refused");
+    assert!(err.to_string().contains("weights_sha256"), "{err}");
 }
 
 #[test]

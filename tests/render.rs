@@ -377,8 +377,14 @@ mod robustness {
                 geometry: Geometry::Both,
                 ..Default::default()
             };
-            let img = render_shape(&shape, None, &o).unwrap();
-            prop_assert_eq!((img.width, img.height), (4 * 48, 32));
+            // Boxes beyond the coordinate limit are refused by name; the rest render.
+            let beyond = shape.parts.iter().any(|p| {
+                p.obb.center.iter().chain(p.obb.lengths.iter()).any(|v| v.abs() > scores::geom::obb::MAX_COORDINATE)
+            });
+            match render_shape(&shape, None, &o) {
+                Ok(img) => prop_assert_eq!((img.width, img.height), (4 * 48, 32)),
+                Err(e) => prop_assert!(beyond && e.to_string().contains("at most"), "{}", e),
+            }
         }
     }
 }

@@ -61,6 +61,8 @@ fn job(
         docking,
         rotations: vec![],
         auto_orient: false,
+        pictures: true,
+        extra_files: vec![],
     }
 }
 

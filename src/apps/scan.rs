@@ -24,6 +24,10 @@ pub struct Scan {
 }
 
 /// Reads a scan file (see the module docs).
+/// Most points a scan file may hold.
+pub const MAX_SCAN_POINTS: usize = 10_000_000;
+
+/// Reads a scan file: one `x y z label` line per point (`#` starts a comment).
 pub fn read_scan(path: &Path) -> Result<Scan> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse_scan(&text).map_err(|(line, m)| Error::invalid(format!("{}:{line}", path.display()), m))
@@ -54,8 +58,17 @@ fn parse_scan(text: &str) -> std::result::Result<Scan, (usize, String)> {
             xyz[k] = fields[k]
                 .parse::<f64>()
                 .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| (i + 1, format!("{:?} is not a finite number", fields[k])))?;
+                .filter(|v| v.is_finite() && v.abs() <= crate::geom::obb::MAX_COORDINATE)
+                .ok_or_else(|| {
+                    (
+                        i + 1,
+                        format!(
+                            "{:?} is not a finite number of at most {:e}",
+                            fields[k],
+                            crate::geom::obb::MAX_COORDINATE
+                        ),
+                    )
+                })?;
         }
         let label = fields[3].parse::<u32>().map_err(|_| {
             (
@@ -65,6 +78,9 @@ fn parse_scan(text: &str) -> std::result::Result<Scan, (usize, String)> {
         })?;
         scan.points.push(Vec3::new(xyz[0], xyz[1], xyz[2]));
         scan.labels.push(label);
+        if scan.points.len() > MAX_SCAN_POINTS {
+            return Err((i + 1, format!("more than {MAX_SCAN_POINTS} points")));
+        }
     }
     if scan.points.is_empty() {
         return Err((0, "no points".into()));

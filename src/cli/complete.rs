@@ -101,14 +101,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .clone(),
     };
     boxes.category = category;
-    let fitted = args.out.join("scan_boxes.json");
-    if fitted.exists() && !args.common.force {
-        anyhow::bail!(
-            "{} holds results of an earlier run; choose another folder or pass --force",
-            args.out.display()
-        );
-    }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    // The fitted boxes are the composition's source: they go to a scratch file and, with the
+    // results, into the output folder once the whole job is done.
+    boxes.validate()?;
+    let scratch = tempfile_for("scan_boxes.json")?;
+    let fitted = scratch.path.clone();
     save_shape(&boxes, &fitted)?;
     println!(
         "{} points, {} segments -> {} boxes{}",
@@ -129,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let job = ComposeJob {
         model_dir: args.common.model,
         sources: vec![SourceSpec {
-            path: fitted,
+            path: fitted.clone(),
             parts: None,
         }],
         offsets: if args.scale_to.is_none() {
@@ -146,6 +143,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         docking: true,
         rotations: vec![],
         auto_orient: args.auto_orient,
+        pictures: true,
+        extra_files: vec![(
+            "scan_boxes.json".into(),
+            std::fs::read(&fitted).with_context(|| format!("reading {}", fitted.display()))?,
+        )],
     };
     let (_, report) = run_job(&job)?;
     println!(
@@ -161,4 +163,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("  {c}");
     }
     Ok(())
+}
+
+/// A file in the system's temporary folder, removed when dropped.
+struct ScratchFile {
+    path: std::path::PathBuf,
+}
+
+impl Drop for ScratchFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+fn tempfile_for(name: &str) -> anyhow::Result<ScratchFile> {
+    use std::time::{SystemTime, UNIX_EPOCH};
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let dir = std::env::temp_dir();
+    let path = dir.join(format!("scores-{}-{nanos}-{name}", std::process::id()));
+    Ok(ScratchFile { path })
 }

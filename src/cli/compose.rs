@@ -76,14 +76,12 @@ pub struct Args {
     /// Leave the sources where they were placed (no attachment at their seams).
     #[arg(long)]
     no_attach: bool,
+    /// Skip before_after.png and log.png (most of a short job's time; for batch use).
+    #[arg(long)]
+    no_pictures: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if let Some(d) = args.scale_to {
-        if !(d.is_finite() && d > 0.0) {
-            anyhow::bail!("--scale-to must be a positive number, got {d}");
-        }
-    }
     if !(args.eta.is_finite() && args.eta >= 0.0) {
         anyhow::bail!("--eta must be a number >= 0, got {}", args.eta);
     }
@@ -129,6 +127,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         docking: !args.no_docking,
         rotations,
         auto_orient: args.auto_orient,
+        pictures: !args.no_pictures,
+        extra_files: vec![],
     };
     let (_, report) = run_job(&job)?;
     println!(

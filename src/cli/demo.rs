@@ -79,6 +79,8 @@ fn compose_pair(
         docking: true,
         rotations: vec![],
         auto_orient,
+        pictures: true,
+        extra_files: vec![],
     };
     let (_, r) = compose_job(&job)?;
     println!(

@@ -1,6 +1,7 @@
 use super::render::{folder_of, ColorArg};
 use scores::io::export::{ensure_not_input, export_shape, ExportOptions, Format};
 use scores::io::load_shape;
+use scores::io::staged::check_new_file;
 use scores::render::{part_colors, ColorBy};
 use std::path::PathBuf;
 
@@ -26,6 +27,9 @@ pub struct Args {
     /// PLY: write ASCII instead of binary.
     #[arg(long)]
     ascii: bool,
+    /// Replace existing output files.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -36,6 +40,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     for out in &outputs {
         ensure_not_input(out, std::slice::from_ref(&args.shape))?;
+    }
+    for out in &outputs {
+        check_new_file(out, args.force, &[&args.shape])?;
     }
     let shape = load_shape(&args.shape)?;
     let by = match args.color_by {

@@ -19,6 +19,9 @@ pub struct Args {
     /// Output PNG file (its folder is created).
     #[arg(short, long)]
     out: PathBuf,
+    /// Replace an existing output file.
+    #[arg(long)]
+    force: bool,
     /// Number of views side by side: 3/4, front, side, top.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=4))]
     views: u8,
@@ -95,6 +98,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!("{}: the output file name must end in .png", args.out.display());
     }
     ensure_not_input(&args.out, &args.shapes)?;
+    let inputs: Vec<&std::path::Path> = args.shapes.iter().map(PathBuf::as_path).collect();
+    scores::io::staged::check_new_file(&args.out, args.force, &inputs)?;
+    for (name, v) in [("--azimuth", args.azimuth), ("--elevation", args.elevation)] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            anyhow::bail!("{name} must be a finite number of degrees");
+        }
+    }
     let shapes = args
         .shapes
         .iter()

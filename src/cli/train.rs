@@ -47,6 +47,10 @@ pub struct Args {
     /// Continue the run checkpointed in --out.
     #[arg(long)]
     resume: bool,
+    /// Train the finished model in --out further (a later stage, or again), keeping its log;
+    /// with --stage vqvae or all, replace it. Also starts an unfinished run over.
+    #[arg(long)]
+    force: bool,
     #[arg(long, default_value_t = 40)]
     epochs_vqvae: usize,
     #[arg(long, default_value_t = 40)]
@@ -150,6 +154,21 @@ fn validate(args: &Args) -> anyhow::Result<()> {
         );
         Ok(())
     };
+    let epochs = [
+        ("--epochs-vqvae", args.epochs_vqvae, StageArg::Vqvae),
+        ("--epochs-denoise", args.epochs_denoise, StageArg::Denoise),
+        ("--epochs-synth", args.epochs_synth, StageArg::Synth),
+    ];
+    match args.stage {
+        StageArg::All if epochs.iter().all(|e| e.1 == 0) && args.epochs_fix == 0 => {
+            anyhow::bail!("every --epochs-* option is 0: there is nothing to train")
+        }
+        stage => {
+            for (name, n, s) in epochs {
+                anyhow::ensure!(!(stage == s && n == 0), "{name} is 0: there is nothing to train");
+            }
+        }
+    }
     fraction("--merge-fraction", args.merge_fraction)?;
     fraction("--detach-fraction", args.detach_fraction)?;
     non_negative("--merge-distance", args.merge_distance)?;
@@ -271,6 +290,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             train: train_cfg.clone(),
             stages,
             resume: args.resume,
+            force: args.force,
             progress: std::io::stderr().is_terminal(),
             stop_after: None,
         };

@@ -903,7 +903,8 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
     ) {
         let inst = s.instances();
         let boxes: Vec<Obb> = inst.iter().map(|i| i.obb).collect();
-        let comps = crate::geom::contact::ContactGraph::build(&boxes, REATTACH_CONTACT).components();
+        let tol = REATTACH_CONTACT * crate::geom::contact::shape_diagonal(&boxes);
+        let comps = crate::geom::contact::contact_components(&boxes, tol);
         let volume = |c: &[usize]| c.iter().map(|&i| boxes[i].volume()).sum::<f64>();
         let main = (0..comps.len())
             .max_by(|&a, &b| {

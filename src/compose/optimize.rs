@@ -146,7 +146,74 @@ impl Default for ComposeOptions {
     }
 }
 
+/// Most iterations, candidates and rounds a composition accepts (each is far beyond what
+/// converges; the bound keeps a mistyped value from running for days).
+pub const MAX_ITERATIONS: usize = 10_000;
+pub const MAX_CANDIDATES: usize = 1_000;
+pub const MAX_ROUNDS: usize = 1_000;
+
 impl ComposeOptions {
+    /// Checks every numeric option's range; [`compose`] calls it, so a library caller passing
+    /// NaN or an absurd count gets an error naming the option, not a silent fallback.
+    pub fn validate(&self) -> Result<()> {
+        let finite_at_least = |name: &str, v: f64, lo: f64| {
+            if v.is_finite() && v >= lo {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    format!("composition option {name}"),
+                    format!("must be a finite number >= {lo}, got {v}"),
+                ))
+            }
+        };
+        let in_unit = |name: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    format!("composition option {name}"),
+                    format!("must be between 0 and 1, got {v}"),
+                ))
+            }
+        };
+        let at_most = |name: &str, v: usize, hi: usize| {
+            if v <= hi {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    format!("composition option {name}"),
+                    format!("must be at most {hi}, got {v}"),
+                ))
+            }
+        };
+        finite_at_least("eta (eta_threshold)", self.eta_threshold, 0.0)?;
+        in_unit("alpha", self.alpha)?;
+        if self.tolerance.is_nan() {
+            // -inf is allowed: it turns the early stop off.
+            return Err(Error::invalid("composition option tolerance", "is NaN"));
+        }
+        finite_at_least("match_distance", self.match_distance, 0.0)?;
+        finite_at_least("synthesis_gain", self.synthesis_gain, 0.0)?;
+        finite_at_least("edit_tolerance", self.edit_tolerance, 0.0)?;
+        finite_at_least("resample sigma", self.resample_options.sigma, 0.0)?;
+        finite_at_least("resample locality", self.resample_options.locality, 0.0)?;
+        let e = &self.energy;
+        finite_at_least("energy detachment weight", e.detachment, 0.0)?;
+        finite_at_least("energy tolerance", e.tolerance, 0.0)?;
+        finite_at_least("energy support weight", e.support, 0.0)?;
+        finite_at_least("energy ground tolerance", e.ground_tolerance, 0.0)?;
+        at_most("iterations", self.iterations, MAX_ITERATIONS)?;
+        at_most("candidates", self.resample_options.candidates, MAX_CANDIDATES)?;
+        at_most("rounds", self.resample_options.rounds, MAX_ROUNDS)?;
+        if self.resample && self.resample_options.candidates == 0 {
+            return Err(Error::invalid(
+                "composition option candidates",
+                "must be at least 1 when hierarchy inference runs",
+            ));
+        }
+        Ok(())
+    }
+
     /// These options for composing an assembled input: each part's source (for holes within
     /// sources) and, when [`ComposeOptions::attach`] is on, the seams to attach them at.
     pub fn for_assembly(&self, assembly: &super::init::Assembly) -> ComposeOptions {
@@ -219,8 +286,12 @@ pub const CONTACT_TOLERANCE: f64 = 0.02;
 /// contact within [`CONTACT_TOLERANCE`] of the diagonal.
 pub fn floating_boxes(shape: &Shape) -> usize {
     let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
-    let graph = crate::geom::contact::ContactGraph::build(&boxes, CONTACT_TOLERANCE);
-    let largest = graph.components().iter().map(|c| c.len()).max().unwrap_or(0);
+    let tol = CONTACT_TOLERANCE * crate::geom::contact::shape_diagonal(&boxes);
+    let largest = crate::geom::contact::contact_components(&boxes, tol)
+        .iter()
+        .map(|c| c.len())
+        .max()
+        .unwrap_or(0);
     boxes.len() - largest
 }
 
@@ -482,6 +553,7 @@ fn total_energy(
 /// less than `tolerance` (relative) in an iteration without re-synthesis, or after
 /// `iterations`.
 pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
+    opts.validate()?;
     input.validate()?;
     if input.parts.len() < 2 {
         return Err(Error::invalid("composition", "needs at least two parts"));

@@ -8,6 +8,7 @@ use crate::compose::resample::{energy, NodeScorer};
 use crate::error::{write_file, Error, Result};
 use crate::geom::Vec3;
 use crate::io::export::{export_shape, ExportOptions};
+use crate::io::staged::{ReplaceRule, StagedDir};
 use crate::io::{load_shape, save_shape};
 use crate::model::Model;
 use crate::plot::{LineChart, Series};
@@ -61,6 +62,66 @@ pub struct ComposeJob {
     /// 90 degrees in which the model finds it most plausible (datasets differ in which way
     /// their shapes face; the prior was trained facing one way).
     pub auto_orient: bool,
+    /// Draw `before_after.png` and `log.png` (off for batch use: they are most of a short
+    /// job's time).
+    pub pictures: bool,
+    /// Further files (name relative to the output folder, content) written with the results,
+    /// e.g. the boxes `complete` fitted to a scan.
+    pub extra_files: Vec<(String, Vec<u8>)>,
+}
+
+use crate::geom::obb::MAX_COORDINATE;
+
+/// The files a composition must never write over: its sources, their meshes, the model and
+/// the parts database.
+fn protected_inputs(job: &ComposeJob) -> Vec<PathBuf> {
+    let mut paths = vec![job.model_dir.clone()];
+    paths.extend(job.parts_db.clone());
+    for s in &job.sources {
+        paths.push(s.path.clone());
+        if let (Ok(shape), Some(folder)) = (load_shape(&s.path), s.path.parent()) {
+            paths.extend(
+                shape
+                    .parts
+                    .iter()
+                    .filter_map(|p| p.mesh.as_ref())
+                    .map(|m| folder.join(m)),
+            );
+        }
+    }
+    paths
+}
+
+fn check_job(job: &ComposeJob) -> Result<()> {
+    if job.sources.is_empty() {
+        return Err(Error::invalid("composition", "give at least one --source"));
+    }
+    for (i, v) in &job.offsets {
+        if !v.iter().all(|x| x.is_finite() && x.abs() <= MAX_COORDINATE) {
+            return Err(Error::invalid(
+                format!("--offset of source {}", source_name(*i)),
+                format!("coordinates must be finite and at most {MAX_COORDINATE:e} in size"),
+            ));
+        }
+    }
+    if let Some(d) = job.scale_to {
+        if !(d.is_finite() && d > 0.0 && d <= MAX_COORDINATE) {
+            return Err(Error::invalid(
+                "--scale-to",
+                format!("must be a positive number of at most {MAX_COORDINATE:e}, got {d}"),
+            ));
+        }
+    }
+    job.options.validate()
+}
+
+/// `a`, `b`, ... as sources are named on the command line.
+fn source_name(i: usize) -> String {
+    if i < 26 {
+        ((b'a' + i as u8) as char).to_string()
+    } else {
+        format!("#{}", i + 1)
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -98,30 +159,6 @@ pub struct ComposeReport {
     pub log: Vec<super::optimize::IterationLog>,
 }
 
-fn check_output_folder(job: &ComposeJob) -> Result<()> {
-    let dir = &job.out_dir;
-    for s in &job.sources {
-        let input = std::fs::canonicalize(&s.path).ok();
-        let clash = OUTPUT_FILES.iter().any(|f| {
-            let p = dir.join(f);
-            std::fs::canonicalize(&p).ok().is_some_and(|p| Some(p) == input)
-        });
-        if clash {
-            return Err(Error::invalid(
-                dir.display().to_string(),
-                format!("writing here would overwrite the input {}", s.path.display()),
-            ));
-        }
-    }
-    if !job.overwrite && OUTPUT_FILES.iter().any(|f| dir.join(f).exists()) {
-        return Err(Error::invalid(
-            dir.display().to_string(),
-            "holds results of an earlier composition; choose another folder or pass --force",
-        ));
-    }
-    Ok(())
-}
-
 /// The turn about the up axis (0, 90, 180 or 270 degrees) under which the model gives `shape`
 /// (scaled by `scale`, with its own hierarchy) the lowest energy.
 pub fn orient_by_prior(model: &Model, shape: &Shape, scale: f64) -> Result<(Matrix3<f64>, f64)> {
@@ -151,10 +188,16 @@ pub fn orient_by_prior(model: &Model, shape: &Shape, scale: f64) -> Result<(Matr
 /// Loads, composes and writes everything; returns the composition and its report.
 pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
     let start = std::time::Instant::now();
-    if job.sources.is_empty() {
-        return Err(Error::invalid("composition", "give at least one --source"));
-    }
-    check_output_folder(job)?;
+    check_job(job)?;
+    let protected = protected_inputs(job);
+    let protected: Vec<&Path> = protected.iter().map(PathBuf::as_path).collect();
+    let stage = StagedDir::begin(
+        &job.out_dir,
+        "compose",
+        job.overwrite,
+        ReplaceRule::default(),
+        &protected,
+    )?;
     if let Some(db) = &job.parts_db {
         // A bad database folder fails before the (longer) composition runs.
         crate::io::dataset::DatasetIndex::load(db).map_err(|e| {
@@ -242,8 +285,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
     };
     let composition = compose(&model, &assembly.shape, &options)?;
 
-    let dir = &job.out_dir;
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let dir = stage.path();
     let folders: Vec<Option<PathBuf>> = job
         .sources
         .iter()
@@ -261,7 +303,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         .collect();
     let mut result = composition.shape.clone();
     let mut meshes = transfer_meshes(&mut result, &geometry, dir)?;
-    let (retrieval, docking) = fill_and_dock(job, &model, &mut result, &geometry, &mut meshes)?;
+    let (retrieval, docking) = fill_and_dock(job, dir, &model, &mut result, &geometry, &mut meshes)?;
     let mut input = assembly.shape.clone();
     transfer_meshes(&mut input, &geometry, &dir.join("input"))?;
     for p in input.parts.iter_mut() {
@@ -284,24 +326,9 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         };
         export_shape(&result, Some(dir), &dir.join(format!("composed.{ext}")), &opts)?;
     }
-    let mut before = RenderItem::new(&input, Some(dir));
-    before.colors = Some(part_colors(&input, &by));
-    before.caption = Some("input".into());
-    let mut after = RenderItem::new(&result, Some(dir));
-    after.colors = Some(colors);
-    after.caption = Some("composed".into());
-    let ropts = RenderOptions {
-        panel_width: 560,
-        panel_height: 420,
-        views: vec![View::ThreeQuarter, View::Front],
-        captions: true,
-        ..Default::default()
-    };
-    save_png(
-        &render_items(&[before, after], &ropts)?,
-        &dir.join("before_after.png"),
-    )?;
-
+    if job.pictures {
+        save_before_after(&input, &result, dir, &by, colors)?;
+    }
     let mut csv = String::from("iteration,energy_after_hierarchy,energy,candidates_scored,resynthesized,seconds_inference,seconds_adjustment\n");
     csv.push_str(&format!("-1,{e},{e},0,0,0,0\n", e = composition.initial_energy));
     for l in &composition.log {
@@ -317,27 +344,9 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         ));
     }
     write_file(dir.join("log.csv"), csv.as_bytes())?;
-    let mut chart = LineChart::new("Composition energy (total VQ error)");
-    chart.x_label = "iteration (0 = input)".into();
-    chart.y_label = "energy".into();
-    let after_adjust = std::iter::once((0.0, composition.initial_energy))
-        .chain(
-            composition
-                .log
-                .iter()
-                .map(|l| ((l.iteration + 1) as f64, l.energy)),
-        )
-        .collect();
-    let after_hierarchy = composition
-        .log
-        .iter()
-        .map(|l| ((l.iteration + 1) as f64, l.energy_hierarchy))
-        .collect();
-    chart.series = vec![
-        Series::new("after adjustment", after_adjust),
-        Series::new("after hierarchy inference", after_hierarchy).dashed(),
-    ];
-    chart.save_png(&dir.join("log.png"))?;
+    if job.pictures {
+        save_energy_chart(&composition, &dir.join("log.png"))?;
+    }
 
     let part_report = |s: &Shape, i: usize| PartReport {
         index: i,
@@ -375,12 +384,23 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         attachment: composition.attachment.clone(),
         log: composition.log.clone(),
     };
+    // File paths in the report name the final folder, not the staging one.
+    let mut report = report;
+    for f in report.meshes.files.iter_mut() {
+        if let Ok(rest) = f.strip_prefix(dir) {
+            *f = job.out_dir.join(rest);
+        }
+    }
     write_file(
         dir.join("report.json"),
         serde_json::to_string_pretty(&report)
             .expect("report serialises")
             .as_bytes(),
     )?;
+    for (name, bytes) in &job.extra_files {
+        write_file(dir.join(name), bytes)?;
+    }
+    stage.commit()?;
     Ok((composition, report))
 }
 
@@ -388,12 +408,12 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
 /// files under the output folder throughout.
 fn fill_and_dock(
     job: &ComposeJob,
+    dir: &Path,
     model: &Model,
     result: &mut Shape,
     geometry: &[SourceGeometry],
     meshes: &mut TransferReport,
 ) -> Result<(Option<RetrievalReport>, Option<DockingReport>)> {
-    let dir = &job.out_dir;
     let synthesized = result
         .parts
         .iter()
@@ -432,4 +452,56 @@ fn fill_and_dock(
         None
     };
     Ok((retrieval, docking))
+}
+
+fn save_before_after(
+    input: &Shape,
+    result: &Shape,
+    dir: &Path,
+    by: &ColorBy,
+    colors: Vec<crate::io::export::Rgb>,
+) -> Result<()> {
+    let mut before = RenderItem::new(input, Some(dir));
+    before.colors = Some(part_colors(input, by));
+    before.caption = Some("input".into());
+    let mut after = RenderItem::new(result, Some(dir));
+    after.colors = Some(colors);
+    after.caption = Some("composed".into());
+    let ropts = RenderOptions {
+        panel_width: 560,
+        panel_height: 420,
+        views: vec![View::ThreeQuarter, View::Front],
+        captions: true,
+        ..Default::default()
+    };
+    save_png(
+        &render_items(&[before, after], &ropts)?,
+        &dir.join("before_after.png"),
+    )?;
+
+    Ok(())
+}
+
+fn save_energy_chart(composition: &Composition, path: &Path) -> Result<()> {
+    let mut chart = LineChart::new("Composition energy (total VQ error)");
+    chart.x_label = "iteration (0 = input)".into();
+    chart.y_label = "energy".into();
+    let after_adjust = std::iter::once((0.0, composition.initial_energy))
+        .chain(
+            composition
+                .log
+                .iter()
+                .map(|l| ((l.iteration + 1) as f64, l.energy)),
+        )
+        .collect();
+    let after_hierarchy = composition
+        .log
+        .iter()
+        .map(|l| ((l.iteration + 1) as f64, l.energy_hierarchy))
+        .collect();
+    chart.series = vec![
+        Series::new("after adjustment", after_adjust),
+        Series::new("after hierarchy inference", after_hierarchy).dashed(),
+    ];
+    chart.save_png(path)
 }

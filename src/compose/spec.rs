@@ -33,6 +33,12 @@ pub fn parse_source(spec: &str) -> Result<SourceSpec> {
                 parts: Some(parts),
             });
         }
+        // `a.json:abc`: the file exists without the suffix, so the suffix was meant as parts.
+        if !std::path::Path::new(spec).exists() && std::path::Path::new(path).is_file() {
+            return Err(bad(&format!(
+                "{list:?} after ':' is not a list of part indices (write e.g. {path}:0,1,2)"
+            )));
+        }
     }
     if spec.is_empty() {
         return Err(bad("empty"));

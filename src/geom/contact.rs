@@ -62,7 +62,63 @@ pub fn boxes_touch(a: &Obb, b: &Obb, tol: f64) -> bool {
     if aabb_gap(a, b) > tol {
         return false;
     }
-    box_distance(a, b) <= tol
+    within_by_projection(a, b, tol) || box_distance(a, b) <= tol
+}
+
+/// The point of the solid box nearest to `p`.
+fn clamp_to_box(o: &Obb, p: &Vec3) -> Vec3 {
+    let local = o.to_local(p);
+    let half = o.lengths * 0.5;
+    let c = Vec3::from_fn(|k, _| local[k].clamp(-half[k], half[k]));
+    o.center + o.axes[0] * c.x + o.axes[1] * c.y + o.axes[2] * c.z
+}
+
+/// A cheap sufficient test of `box_distance(a, b) <= tol`: alternating projections between the
+/// boxes give points of each whose distance bounds the boxes' from above (exact for boxes
+/// facing each other, as parts in contact mostly do).
+fn within_by_projection(a: &Obb, b: &Obb, tol: f64) -> bool {
+    let mut p = clamp_to_box(a, &b.center);
+    for _ in 0..3 {
+        let q = clamp_to_box(b, &p);
+        if (p - q).norm() <= tol {
+            return true;
+        }
+        p = clamp_to_box(a, &q);
+    }
+    false
+}
+
+/// Connected groups of boxes within `tol` (absolute) of each other, each ascending, ordered
+/// by their smallest box: [`ContactGraph::components`] of [`ContactGraph::build_abs`] without
+/// the distances, so most pairs need no exact query (what the contact guard asks for).
+pub fn contact_components(boxes: &[Obb], tol: f64) -> Vec<Vec<usize>> {
+    let bounds: Vec<(Vec3, Vec3)> = boxes.iter().map(Obb::aabb).collect();
+    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    order.sort_by(|&a, &b| bounds[a].0.x.total_cmp(&bounds[b].0.x).then(a.cmp(&b)));
+    let mut edges = Vec::new();
+    for (pos, &i) in order.iter().enumerate() {
+        let (la, ha) = bounds[i];
+        for &j in &order[pos + 1..] {
+            let (lb, hb) = bounds[j];
+            if lb.x - ha.x > tol {
+                break;
+            }
+            let gap = Vec3::from_fn(|k, _| (lb[k] - ha[k]).max(la[k] - hb[k]).max(0.0));
+            if gap.norm() > tol {
+                continue;
+            }
+            let (a, b) = (i.min(j), i.max(j));
+            if within_by_projection(&boxes[a], &boxes[b], tol) || box_distance(&boxes[a], &boxes[b]) <= tol {
+                edges.push(ContactEdge { a, b, distance: 0.0 });
+            }
+        }
+    }
+    ContactGraph {
+        num_boxes: boxes.len(),
+        tolerance: tol,
+        edges,
+    }
+    .components()
 }
 
 /// Closest points of two boxes (see [`ClosestPoints`]).
@@ -362,20 +418,33 @@ impl ContactGraph {
         Self::build_abs(boxes, rel_tol * shape_diagonal(boxes))
     }
 
-    /// Edges between boxes at most `tol` (absolute) apart.
+    /// Edges between boxes at most `tol` (absolute) apart, ordered by `(a, b)`. A sweep over
+    /// the boxes' bounds along x is the broad phase, so the exact distance is computed only for
+    /// pairs whose bounds come within `tol` (near-linear for real layouts).
     pub fn build_abs(boxes: &[Obb], tol: f64) -> ContactGraph {
+        let bounds: Vec<(Vec3, Vec3)> = boxes.iter().map(Obb::aabb).collect();
+        let mut order: Vec<usize> = (0..boxes.len()).collect();
+        order.sort_by(|&a, &b| bounds[a].0.x.total_cmp(&bounds[b].0.x).then(a.cmp(&b)));
         let mut edges = Vec::new();
-        for a in 0..boxes.len() {
-            for b in a + 1..boxes.len() {
-                if aabb_gap(&boxes[a], &boxes[b]) > tol {
+        for (pos, &i) in order.iter().enumerate() {
+            let (la, ha) = bounds[i];
+            for &j in &order[pos + 1..] {
+                let (lb, hb) = bounds[j];
+                if lb.x - ha.x > tol {
+                    break;
+                }
+                let gap = Vec3::from_fn(|k, _| (lb[k] - ha[k]).max(la[k] - hb[k]).max(0.0));
+                if gap.norm() > tol {
                     continue;
                 }
+                let (a, b) = (i.min(j), i.max(j));
                 let distance = box_distance(&boxes[a], &boxes[b]);
                 if distance <= tol {
                     edges.push(ContactEdge { a, b, distance });
                 }
             }
         }
+        edges.sort_by_key(|e| (e.a, e.b));
         ContactGraph {
             num_boxes: boxes.len(),
             tolerance: tol,

@@ -51,6 +51,10 @@ impl From<Obb> for ObbRepr {
     }
 }
 
+/// Largest centre coordinate or length a box read from a file may have: far beyond any shape
+/// in any unit, and small enough that squared distances and the contact queries stay exact.
+pub const MAX_COORDINATE: f64 = 1e6;
+
 impl Obb {
     /// Builds a box, checking the numbers: finite, positive lengths, axes of (near) unit length
     /// and (near) orthogonal. Axes within tolerance are re-orthonormalised, exactly preserving
@@ -63,6 +67,16 @@ impl Obb {
             .chain(axis2.iter());
         if all.clone().any(|v| !v.is_finite()) {
             return Err(Error::invalid("box", "a parameter is NaN or infinite"));
+        }
+        if center
+            .iter()
+            .chain(lengths.iter())
+            .any(|v| v.abs() > MAX_COORDINATE)
+        {
+            return Err(Error::invalid(
+                "box",
+                format!("a centre coordinate or length exceeds {MAX_COORDINATE:e} (shapes must be in sensible units)"),
+            ));
         }
         if lengths.iter().any(|&l| l < MIN_LENGTH) {
             return Err(Error::invalid(

@@ -44,6 +44,12 @@ impl Symmetry {
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(Error::invalid("symmetry", format!("{what} is NaN or infinite")));
             }
+            if v.iter().any(|x| x.abs() > crate::geom::obb::MAX_COORDINATE) {
+                return Err(Error::invalid(
+                    "symmetry",
+                    format!("{what} exceeds {:e}", crate::geom::obb::MAX_COORDINATE),
+                ));
+            }
             Ok(v)
         }
         fn count_ok(count: u32) -> Result<u32> {

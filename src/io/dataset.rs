@@ -3,6 +3,7 @@
 
 use crate::error::{read_text, write_file, Error, Result};
 use crate::io::json::save_shape;
+use crate::io::staged::{ReplaceRule, StagedDir};
 use crate::structure::Shape;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -59,6 +60,7 @@ pub struct DatasetIndex {
 impl DatasetIndex {
     pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
         let path = dir.as_ref().join(INDEX_FILE);
+        crate::io::staged::check_not_staging(&path)?;
         let text = read_text(&path)?;
         let idx: DatasetIndex =
             serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
@@ -100,6 +102,53 @@ impl DatasetIndex {
     }
 }
 
+/// Longest shape id (ids name files and folders).
+pub const MAX_ID_LEN: usize = 200;
+
+/// Whether `id` can name a file and folder inside a dataset: not empty, not `.` or `..`, no
+/// path separators or control characters, at most [`MAX_ID_LEN`] bytes.
+pub fn check_id(id: &str) -> Result<()> {
+    let bad = id.is_empty()
+        || id == "."
+        || id == ".."
+        || id.len() > MAX_ID_LEN
+        || id
+            .chars()
+            .any(|c| c == '/' || c == '\\' || c == ':' || c.is_control());
+    if bad {
+        return Err(Error::invalid(
+            format!("shape id {id:?}"),
+            format!(
+                "cannot name a file: ids must be 1-{MAX_ID_LEN} bytes without '/', '\\', ':' or \
+                 control characters, and not '.' or '..'"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `raw` turned into an id [`check_id`] accepts: unsafe characters become `_`, `.`/`..` get a
+/// `_` in front, long ids are cut.
+pub fn safe_id(raw: &str) -> String {
+    let mut id: String = raw
+        .chars()
+        .map(|c| {
+            if c == '/' || c == '\\' || c == ':' || c.is_control() {
+                '_'
+            } else {
+                c
+            }
+        })
+        .collect();
+    if id.is_empty() || id == "." || id == ".." {
+        id.insert(0, '_');
+    }
+    while id.len() > MAX_ID_LEN {
+        id.pop();
+    }
+    id
+}
+
 /// Stable 64-bit FNV-1a hash: the same on every machine and release, unlike `DefaultHasher`.
 pub fn stable_hash(bytes: &[u8], seed: u64) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
@@ -125,12 +174,18 @@ pub fn split_for(key: &[u8], seed: u64, test_fraction: f64) -> Split {
     }
 }
 
-/// Writes shapes into a dataset folder and the index at the end. Refuses to write into a
-/// folder that already has content unless `overwrite` is set, so nothing is lost by accident.
+/// Writes shapes into a dataset folder and the index at the end, atomically: everything goes
+/// into a staging sibling renamed into place by [`DatasetWriter::finish`], so a killed import
+/// leaves the old dataset (or none) whole. Refuses to replace a folder that already has content
+/// unless `overwrite` is set, and never one that is not a dataset or that holds the input.
 pub struct DatasetWriter {
-    dir: PathBuf,
+    stage: StagedDir,
     index: DatasetIndex,
 }
+
+/// What a dataset folder of this or an older release holds (a half-written one of an older
+/// release lacks the index and can be replaced with `--force`).
+const DATASET_ENTRIES: &[&str] = &[INDEX_FILE, "shapes"];
 
 impl DatasetWriter {
     pub fn create(
@@ -140,28 +195,20 @@ impl DatasetWriter {
         split_rule: &str,
         overwrite: bool,
     ) -> Result<Self> {
-        let dir = dir.as_ref().to_path_buf();
-        if dir.exists() {
-            let non_empty = std::fs::read_dir(&dir)
-                .map_err(|e| Error::io(&dir, e))?
-                .next()
-                .is_some();
-            if non_empty && !overwrite {
-                return Err(Error::invalid(
-                    dir.display().to_string(),
-                    "output folder is not empty; choose another or pass --force to replace its dataset",
-                ));
-            }
-            if non_empty && !dir.join(INDEX_FILE).exists() {
-                return Err(Error::invalid(
-                    dir.display().to_string(),
-                    "output folder is not empty and holds no scores dataset; refusing to write into it",
-                ));
-            }
-        }
-        std::fs::create_dir_all(dir.join("shapes")).map_err(|e| Error::io(&dir, e))?;
-        Ok(DatasetWriter {
+        let dir = dir.as_ref();
+        let input = Path::new(source);
+        let stage = StagedDir::begin(
             dir,
+            "dataset",
+            overwrite,
+            ReplaceRule {
+                own_entries: DATASET_ENTRIES,
+            },
+            &[input],
+        )?;
+        std::fs::create_dir_all(stage.path().join("shapes")).map_err(|e| Error::io(dir, e))?;
+        Ok(DatasetWriter {
+            stage,
             index: DatasetIndex {
                 format: INDEX_FORMAT.into(),
                 version: INDEX_VERSION,
@@ -174,17 +221,19 @@ impl DatasetWriter {
         })
     }
 
+    /// The folder being written (the staging folder until [`DatasetWriter::finish`]).
     pub fn dir(&self) -> &Path {
-        &self.dir
+        self.stage.path()
     }
 
     /// Folder where a shape's side files (part meshes) go: `shapes/<id>/`.
     pub fn side_dir(&self, id: &str) -> PathBuf {
-        self.dir.join("shapes").join(id)
+        self.stage.path().join("shapes").join(id)
     }
 
     /// Writes one shape as `shapes/<id>.json` and records it.
     pub fn add(&mut self, shape: &Shape, split: Split) -> Result<()> {
+        check_id(&shape.id)?;
         let file = format!("shapes/{}.json", shape.id);
         if self.index.shapes.iter().any(|e| e.id == shape.id) {
             return Err(Error::invalid(
@@ -192,7 +241,7 @@ impl DatasetWriter {
                 "id is used twice in one dataset",
             ));
         }
-        save_shape(shape, self.dir.join(&file))?;
+        save_shape(shape, self.stage.path().join(&file))?;
         self.index.shapes.push(IndexEntry {
             id: shape.id.clone(),
             file,
@@ -210,11 +259,13 @@ impl DatasetWriter {
         });
     }
 
-    /// Writes `index.json` (shapes sorted by id, so the index does not depend on input order).
+    /// Writes `index.json` (shapes sorted by id, so the index does not depend on input order)
+    /// and moves the dataset into place, replacing an old one whole.
     pub fn finish(mut self) -> Result<DatasetIndex> {
         self.index.shapes.sort_by(|a, b| a.id.cmp(&b.id));
         let text = serde_json::to_string_pretty(&self.index).expect("index serialises");
-        write_file(self.dir.join(INDEX_FILE), text.as_bytes())?;
+        write_file(self.stage.path().join(INDEX_FILE), text.as_bytes())?;
+        self.stage.commit()?;
         Ok(self.index)
     }
 }

@@ -15,7 +15,7 @@ pub use obj::{to_mtl, to_obj};
 pub use part_mesh::load_part_mesh;
 pub use ply::to_ply;
 
-use crate::error::{write_file, Error, Result};
+use crate::error::{Error, Result};
 use crate::structure::Shape;
 use std::path::{Path, PathBuf};
 
@@ -170,7 +170,10 @@ pub fn export_shape(
     };
     let mut write = |path: PathBuf, bytes: &[u8]| -> Result<()> {
         ensure_not_input(&path, &mesh_files)?;
-        write_file(&path, bytes)?;
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        }
+        crate::io::staged::write_file_atomic(&path, bytes)?;
         report.files.push(path);
         Ok(())
     };

@@ -10,6 +10,7 @@ pub mod off;
 pub mod psb;
 pub mod seg;
 pub mod shapeassembly;
+pub mod staged;
 
 pub use dataset::{DatasetIndex, Split};
 pub use json::{load_shape, save_shape};

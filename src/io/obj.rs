@@ -406,8 +406,8 @@ fn import_file(file: &Path, opts: &ImportOptions) -> Result<PreparedShape> {
         .file_stem()
         .and_then(|s| s.to_str())
         .filter(|s| !s.is_empty())
-        .ok_or_else(|| Error::invalid(file.display().to_string(), "file name is not valid UTF-8"))?
-        .to_string();
+        .ok_or_else(|| Error::invalid(file.display().to_string(), "file name is not valid UTF-8"))?;
+    let id = crate::io::dataset::safe_id(id);
     let groups = read_obj(file)?;
     if groups.is_empty() {
         return Err(Error::invalid(

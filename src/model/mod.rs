@@ -31,7 +31,7 @@ use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::error::{read_text, write_file, Error, Result};
+use crate::error::{read_text, Error, Result};
 use crate::geom::{Obb, Symmetry, Vec3};
 use crate::structure::{Hierarchy, Node, NodeId};
 use nets::Nets;
@@ -50,6 +50,29 @@ struct ConfigFile {
     format: String,
     version: u32,
     config: ModelConfig,
+    /// Absent in folders of older releases (loaded without the check).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    integrity: Option<Integrity>,
+}
+
+/// The completion and integrity record of a model folder, in `config.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Integrity {
+    /// SHA-256 of `model.safetensors` as written with this config.
+    pub weights_sha256: String,
+    /// Whether training finished every stage it was asked for (a folder written during
+    /// training says `false` until then).
+    pub finished: bool,
+}
+
+/// Hex SHA-256 of a byte string.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// The trained SCORES model.
@@ -123,32 +146,87 @@ impl Model {
         &self.book
     }
 
-    /// Writes `config.json` and `model.safetensors` into `dir` (created if needed).
+    /// Writes `config.json` and `model.safetensors` into `dir` (created if needed) as a
+    /// finished model.
     pub fn save(&self, dir: impl AsRef<Path>) -> Result<()> {
-        let dir = dir.as_ref();
+        self.save_marked(dir.as_ref(), true)
+    }
+
+    /// Writes the model as one still in training: [`Model::load`] refuses it.
+    pub fn save_unfinished(&self, dir: impl AsRef<Path>) -> Result<()> {
+        self.save_marked(dir.as_ref(), false)
+    }
+
+    /// Weights first, then the config that records their hash, each written to a temporary
+    /// file and renamed: a kill in between leaves a mismatch [`Model::load`] reports.
+    fn save_marked(&self, dir: &Path, finished: bool) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let weights = dir.join(WEIGHTS_FILE);
+        let tmp = dir.join(format!(".{WEIGHTS_FILE}.partial-{}", std::process::id()));
+        self.ps.save(&tmp)?;
+        let bytes = crate::error::read_file(&tmp)?;
+        std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
         let cf = ConfigFile {
             format: FORMAT.into(),
             version: VERSION,
             config: self.config.clone(),
+            integrity: Some(Integrity {
+                weights_sha256: sha256_hex(&bytes),
+                finished,
+            }),
         };
         let text = serde_json::to_string_pretty(&cf).expect("config serialises");
-        write_file(dir.join(CONFIG_FILE), text.as_bytes())?;
-        self.ps.save(&dir.join(WEIGHTS_FILE))
+        crate::io::staged::write_file_atomic(&dir.join(CONFIG_FILE), text.as_bytes())
     }
 
-    /// Reads a model folder written by [`Model::save`] (CPU, f32).
+    /// Reads a finished model folder written by [`Model::save`] (CPU, f32), checking the
+    /// weights against the config's hash and that every weight is finite.
     pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
         Self::load_on(dir, Device::Cpu)
     }
 
     pub fn load_on(dir: impl AsRef<Path>, device: Device) -> Result<Self> {
-        let dir = dir.as_ref();
+        Self::load_checked(dir.as_ref(), device, false)
+    }
+
+    /// Reads a model folder also when its training has not finished (to resume it).
+    pub fn load_unfinished(dir: impl AsRef<Path>) -> Result<Self> {
+        Self::load_checked(dir.as_ref(), Device::Cpu, true)
+    }
+
+    /// The integrity record of a model folder (`None` for folders of older releases).
+    pub fn integrity(dir: impl AsRef<Path>) -> Result<Option<Integrity>> {
+        Ok(Self::read_config(&dir.as_ref().join(CONFIG_FILE))?.integrity)
+    }
+
+    fn load_checked(dir: &Path, device: Device, unfinished_ok: bool) -> Result<Self> {
+        crate::io::staged::check_not_staging(dir)?;
         let path = dir.join(CONFIG_FILE);
         let cf = Self::read_config(&path)?;
         cf.config.validate().map_err(|e| e.in_file(&path))?;
+        let weights = dir.join(WEIGHTS_FILE);
+        if let Some(rec) = &cf.integrity {
+            if !rec.finished && !unfinished_ok {
+                return Err(Error::invalid(
+                    dir.display().to_string(),
+                    "holds a model whose training has not finished; resume it with \
+                     `scores train --resume` (same options) or use a finished model",
+                ));
+            }
+            let bytes = crate::error::read_file(&weights)?;
+            if sha256_hex(&bytes) != rec.weights_sha256 {
+                return Err(Error::parse(
+                    &weights,
+                    "integrity",
+                    format!(
+                        "does not match the weights_sha256 recorded in {CONFIG_FILE} (changed since, \
+                         or written by an interrupted run); train the model again"
+                    ),
+                ));
+            }
+        }
         let model = Self::new_on(cf.config, 0, device, DType::F32)?;
-        model.ps.load(&dir.join(WEIGHTS_FILE))?;
+        model.ps.load(&weights)?;
         Ok(model)
     }
 

@@ -123,6 +123,16 @@ impl ParamStore {
                     var.dims()
                 ));
             }
+            let finite = t
+                .to_dtype(DType::F64)
+                .and_then(|t| t.flatten_all())
+                .and_then(|t| t.to_vec1::<f64>())
+                .map_err(ce("load weights"))?
+                .iter()
+                .all(|x| x.is_finite());
+            if !finite {
+                return bad(format!("tensor {name} holds NaN or infinite values"));
+            }
             let t = t.to_dtype(self.dtype).map_err(ce("load weights"))?;
             var.set(&t).map_err(ce("load weights"))?;
         }

@@ -1,6 +1,6 @@
 //! An 8-bit RGB picture and its PNG encoding.
 
-use crate::error::{write_file, Error, Result};
+use crate::error::{Error, Result};
 use std::path::Path;
 
 /// An RGB picture, rows top to bottom, 3 bytes per pixel (sRGB).
@@ -83,7 +83,10 @@ pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>> {
 /// Writes a picture as PNG, creating the folder.
 pub fn save_png(image: &RgbImage, path: &Path) -> Result<()> {
     let bytes = encode_png(image).map_err(|e| e.in_file(path))?;
-    write_file(path, &bytes)
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| crate::error::Error::io(parent, e))?;
+    }
+    crate::io::staged::write_file_atomic(path, &bytes)
 }
 
 #[cfg(test)]

@@ -144,7 +144,11 @@ fn picture(items: &[RenderItem], views: Vec<View>, w: u32, h: u32) -> Result<Vec
 /// Answers one request: `GET /`, `GET /api/shapes`, `GET /api/shape/<id>.png|.json`,
 /// `POST /api/compose`, `GET /api/result/<n>.png|.json`.
 pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
-    let path = url.split('?').next().unwrap_or(url);
+    let raw = url.split('?').next().unwrap_or(url);
+    let Ok(decoded) = percent_encoding::percent_decode_str(raw).decode_utf8() else {
+        return Reply::error(400, "the URL path is not valid UTF-8 once percent-decoded");
+    };
+    let path: &str = &decoded;
     match (method, path) {
         ("GET", "/") => Reply {
             status: 200,
@@ -227,8 +231,12 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     if !(1..=100).contains(&req.iterations) {
         return Err(Error::invalid("compose request", "iterations must be 1 to 100"));
     }
-    if req.offset_b.iter().any(|x| !x.is_finite()) {
-        return Err(Error::invalid("compose request", "offset_b must be finite"));
+    let limit = crate::geom::obb::MAX_COORDINATE;
+    if req.offset_b.iter().any(|x| !(x.is_finite() && x.abs() <= limit)) {
+        return Err(Error::invalid(
+            "compose request",
+            format!("offset_b must be finite numbers of at most {limit:e}"),
+        ));
     }
     let get = |id: &str| {
         state

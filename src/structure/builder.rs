@@ -11,7 +11,10 @@
 //! (see [`try_build_hierarchy`] and the `nested` module): every part here has its own box, so
 //! such groups list the parts realising their instances as explicit copies.
 
+mod large;
 mod nested;
+
+pub use large::LARGE_PARTS;
 
 use super::{Hierarchy, Node, NodeId};
 use crate::error::{Error, Result};
@@ -548,7 +551,11 @@ fn verify_chain(ctx: &Ctx, chain: &[usize]) -> Option<SymmetryGroup> {
 /// then reflections whose plane explains more parts; then the smaller part indices. Sorted by
 /// generator.
 pub fn detect_symmetry_groups(boxes: &[Obb], opts: &BuildOptions) -> Vec<SymmetryGroup> {
-    part_groups(&Ctx::new(boxes, opts))
+    let ctx = Ctx::new(boxes, opts);
+    if boxes.len() > LARGE_PARTS {
+        return select_groups(large::candidates(&ctx), boxes.len());
+    }
+    part_groups(&ctx)
 }
 
 fn part_groups(ctx: &Ctx) -> Vec<SymmetryGroup> {
@@ -566,6 +573,11 @@ fn part_groups(ctx: &Ctx) -> Vec<SymmetryGroup> {
     if opts.translations {
         cands.extend(translation_candidates(ctx, &reflected));
     }
+    select_groups(cands, ctx.boxes.len())
+}
+
+/// The winning candidates (see [`detect_symmetry_groups`]), each part in at most one group.
+fn select_groups(mut cands: Vec<Candidate>, n: usize) -> Vec<SymmetryGroup> {
     cands.sort_by(|a, b| {
         b.parts
             .len()
@@ -574,7 +586,7 @@ fn part_groups(ctx: &Ctx) -> Vec<SymmetryGroup> {
             .then(b.support.cmp(&a.support))
             .then(a.parts.cmp(&b.parts))
     });
-    let mut used = vec![false; ctx.boxes.len()];
+    let mut used = vec![false; n];
     let mut groups = Vec::new();
     for c in cands {
         if c.parts.iter().any(|&p| used[p]) {
@@ -608,6 +620,10 @@ pub fn try_build_hierarchy(boxes: &[Obb], opts: &BuildOptions) -> Result<Hierarc
         return Err(Error::invalid("hierarchy builder", "there are no boxes"));
     }
     let ctx = Ctx::new(boxes, opts);
+    if boxes.len() > LARGE_PARTS {
+        let groups = select_groups(large::candidates(&ctx), boxes.len());
+        return Ok(large::merge(&ctx, &groups));
+    }
     let groups = part_groups(&ctx);
     Ok(merge_nodes(&ctx, &groups))
 }

@@ -9,6 +9,14 @@ use serde::{Deserialize, Serialize};
 pub type NodeId = usize;
 
 /// The node types of GRASS/SCORES. Numbering matches the GRASS op codes.
+/// Most levels a hierarchy may have (real shapes have under 20; walks stay iterative, but
+/// a bound keeps crafted files from costing unbounded time).
+pub const MAX_DEPTH: usize = 2048;
+/// Most groups with implied instances nested inside one another (real shapes: 2).
+pub const MAX_SYMMETRY_NESTING: usize = 3;
+/// Most boxes a shape may place, symmetry instances included.
+pub const MAX_PLACED_BOXES: usize = 50_000;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NodeType {
@@ -99,7 +107,8 @@ impl Hierarchy {
         &self.nodes[id]
     }
 
-    /// Checks the tree invariants against a shape with `num_parts` parts: ids in range, every node
+    /// Checks the tree invariants against a shape with `num_parts` parts (and the limits
+    /// [`MAX_DEPTH`], [`MAX_SYMMETRY_NESTING`], [`MAX_PLACED_BOXES`]): ids in range, every node
     /// reachable from the root exactly once, and every part covered exactly once (as a leaf or a
     /// symmetry copy). Non-empty `copies` must hold `(count - 1) * G` parts for a generator of
     /// `G` parts, and that generator may hold no group with implied instances.
@@ -164,6 +173,62 @@ impl Hierarchy {
                 }
             }
         };
+        // Limits first: a crafted file must not make any later walk deep or huge.
+        if let Some(d) = self.depths().into_iter().max().filter(|&d| d >= MAX_DEPTH) {
+            return Err(Error::invalid(
+                "hierarchy",
+                format!("is {} levels deep; at most {MAX_DEPTH} are supported", d + 1),
+            ));
+        }
+        let mut nesting = vec![0usize; n];
+        let mut placed = vec![0u64; n];
+        for id in self.post_order() {
+            let (nest, count) = match &self.nodes[id] {
+                Node::Leaf { .. } => (0, 1),
+                Node::Adj { left, right } => (
+                    nesting[*left].max(nesting[*right]),
+                    placed[*left].saturating_add(placed[*right]),
+                ),
+                Node::Sym {
+                    child,
+                    symmetry,
+                    copies,
+                } => {
+                    if copies.is_empty() {
+                        (
+                            nesting[*child] + 1,
+                            placed[*child].saturating_mul(symmetry.count() as u64),
+                        )
+                    } else {
+                        (
+                            nesting[*child],
+                            placed[*child].saturating_add(copies.len() as u64),
+                        )
+                    }
+                }
+            };
+            if nest > MAX_SYMMETRY_NESTING {
+                return Err(Error::invalid(
+                    ctx(id),
+                    format!(
+                        "nests groups with implied instances {nest} deep; at most \
+                         {MAX_SYMMETRY_NESTING} are supported"
+                    ),
+                ));
+            }
+            if count > MAX_PLACED_BOXES as u64 {
+                return Err(Error::invalid(
+                    ctx(id),
+                    format!(
+                        "places more than {MAX_PLACED_BOXES} boxes (symmetry instances \
+                         included); at most that many are supported"
+                    ),
+                ));
+            }
+            nesting[id] = nest;
+            placed[id] = count;
+        }
+
         // Explicit parts under each node, and a group with implied instances under it if any.
         let mut parts_under = vec![0usize; n];
         let mut implied_under: Vec<Option<NodeId>> = vec![None; n];

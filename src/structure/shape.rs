@@ -61,6 +61,30 @@ pub struct PlacedBox {
     pub instance: u32,
 }
 
+/// A part's mesh path must stay inside the shape file's folder: relative, without `..`, and
+/// naming an OBJ file (so no file elsewhere on the system is read through a shape file).
+pub fn check_mesh_path(mesh: &str) -> std::result::Result<(), &'static str> {
+    use std::path::Component;
+    let path = std::path::Path::new(mesh);
+    if mesh.is_empty() || mesh.contains('\\') {
+        return Err("must be a relative path with '/' separators");
+    }
+    if !path
+        .components()
+        .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+    {
+        return Err("must stay inside the shape file's folder (relative, no '..')");
+    }
+    if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj")) {
+        return Err("must name an .obj file");
+    }
+    Ok(())
+}
+
+/// Most parts a shape may have (real shapes have tens; composition stays interactive up to
+/// about a thousand).
+pub const MAX_PARTS: usize = 20_000;
+
 /// One placed copy of a part: the part's own box (`instance == 0`) or an implied symmetry copy,
 /// with the map taking the part's own geometry to this copy: `x -> linear * x + offset`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,41 +110,59 @@ impl Instance {
     }
 }
 
+/// Every instance under `id`, children before parents by an explicit post-order walk (no
+/// recursion: depth comes from user files).
 fn instances_under(h: &Hierarchy, id: NodeId, own: &dyn Fn(usize) -> Instance) -> Vec<Instance> {
-    match &h.nodes[id] {
-        Node::Leaf { part } => vec![own(*part)],
-        Node::Adj { left, right } => {
-            let mut v = instances_under(h, *left, own);
-            v.extend(instances_under(h, *right, own));
-            v
-        }
-        Node::Sym {
-            child,
-            symmetry,
-            copies,
-        } => {
-            let gen = instances_under(h, *child, own);
-            if !copies.is_empty() {
-                let mut v = gen;
-                v.extend(copies.iter().map(|&p| own(p)));
-                return v;
-            }
-            let n = symmetry.count();
-            let mut v = Vec::with_capacity(gen.len() * n as usize);
-            for k in 0..n {
-                let (m, t) = symmetry.instance_map(k);
-                v.extend(gen.iter().map(|g| Instance {
-                    part: g.part,
-                    // Nested groups multiply instance numbers.
-                    instance: g.instance * n + k,
-                    obb: symmetry.apply(&g.obb, k),
-                    linear: m * g.linear,
-                    offset: m * g.offset + t,
-                }));
-            }
-            v
+    let mut order = Vec::new();
+    let mut stack = vec![(id, false)];
+    while let Some((n, expanded)) = stack.pop() {
+        if expanded {
+            order.push(n);
+        } else {
+            stack.push((n, true));
+            stack.extend(h.nodes[n].children().map(|c| (c, false)));
         }
     }
+    let mut under: Vec<Option<Vec<Instance>>> = vec![None; h.nodes.len()];
+    for n in order {
+        let v = match &h.nodes[n] {
+            Node::Leaf { part } => vec![own(*part)],
+            Node::Adj { left, right } => {
+                let mut v = under[*left].take().unwrap_or_default();
+                v.extend(under[*right].take().unwrap_or_default());
+                v
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let gen = under[*child].take().unwrap_or_default();
+                if !copies.is_empty() {
+                    let mut v = gen;
+                    v.extend(copies.iter().map(|&p| own(p)));
+                    v
+                } else {
+                    let count = symmetry.count();
+                    let mut v = Vec::with_capacity(gen.len() * count as usize);
+                    for k in 0..count {
+                        let (m, t) = symmetry.instance_map(k);
+                        v.extend(gen.iter().map(|g| Instance {
+                            part: g.part,
+                            // Nested groups multiply instance numbers.
+                            instance: g.instance * count + k,
+                            obb: symmetry.apply(&g.obb, k),
+                            linear: m * g.linear,
+                            offset: m * g.offset + t,
+                        }));
+                    }
+                    v
+                }
+            }
+        };
+        under[n] = Some(v);
+    }
+    under[id].take().unwrap_or_default()
 }
 
 /// Turns every implied symmetry instance under `h` into a box of its own (appended to `boxes`)
@@ -176,6 +218,35 @@ impl Shape {
     pub fn validate(&self) -> Result<()> {
         if self.parts.is_empty() {
             return Err(Error::invalid(format!("shape {}", self.id), "has no parts"));
+        }
+        if self.parts.len() > MAX_PARTS {
+            return Err(Error::invalid(
+                format!("shape {}", self.id),
+                format!(
+                    "has {} parts; at most {MAX_PARTS} are supported",
+                    self.parts.len()
+                ),
+            ));
+        }
+        for (i, p) in self.parts.iter().enumerate() {
+            let o = &p.obb;
+            let numbers = o.center.iter().chain(o.lengths.iter());
+            if !numbers.clone().all(|v| v.is_finite())
+                || !numbers
+                    .clone()
+                    .all(|v| v.abs() <= crate::geom::obb::MAX_COORDINATE)
+            {
+                return Err(Error::invalid(
+                    format!("shape {} part {i}", self.id),
+                    format!(
+                        "box centre or lengths are not finite numbers of at most {:e}",
+                        crate::geom::obb::MAX_COORDINATE
+                    ),
+                ));
+            }
+            if let Some(m) = &p.mesh {
+                check_mesh_path(m).map_err(|msg| Error::invalid(format!("part {i} mesh {m:?}"), msg))?;
+            }
         }
         if let Some(h) = &self.hierarchy {
             h.validate(self.parts.len())?;

@@ -64,6 +64,8 @@ pub struct TrainOptions {
     pub stages: Vec<Stage>,
     /// Continue the run checkpointed in `out`.
     pub resume: bool,
+    /// Train a finished model further (or start an unfinished run over) instead of refusing.
+    pub force: bool,
     pub progress: bool,
     /// Stop after this many epochs (all stages together) of this call: an interruption.
     pub stop_after: Option<usize>,
@@ -80,15 +82,50 @@ fn ckpt(out: &Path) -> PathBuf {
     out.join(CHECKPOINT_DIR)
 }
 
-fn save_state(out: &Path, s: &State) -> Result<()> {
-    let dir = ckpt(out);
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+/// The checkpoint is a folder (model, optimiser moments, state) replaced whole after every
+/// epoch: `next` is written, `current` becomes `previous`, `next` becomes `current`. A kill at
+/// any point leaves one complete checkpoint, so a resume never repeats or skips an epoch.
+const CURRENT: &str = "current";
+const PREVIOUS: &str = "previous";
+const NEXT: &str = "next";
+const STATE_FILE: &str = "state.json";
+const ADAM_FILE: &str = "adam.safetensors";
+
+fn save_checkpoint(out: &Path, model: &Model, adam: &Adam, s: &State) -> Result<()> {
+    let root = ckpt(out);
+    let next = root.join(NEXT);
+    if next.exists() {
+        std::fs::remove_dir_all(&next).map_err(|e| Error::io(&next, e))?;
+    }
+    model.save_unfinished(&next)?;
+    adam.save(&next.join(ADAM_FILE))?;
     let text = serde_json::to_string_pretty(s).expect("state serialises");
-    write_file(dir.join("state.json"), text.as_bytes())
+    write_file(next.join(STATE_FILE), text.as_bytes())?;
+    let (current, previous) = (root.join(CURRENT), root.join(PREVIOUS));
+    if previous.exists() {
+        std::fs::remove_dir_all(&previous).map_err(|e| Error::io(&previous, e))?;
+    }
+    if current.exists() {
+        std::fs::rename(&current, &previous).map_err(|e| Error::io(&current, e))?;
+    }
+    std::fs::rename(&next, &current).map_err(|e| Error::io(&next, e))?;
+    if previous.exists() {
+        std::fs::remove_dir_all(&previous).map_err(|e| Error::io(&previous, e))?;
+    }
+    Ok(())
 }
 
-fn load_state(out: &Path) -> Result<State> {
-    let path = ckpt(out).join("state.json");
+/// The complete checkpoint to resume from: `current`, or `previous` when a kill came between
+/// the two renames.
+fn checkpoint_to_resume(out: &Path) -> Option<PathBuf> {
+    [CURRENT, PREVIOUS]
+        .iter()
+        .map(|d| ckpt(out).join(d))
+        .find(|d| d.join(STATE_FILE).exists())
+}
+
+fn load_state(dir: &Path) -> Result<State> {
+    let path = dir.join(STATE_FILE);
     let text = read_text(&path)?;
     let s: State = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
         .map_err(|e| Error::parse(&path, e.path().to_string(), e.into_inner().to_string()))?;
@@ -96,6 +133,43 @@ fn load_state(out: &Path) -> Result<State> {
         return Err(Error::parse(&path, "format", "not a scores training state"));
     }
     Ok(s)
+}
+
+/// Rows of a `log.csv` written by [`write_log`] (for a model trained further without its
+/// checkpoint, so its history is kept).
+fn read_log_csv(path: &Path) -> Result<Vec<LogRow>> {
+    let text = read_text(path)?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let bad = |what: &str| Error::parse(path, format!("line {}", i + 1), what.to_string());
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 14 {
+            return Err(bad("expected 14 columns"));
+        }
+        let stage = Stage::ALL
+            .into_iter()
+            .find(|s| s.name() == f[0])
+            .ok_or_else(|| bad("unknown stage"))?;
+        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad("not a number"));
+        let int = |k: usize| f[k].parse::<u64>().map_err(|_| bad("not a whole number"));
+        rows.push(LogRow {
+            stage,
+            epoch: (int(1)? as usize).saturating_sub(1),
+            step: int(2)?,
+            loss: num(3)?,
+            boxes: num(4)?,
+            syms: num(5)?,
+            types: num(6)?,
+            commit: num(7)?,
+            contrast: num(8)?,
+            vq: num(9)?,
+            codes_used: int(10)? as usize,
+            perplexity: num(11)?,
+            seconds: num(12)?,
+            nodes_per_second: num(13)?,
+        });
+    }
+    Ok(rows)
 }
 
 /// Normaliser fitted to the leaf boxes and symmetry nodes of the training trees.
@@ -136,65 +210,87 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
         return Err(Error::invalid("training data", "has no trees"));
     }
     let out = &opts.out;
-    let state_path = ckpt(out).join("state.json");
-    let (mut model, mut state) = if state_path.exists() {
-        if !opts.resume {
-            return Err(Error::invalid(
-                out.display().to_string(),
-                "already holds a training run; pass --resume to continue it or choose another --out",
-            ));
-        }
-        let s = load_state(out)?;
-        if s.train != opts.train {
-            return Err(Error::invalid(
-                state_path.display().to_string(),
-                "the run was started with other training settings (seed, epochs, batch...); \
-                 resume with the same ones",
-            ));
-        }
-        (Model::load(out)?, s)
-    } else {
-        let first = *opts
-            .stages
-            .first()
-            .ok_or_else(|| Error::invalid("train", "no stage"))?;
-        let has_model = out.join(crate::model::CONFIG_FILE).exists();
-        let model = if first == Stage::Vqvae {
-            if has_model {
+    let first = *opts
+        .stages
+        .first()
+        .ok_or_else(|| Error::invalid("train", "no stage"))?;
+    let resumable = checkpoint_to_resume(out);
+    let has_model = out.join(crate::model::CONFIG_FILE).exists();
+    // Folders of older releases have no integrity record: their models count as finished.
+    let finished_model = has_model && Model::integrity(out)?.is_none_or(|i| i.finished);
+    let (mut model, mut state) = match resumable {
+        Some(dir) if opts.resume && !finished_model => {
+            let s = load_state(&dir)?;
+            if s.train != opts.train {
                 return Err(Error::invalid(
-                    out.display().to_string(),
-                    "already holds a model; choose another --out (nothing is overwritten)",
+                    dir.join(STATE_FILE).display().to_string(),
+                    "the run was started with other training settings (seed, epochs, batch...); \
+                     resume with the same ones",
                 ));
             }
-            let mut cfg = opts.model.clone();
-            cfg.normalizer = fit_normalizer(trees);
-            Model::new(cfg, opts.train.seed)?
-        } else {
-            if !has_model {
+            (Model::load_unfinished(&dir)?, s)
+        }
+        _ => {
+            if finished_model && !opts.force {
                 return Err(Error::invalid(
                     out.display().to_string(),
-                    format!(
-                        "has no model to run stage {} on; run the earlier stages first",
-                        first.name()
-                    ),
+                    "already holds a finished model; pass --force to train it further (or, with \
+                     stage vqvae, to replace it), or choose another --out",
                 ));
             }
-            Model::load(out)?
-        };
-        let finished = Stage::ALL.iter().copied().filter(|s| *s < first).collect();
-        (
-            model,
-            State {
-                format: STATE_FORMAT.into(),
-                version: STATE_VERSION,
-                train: opts.train.clone(),
-                finished,
-                stage: first,
-                epoch: 0,
-                step: 0,
-                log: Vec::new(),
-            },
-        )
+            if has_model && !finished_model && !opts.force {
+                return Err(Error::invalid(
+                    out.display().to_string(),
+                    if opts.resume {
+                        "holds an unfinished model but no complete checkpoint to resume; pass \
+                         --force to start over"
+                    } else {
+                        "already holds an unfinished training run; pass --resume to continue it or \
+                         --force to start over"
+                    },
+                ));
+            }
+            // The history so far, kept when a model is trained further.
+            let mut log = match &resumable {
+                Some(dir) => load_state(dir).map(|s| s.log).unwrap_or_default(),
+                None if out.join("log.csv").exists() => read_log_csv(&out.join("log.csv"))?,
+                None => Vec::new(),
+            };
+            let model = if first == Stage::Vqvae {
+                log.clear();
+                let mut cfg = opts.model.clone();
+                cfg.normalizer = fit_normalizer(trees);
+                Model::new(cfg, opts.train.seed)?
+            } else {
+                if !has_model {
+                    return Err(Error::invalid(
+                        out.display().to_string(),
+                        format!(
+                            "has no model to run stage {} on; run the earlier stages first",
+                            first.name()
+                        ),
+                    ));
+                }
+                Model::load_unfinished(out)?
+            };
+            if ckpt(out).exists() {
+                std::fs::remove_dir_all(ckpt(out)).map_err(|e| Error::io(ckpt(out), e))?;
+            }
+            let finished = Stage::ALL.iter().copied().filter(|s| *s < first).collect();
+            (
+                model,
+                State {
+                    format: STATE_FORMAT.into(),
+                    version: STATE_VERSION,
+                    train: opts.train.clone(),
+                    finished,
+                    stage: first,
+                    epoch: 0,
+                    step: 0,
+                    log,
+                },
+            )
+        }
     };
     if opts.stages.contains(&Stage::Fix) && !state.finished.contains(&Stage::Fix) {
         model = model.with_corrector(opts.train.seed)?;
@@ -208,7 +304,9 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
         let start = if state.stage == stage { state.epoch } else { 0 };
         let mut adam = Adam::new(params_of(&model, stage), opts.train.lr[stage.index()])?;
         if state.stage == stage && start > 0 {
-            adam.load(&ckpt(out).join("adam.safetensors"), state.step)?;
+            let dir = checkpoint_to_resume(out)
+                .ok_or_else(|| Error::invalid(out.display().to_string(), "the checkpoint is missing"))?;
+            adam.load(&dir.join(ADAM_FILE), state.step)?;
         }
         state.stage = stage;
         for epoch in start..total {
@@ -234,17 +332,15 @@ pub fn train(opts: &TrainOptions, trees: &[Tree]) -> Result<TrainOutcome> {
             state.log.push(row);
             state.epoch = epoch + 1;
             state.step = adam.step;
-            model.save(out)?;
-            std::fs::create_dir_all(ckpt(out)).map_err(|e| Error::io(ckpt(out), e))?;
-            adam.save(&ckpt(out).join("adam.safetensors"))?;
-            save_state(out, &state)?;
+            save_checkpoint(out, &model, &adam, &state)?;
+            model.save_unfinished(out)?;
             write_log(out, &state.log)?;
             epochs_run += 1;
         }
         state.finished.push(stage);
         state.epoch = 0;
         state.step = 0;
-        save_state(out, &state)?;
+        save_checkpoint(out, &model, &adam, &state)?;
     }
     model.save(out)?;
     write_log(out, &state.log)?;

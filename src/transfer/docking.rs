@@ -249,7 +249,8 @@ pub fn dock(
             break;
         }
         let m = dof * n;
-        let mut h = DMatrix::<f64>::zeros(m, m);
+        // The normal equations by part blocks (sparse: parts meet few others).
+        let mut blocks: HashMap<(usize, usize), nalgebra::SMatrix<f64, 6, 6>> = HashMap::new();
         let mut rhs = DVector::<f64>::zeros(m);
         // Adds w * |sum_k J_k x_k + r|^2 for a 3-vector residual, J_k 3 x dof on part k.
         let mut add = |terms: &[(usize, nalgebra::SMatrix<f64, 3, 6>)], r: Vec3, w: f64| {
@@ -258,7 +259,8 @@ pub fn dock(
                 for (kb, jb) in terms {
                     let jb = jb.columns(0, dof);
                     let block = ja.transpose() * jb * w;
-                    let mut v = h.view_mut((ka * dof, kb * dof), (dof, dof));
+                    let e = blocks.entry((*ka, *kb)).or_insert_with(nalgebra::SMatrix::zeros);
+                    let mut v = e.view_mut((0, 0), (dof, dof));
                     v += block;
                 }
                 let mut v = rhs.rows_mut(ka * dof, dof);
@@ -319,7 +321,7 @@ pub fn dock(
                 add(&[(c, jc), (g, jg)], r, opts.symmetry_weight * diag * diag);
             }
         }
-        let Some(x) = h.cholesky().map(|c| c.solve(&rhs)) else {
+        let Some(x) = solve_blocks(&blocks, &rhs, dof) else {
             break;
         };
         if x.iter().any(|v| !v.is_finite()) {
@@ -456,4 +458,97 @@ pub fn source_contact_filter<'a>(
             _ => true,
         }
     }
+}
+
+/// Unknowns up to which the normal equations are solved densely (exactly as small shapes
+/// always were); above, by a sparse Cholesky factorisation (a 1,000-part shape has 6,000).
+const DENSE_UNKNOWNS: usize = 600;
+
+/// Solves the block normal equations `H x = rhs` (`dof` unknowns per part); `None` when `H` is
+/// not positive definite.
+fn solve_blocks(
+    blocks: &HashMap<(usize, usize), nalgebra::SMatrix<f64, 6, 6>>,
+    rhs: &DVector<f64>,
+    dof: usize,
+) -> Option<DVector<f64>> {
+    let m = rhs.len();
+    if m <= DENSE_UNKNOWNS {
+        let mut h = DMatrix::<f64>::zeros(m, m);
+        for (&(a, b), blk) in blocks {
+            h.view_mut((a * dof, b * dof), (dof, dof))
+                .copy_from(&blk.view((0, 0), (dof, dof)));
+        }
+        return h.cholesky().map(|c| c.solve(rhs));
+    }
+    // Parts renumbered by reverse Cuthill-McKee so the factor stays narrow.
+    let parts = m / dof;
+    let rank = bandwidth_order(parts, blocks.keys().copied());
+    let mut coo = nalgebra_sparse::CooMatrix::new(m, m);
+    for (&(a, b), blk) in blocks {
+        for i in 0..dof {
+            for j in 0..dof {
+                let v = blk[(i, j)];
+                if v != 0.0 {
+                    coo.push(rank[a] * dof + i, rank[b] * dof + j, v);
+                }
+            }
+        }
+    }
+    let mut permuted = DMatrix::<f64>::zeros(m, 1);
+    for k in 0..parts {
+        for i in 0..dof {
+            permuted[rank[k] * dof + i] = rhs[k * dof + i];
+        }
+    }
+    let csc = nalgebra_sparse::CscMatrix::from(&coo);
+    let chol = nalgebra_sparse::factorization::CscCholesky::factor(&csc).ok()?;
+    let y = chol.solve(&permuted);
+    let mut x = DVector::<f64>::zeros(m);
+    for k in 0..parts {
+        for i in 0..dof {
+            x[k * dof + i] = y[rank[k] * dof + i];
+        }
+    }
+    Some(x)
+}
+
+/// New index of every node of a graph (given by its edges) in reverse Cuthill-McKee order:
+/// breadth first from a node of least degree, neighbours by degree, the whole order reversed.
+fn bandwidth_order(n: usize, edges: impl Iterator<Item = (usize, usize)>) -> Vec<usize> {
+    let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (a, b) in edges {
+        if a != b && a < n && b < n {
+            adjacent[a].push(b);
+        }
+    }
+    for list in &mut adjacent {
+        list.sort_unstable();
+        list.dedup();
+    }
+    let degree: Vec<usize> = adjacent.iter().map(Vec::len).collect();
+    let mut order = Vec::with_capacity(n);
+    let mut seen = vec![false; n];
+    let mut starts: Vec<usize> = (0..n).collect();
+    starts.sort_by_key(|&k| (degree[k], k));
+    for s in starts {
+        if seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        let mut queue = std::collections::VecDeque::from([s]);
+        while let Some(v) = queue.pop_front() {
+            order.push(v);
+            let mut next: Vec<usize> = adjacent[v].iter().copied().filter(|&u| !seen[u]).collect();
+            next.sort_by_key(|&u| (degree[u], u));
+            for u in next {
+                seen[u] = true;
+                queue.push_back(u);
+            }
+        }
+    }
+    let mut rank = vec![0; n];
+    for (k, &v) in order.iter().rev().enumerate() {
+        rank[v] = k;
+    }
+    rank
 }
