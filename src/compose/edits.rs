@@ -82,14 +82,38 @@ fn lands_on(image: &Obb, o: &Obb, reach: f64) -> bool {
     image.corner_distance(o) < limit
 }
 
+/// Boxes sorted by the low x of their bounds, to find the few a box may land on ([`lands_on`]
+/// rejects boxes whose bounds differ by `reach` or more) without trying them all.
+struct Landing<'a> {
+    boxes: &'a [Obb],
+    /// (low x of the bounds, box index), ascending.
+    by_x: Vec<(f64, usize)>,
+}
+
+impl<'a> Landing<'a> {
+    fn new(boxes: &'a [Obb]) -> Self {
+        let mut by_x: Vec<(f64, usize)> = boxes.iter().enumerate().map(|(i, b)| (b.aabb().0.x, i)).collect();
+        by_x.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        Landing { boxes, by_x }
+    }
+
+    /// Whether `image` lands on any of the boxes (as `boxes.iter().any(lands_on)`).
+    fn any(&self, image: &Obb, reach: f64) -> bool {
+        let x = image.aabb().0.x;
+        let start = self.by_x.partition_point(|&(bx, _)| bx <= x - reach);
+        self.by_x[start..]
+            .iter()
+            .take_while(|&&(bx, _)| bx < x + reach)
+            .any(|&(_, i)| lands_on(image, &self.boxes[i], reach))
+    }
+}
+
 /// Share of `boxes` that `plane` maps onto a box ([`lands_on`]).
 pub fn coverage(boxes: &[Obb], plane: &Symmetry, reach: f64) -> f64 {
+    let landing = Landing::new(boxes);
     let matched = boxes
         .iter()
-        .filter(|b| {
-            let m = plane.apply(b, 1);
-            boxes.iter().any(|o| lands_on(&m, o, reach))
-        })
+        .filter(|b| landing.any(&plane.apply(b, 1), reach))
         .count();
     matched as f64 / boxes.len().max(1) as f64
 }
@@ -97,12 +121,17 @@ pub fn coverage(boxes: &[Obb], plane: &Symmetry, reach: f64) -> f64 {
 /// Boxes of about the same size (side lengths sorted, each within 30% plus 2% of `diag`):
 /// candidates for being copies of one part.
 fn alike(a: &Obb, b: &Obb, diag: f64) -> bool {
-    let sorted = |b: &Obb| {
-        let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
-        l.sort_by(f64::total_cmp);
-        l
-    };
-    let (x, y) = (sorted(a), sorted(b));
+    alike_sorted(&sorted_lengths(a), &sorted_lengths(b), diag)
+}
+
+fn sorted_lengths(b: &Obb) -> [f64; 3] {
+    let mut l = [b.lengths.x, b.lengths.y, b.lengths.z];
+    l.sort_by(f64::total_cmp);
+    l
+}
+
+/// [`alike`] on side lengths already sorted.
+fn alike_sorted(x: &[f64; 3], y: &[f64; 3], diag: f64) -> bool {
     (0..3).all(|i| (x[i] - y[i]).abs() <= 0.3 * x[i].max(y[i]) + 0.02 * diag)
 }
 
@@ -128,7 +157,7 @@ pub fn reflection_planes(shape: &Shape, reach: f64) -> Vec<Symmetry> {
             }
         }
     }
-    let alike = |a: &Obb, b: &Obb| alike(a, b, diag);
+    let sizes: Vec<[f64; 3]> = boxes.iter().map(sorted_lengths).collect();
     let mut out = Vec::new();
     for n in normals {
         // Each box on the plane, and each pair of alike boxes mirrored by it, votes for an
@@ -136,8 +165,8 @@ pub fn reflection_planes(shape: &Shape, reach: f64) -> Vec<Symmetry> {
         let mut votes: Vec<f64> = Vec::new();
         for (i, a) in boxes.iter().enumerate() {
             votes.push(n.dot(&a.center));
-            for b in &boxes[i + 1..] {
-                if alike(a, b) {
+            for (j, b) in boxes.iter().enumerate().skip(i + 1) {
+                if alike_sorted(&sizes[i], &sizes[j], diag) {
                     votes.push(n.dot(&(a.center + b.center)) * 0.5);
                 }
             }
@@ -396,15 +425,13 @@ pub fn propose_completions(shape: &Shape, reach: f64) -> Vec<Edit> {
     for (source, symmetry, evidence) in orbit_gaps(&boxes, reach) {
         offer(&mut out, source, symmetry, evidence);
     }
+    let landing = Landing::new(&boxes);
     let planes: Vec<(Symmetry, Vec<bool>)> = reflection_planes(shape, reach)
         .into_iter()
         .map(|plane| {
             let matched = boxes
                 .iter()
-                .map(|b| {
-                    let m = plane.apply(b, 1);
-                    boxes.iter().any(|o| lands_on(&m, o, reach))
-                })
+                .map(|b| landing.any(&plane.apply(b, 1), reach))
                 .collect();
             (plane, matched)
         })

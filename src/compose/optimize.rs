@@ -286,13 +286,36 @@ pub const CONTACT_TOLERANCE: f64 = 0.02;
 /// contact within [`CONTACT_TOLERANCE`] of the diagonal.
 pub fn floating_boxes(shape: &Shape) -> usize {
     let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    // Composition asks again for shapes it has already counted (the current shape after
+    // every trial): the last few answers are remembered, keyed by the exact boxes.
+    thread_local! {
+        static RECENT: std::cell::RefCell<Vec<(Vec<u64>, usize)>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let key: Vec<u64> = boxes
+        .iter()
+        .flat_map(|b| {
+            let v = [b.center, b.lengths, b.axes[0], b.axes[1], b.axes[2]];
+            (0..15).map(move |k| v[k / 3][k % 3].to_bits())
+        })
+        .collect();
+    if let Some(n) = RECENT.with(|r| r.borrow().iter().find(|(k, _)| *k == key).map(|e| e.1)) {
+        return n;
+    }
     let tol = CONTACT_TOLERANCE * crate::geom::contact::shape_diagonal(&boxes);
     let largest = crate::geom::contact::contact_components(&boxes, tol)
         .iter()
         .map(|c| c.len())
         .max()
         .unwrap_or(0);
-    boxes.len() - largest
+    let n = boxes.len() - largest;
+    RECENT.with(|r| {
+        let mut r = r.borrow_mut();
+        if r.len() >= 4 {
+            r.remove(0);
+        }
+        r.push((key, n));
+    });
+    n
 }
 
 /// Mean corner distance between the parts of two versions of a shape (same parts), relative

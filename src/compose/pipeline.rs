@@ -24,6 +24,24 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+/// What a composition folder of an older release (without the completion marker) may hold:
+/// such a folder can still be replaced with `--force`.
+const LEGACY_ENTRIES: &[&str] = &[
+    "input.json",
+    "composed.json",
+    "composed.glb",
+    "composed.obj",
+    "composed.mtl",
+    "before_after.png",
+    "log.csv",
+    "log.png",
+    "report.json",
+    "input",
+    "meshes",
+    "retrieved",
+    "scan_boxes.json",
+];
+
 /// Files a composition writes into its output folder.
 pub const OUTPUT_FILES: &[&str] = &[
     "input.json",
@@ -195,7 +213,9 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         &job.out_dir,
         "compose",
         job.overwrite,
-        ReplaceRule::default(),
+        ReplaceRule {
+            own_entries: LEGACY_ENTRIES,
+        },
         &protected,
     )?;
     if let Some(db) = &job.parts_db {
@@ -319,16 +339,27 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         sources: source_ids.clone(),
     };
     let colors = part_colors(&result, &by);
-    for ext in ["glb", "obj"] {
-        let opts = ExportOptions {
-            colors: colors.clone(),
-            ..Default::default()
-        };
-        export_shape(&result, Some(dir), &dir.join(format!("composed.{ext}")), &opts)?;
-    }
-    if job.pictures {
-        save_before_after(&input, &result, dir, &by, colors)?;
-    }
+    // Exports and pictures are independent: drawn side by side.
+    let exports = || -> Result<()> {
+        for ext in ["glb", "obj"] {
+            let opts = ExportOptions {
+                colors: colors.clone(),
+                ..Default::default()
+            };
+            export_shape(&result, Some(dir), &dir.join(format!("composed.{ext}")), &opts)?;
+        }
+        Ok(())
+    };
+    let pictures = || -> Result<()> {
+        if job.pictures {
+            save_before_after(&input, &result, dir, &by, colors.clone())?;
+            save_energy_chart(&composition, &dir.join("log.png"))?;
+        }
+        Ok(())
+    };
+    let (exported, drawn) = rayon::join(exports, pictures);
+    exported?;
+    drawn?;
     let mut csv = String::from("iteration,energy_after_hierarchy,energy,candidates_scored,resynthesized,seconds_inference,seconds_adjustment\n");
     csv.push_str(&format!("-1,{e},{e},0,0,0,0\n", e = composition.initial_energy));
     for l in &composition.log {
@@ -344,9 +375,6 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         ));
     }
     write_file(dir.join("log.csv"), csv.as_bytes())?;
-    if job.pictures {
-        save_energy_chart(&composition, &dir.join("log.png"))?;
-    }
 
     let part_report = |s: &Shape, i: usize| PartReport {
         index: i,
@@ -472,6 +500,8 @@ fn save_before_after(
         panel_height: 420,
         views: vec![View::ThreeQuarter, View::Front],
         captions: true,
+        // 2x2 supersampling: the 3x3 default costs twice as much for edges few can tell apart.
+        supersample: 2,
         ..Default::default()
     };
     save_png(

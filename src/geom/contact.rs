@@ -62,7 +62,7 @@ pub fn boxes_touch(a: &Obb, b: &Obb, tol: f64) -> bool {
     if aabb_gap(a, b) > tol {
         return false;
     }
-    within_by_projection(a, b, tol) || box_distance(a, b) <= tol
+    !apart_along_faces(a, b, tol) && (within_by_projection(a, b, tol) || box_distance(a, b) <= tol)
 }
 
 /// The point of the solid box nearest to `p`.
@@ -71,6 +71,32 @@ fn clamp_to_box(o: &Obb, p: &Vec3) -> Vec3 {
     let half = o.lengths * 0.5;
     let c = Vec3::from_fn(|k, _| local[k].clamp(-half[k], half[k]));
     o.center + o.axes[0] * c.x + o.axes[1] * c.y + o.axes[2] * c.z
+}
+
+/// The largest gap between the boxes along one of their face normals: a lower bound of
+/// [`box_distance`] (the distance is at least the gap along any direction).
+fn face_gap(a: &Obb, b: &Obb) -> f64 {
+    let d = b.center - a.center;
+    let (ha, hb) = (a.lengths * 0.5, b.lengths * 0.5);
+    a.axes
+        .iter()
+        .chain(b.axes.iter())
+        .map(|l| {
+            let ra: f64 = (0..3).map(|k| ha[k] * l.dot(&a.axes[k]).abs()).sum();
+            let rb: f64 = (0..3).map(|k| hb[k] * l.dot(&b.axes[k]).abs()).sum();
+            l.dot(&d).abs() - ra - rb
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The gap between two axis-aligned bounds (0 when they overlap).
+fn gap_of_bounds(a: &(Vec3, Vec3), b: &(Vec3, Vec3)) -> f64 {
+    Vec3::from_fn(|k, _| (b.0[k] - a.1[k]).max(a.0[k] - b.1[k]).max(0.0)).norm()
+}
+
+/// A cheap sufficient test of `box_distance(a, b) > tol` ([`face_gap`]).
+fn apart_along_faces(a: &Obb, b: &Obb, tol: f64) -> bool {
+    face_gap(a, b) > tol
 }
 
 /// A cheap sufficient test of `box_distance(a, b) <= tol`: alternating projections between the
@@ -108,7 +134,9 @@ pub fn contact_components(boxes: &[Obb], tol: f64) -> Vec<Vec<usize>> {
                 continue;
             }
             let (a, b) = (i.min(j), i.max(j));
-            if within_by_projection(&boxes[a], &boxes[b], tol) || box_distance(&boxes[a], &boxes[b]) <= tol {
+            let (x, y) = (&boxes[a], &boxes[b]);
+            if !apart_along_faces(x, y, tol) && (within_by_projection(x, y, tol) || box_distance(x, y) <= tol)
+            {
                 edges.push(ContactEdge { a, b, distance: 0.0 });
             }
         }
@@ -365,6 +393,7 @@ pub fn spanning_tree_gaps(boxes: &[Obb]) -> Vec<f64> {
     if n < 2 {
         return Vec::new();
     }
+    let bounds: Vec<(Vec3, Vec3)> = boxes.iter().map(Obb::aabb).collect();
     let mut in_tree = vec![false; n];
     let mut best = vec![f64::INFINITY; n];
     let mut out = Vec::with_capacity(n - 1);
@@ -379,7 +408,10 @@ pub fn spanning_tree_gaps(boxes: &[Obb]) -> Vec<f64> {
             if in_tree[i] {
                 continue;
             }
-            if aabb_gap(&boxes[next], &boxes[i]) < best[i] {
+            // Lower bounds first: the exact distance only where it could lower `best`.
+            if gap_of_bounds(&bounds[next], &bounds[i]) < best[i]
+                && face_gap(&boxes[next], &boxes[i]) < best[i]
+            {
                 best[i] = best[i].min(box_distance(&boxes[next], &boxes[i]));
             }
             if pick.is_none_or(|p: usize| best[i] < best[p]) {

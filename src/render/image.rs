@@ -73,7 +73,8 @@ pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>> {
     let mut enc = png::Encoder::new(&mut bytes, image.width, image.height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::High);
+    // Fast deflate: High took about as long as drawing the picture, for somewhat smaller files.
+    enc.set_compression(png::Compression::Fast);
     let mut w = enc.write_header().map_err(fail)?;
     w.write_image_data(&image.pixels).map_err(fail)?;
     w.finish().map_err(fail)?;
