@@ -134,7 +134,7 @@ fn bench_scale(c: &mut Criterion) {
                     ],
                     offsets: vec![],
                     options: ComposeOptions::default(),
-                    out_dir: tmp.path().join(format!("out{k}")),
+                    out_dir: tmp.path().join(format!("out{k}-{pictures}")),
                     overwrite: false,
                     any_category: true,
                     scale_to: None,

@@ -476,3 +476,99 @@ fn io_errors_are_printed_once_and_name_the_file() {
     let err = stderr(&o);
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 }
+
+#[test]
+fn outputs_are_not_overwritten_without_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    save_shape(&sample_chair(), dir.join("chair.json")).unwrap();
+    // An unrelated .mtl beside the OBJ output is not replaced.
+    std::fs::write(dir.join("x.mtl"), b"mine").unwrap();
+    let o = run(dir, &["export", "chair.json", "-o", "x.obj"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("x.mtl") && stderr(&o).contains("--force"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(dir.join("x.mtl")).unwrap(), b"mine");
+    assert!(!dir.join("x.obj").exists());
+    let o = run(dir, &["export", "chair.json", "-o", "x.obj", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Pictures likewise.
+    let o = run(dir, &["render", "chair.json", "-o", "c.png"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(dir, &["render", "chair.json", "-o", "c.png"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--force"),
+        "{}",
+        stderr(&o)
+    );
+    let o = run(dir, &["render", "chair.json", "-o", "c.png", "--azimuth", "nan"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--azimuth"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn bad_values_are_refused_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let model = model_dir();
+    // A scan point beyond the coordinate limit: no folder with null coordinates.
+    std::fs::write(dir.join("scan.txt"), "0 0 0 1\n1e308 0 0 1\n0 1 0 1\n0 0 1 1\n").unwrap();
+    let o = run(
+        dir,
+        &["complete", "--scan", "scan.txt", "--model", &model, "-o", "s"],
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("scan.txt:2"), "{}", stderr(&o));
+    assert!(!dir.join("s").exists());
+    // A part list that is not one names the fix, not a missing file.
+    save_shape(&sample_chair(), dir.join("a.json")).unwrap();
+    let o = run(
+        dir,
+        &["compose", "--model", &model, "--source", "a.json:abc", "-o", "c"],
+    );
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("not a list of part indices"),
+        "{}",
+        stderr(&o)
+    );
+    // Training options: nothing to train.
+    let o = run(
+        dir,
+        &[
+            "train",
+            "--data",
+            "nowhere",
+            "--out",
+            "m",
+            "--epochs-vqvae",
+            "0",
+            "--epochs-denoise",
+            "0",
+            "--epochs-synth",
+            "0",
+            "--epochs-fix",
+            "0",
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nothing to train"), "{}", stderr(&o));
+    // Shape ids that would name files outside the dataset are replaced on import.
+    std::fs::create_dir_all(dir.join("objs")).unwrap();
+    std::fs::write(
+        dir.join("objs/..obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n",
+    )
+    .unwrap();
+    let o = run(dir, &["import", "obj", "objs", "-o", "ds"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let idx = DatasetIndex::load(dir.join("ds")).unwrap();
+    assert_eq!(idx.shapes[0].id, "_.");
+    assert!(dir.join("ds/shapes/_..json").exists());
+}

@@ -74,6 +74,9 @@ pub struct Args {
     /// Dataset folder whose part meshes fill the boxes (none: boxes only).
     #[arg(long)]
     parts_db: Option<PathBuf>,
+    /// Skip before_after.png and log.png (for batch use).
+    #[arg(long)]
+    no_pictures: bool,
     /// Output folder: scan_boxes.json (the fitted boxes) and what `scores compose` writes.
     #[arg(short, long)]
     out: PathBuf,
@@ -143,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         docking: true,
         rotations: vec![],
         auto_orient: args.auto_orient,
-        pictures: true,
+        pictures: !args.no_pictures,
         extra_files: vec![(
             "scan_boxes.json".into(),
             std::fs::read(&fitted).with_context(|| format!("reading {}", fitted.display()))?,

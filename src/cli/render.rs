@@ -97,14 +97,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !is_png {
         anyhow::bail!("{}: the output file name must end in .png", args.out.display());
     }
-    ensure_not_input(&args.out, &args.shapes)?;
-    let inputs: Vec<&std::path::Path> = args.shapes.iter().map(PathBuf::as_path).collect();
-    scores::io::staged::check_new_file(&args.out, args.force, &inputs)?;
     for (name, v) in [("--azimuth", args.azimuth), ("--elevation", args.elevation)] {
         if v.is_some_and(|v| !v.is_finite()) {
             anyhow::bail!("{name} must be a finite number of degrees");
         }
     }
+    ensure_not_input(&args.out, &args.shapes)?;
+    let inputs: Vec<&std::path::Path> = args.shapes.iter().map(PathBuf::as_path).collect();
+    scores::io::staged::check_new_file(&args.out, args.force, &inputs)?;
     let shapes = args
         .shapes
         .iter()
