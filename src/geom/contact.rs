@@ -118,10 +118,20 @@ fn within_by_projection(a: &Obb, b: &Obb, tol: f64) -> bool {
 /// by their smallest box: [`ContactGraph::components`] of [`ContactGraph::build_abs`] without
 /// the distances, so most pairs need no exact query (what the contact guard asks for).
 pub fn contact_components(boxes: &[Obb], tol: f64) -> Vec<Vec<usize>> {
+    let n = boxes.len();
     let bounds: Vec<(Vec3, Vec3)> = boxes.iter().map(Obb::aabb).collect();
-    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| bounds[a].0.x.total_cmp(&bounds[b].0.x).then(a.cmp(&b)));
-    let mut edges = Vec::new();
+    // Union-find as the sweep goes: a pair already in one group needs no test (dense,
+    // overlapping layouts have tens of candidate pairs per box).
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
     for (pos, &i) in order.iter().enumerate() {
         let (la, ha) = bounds[i];
         for &j in &order[pos + 1..] {
@@ -129,24 +139,32 @@ pub fn contact_components(boxes: &[Obb], tol: f64) -> Vec<Vec<usize>> {
             if lb.x - ha.x > tol {
                 break;
             }
+            let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
+            if ri == rj {
+                continue;
+            }
             let gap = Vec3::from_fn(|k, _| (lb[k] - ha[k]).max(la[k] - hb[k]).max(0.0));
             if gap.norm() > tol {
                 continue;
             }
-            let (a, b) = (i.min(j), i.max(j));
-            let (x, y) = (&boxes[a], &boxes[b]);
+            let (x, y) = (&boxes[i.min(j)], &boxes[i.max(j)]);
             if !apart_along_faces(x, y, tol) && (within_by_projection(x, y, tol) || box_distance(x, y) <= tol)
             {
-                edges.push(ContactEdge { a, b, distance: 0.0 });
+                parent[ri.max(rj)] = ri.min(rj);
             }
         }
     }
-    ContactGraph {
-        num_boxes: boxes.len(),
-        tolerance: tol,
-        edges,
+    let mut comps: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![usize::MAX; n];
+    for i in 0..n {
+        let r = find(&mut parent, i);
+        if slot[r] == usize::MAX {
+            slot[r] = comps.len();
+            comps.push(Vec::new());
+        }
+        comps[slot[r]].push(i);
     }
-    .components()
+    comps
 }
 
 /// Closest points of two boxes (see [`ClosestPoints`]).
