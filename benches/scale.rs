@@ -6,12 +6,12 @@
 //! `cargo bench --bench scale`
 use criterion::{criterion_group, BenchmarkId, Criterion};
 use scores::compose::optimize::{compose, ComposeOptions};
-use scores::compose::pipeline::{run, ComposeJob};
-use scores::compose::spec::SourceSpec;
 use scores::geom::contact::{contact_components, shape_diagonal};
 use scores::geom::{Obb, Vec3};
 use scores::io::obj::parse_obj;
 use scores::io::save_shape;
+use scores::jobs::compose::SourceSpec;
+use scores::jobs::compose::{run, ComposeJob};
 use scores::model::Model;
 use scores::render::sample_chair;
 use scores::structure::builder::{build_hierarchy, BuildOptions};

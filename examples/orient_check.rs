@@ -2,8 +2,8 @@
 //! the up axis the model finds most plausible (0 = as stored).
 //! `cargo run --release --example orient_check -- <dataset> <model> [shapes] [diagonal]`
 
-use scores::compose::pipeline::orient_by_prior;
 use scores::io::dataset::DatasetIndex;
+use scores::jobs::compose::orient_by_prior;
 use scores::model::Model;
 use std::collections::BTreeMap;
 

@@ -10,6 +10,7 @@ pub mod compose;
 pub mod error;
 pub mod geom;
 pub mod io;
+pub mod jobs;
 pub mod model;
 pub mod plot;
 pub mod render;

@@ -134,12 +134,12 @@ fn no_vq_is_trained_and_scored_without_the_codebook_prior() {
     // Composition scores a No-VQ model by residuals, SCORES by VQ errors.
     let t = &trees[0];
     let hs = std::slice::from_ref(&t.hierarchy);
-    let canon = scores::compose::network::canonical_boxes(&novq, &t.boxes);
+    let canon = scores::model::canonical_boxes(&t.boxes);
     assert_eq!(
         novq.node_errors(&t.boxes, hs).unwrap(),
         novq.residuals(&canon, hs).unwrap()
     );
-    let canon = scores::compose::network::canonical_boxes(&full, &t.boxes);
+    let canon = scores::model::canonical_boxes(&t.boxes);
     assert_eq!(
         full.node_errors(&t.boxes, hs).unwrap(),
         full.vq_errors(&canon, hs).unwrap()

@@ -3,11 +3,11 @@
 //! table legs with the PartNet chair model. Skipped when the shared data is missing.
 
 use scores::compose::optimize::ComposeOptions;
-use scores::compose::pipeline::{run, ComposeJob, ComposeReport};
-use scores::compose::spec::SourceSpec;
 use scores::geom::contact::{box_distance, ContactGraph};
 use scores::geom::{Obb, Vec3};
 use scores::io::shapeassembly::convert_file;
+use scores::jobs::compose::SourceSpec;
+use scores::jobs::compose::{run, ComposeJob, ComposeReport};
 use scores::structure::Shape;
 use std::path::{Path, PathBuf};
 

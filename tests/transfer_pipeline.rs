@@ -2,13 +2,13 @@
 //! meshes (needs the default model at models/chair; skipped without it).
 
 use scores::compose::optimize::ComposeOptions;
-use scores::compose::pipeline::{run, ComposeJob};
-use scores::compose::spec::SourceSpec;
 use scores::geom::Obb;
 use scores::io::dataset::{DatasetWriter, Split};
 use scores::io::export::{box_mesh, load_part_mesh};
 use scores::io::obj::write_obj;
 use scores::io::{load_shape, save_shape};
+use scores::jobs::compose::SourceSpec;
+use scores::jobs::compose::{run, ComposeJob};
 use scores::structure::synthetic::chair;
 use scores::structure::{Part, Shape};
 use std::path::{Path, PathBuf};

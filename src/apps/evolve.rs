@@ -3,10 +3,9 @@
 //! other that fills the same region, composed by SCORES, and kept only if the prior finds the
 //! result about as plausible as the original shapes, it is in one piece, and it is new.
 
+use crate::compose::compose_assembly;
 use crate::compose::init::{assemble, Source};
-use crate::compose::optimize::{
-    compose, floating_boxes, mean_internal_error, ComposeOptions, CompositionModel,
-};
+use crate::compose::optimize::{floating_boxes, mean_internal_error, ComposeOptions, CompositionModel};
 use crate::error::{Error, Result};
 use crate::geom::obb::bounds_of;
 use crate::geom::{Obb, Vec3};
@@ -217,17 +216,16 @@ impl Population {
                         .compose
                         .seed
                         .wrapping_add(generation as u64 * 1000 + 2 * k as u64 + t as u64),
-                    ..opts.compose.for_assembly(&assembly)
+                    ..opts.compose.clone()
                 };
-                let input = assembly.shape;
-                let c = compose(model, &input, &options)?;
+                let c = compose_assembly(model, &assembly, &options)?;
                 let mut child = c.shape;
                 child.id = id.clone();
                 child.category = host.category.clone();
                 let err = mean_error(model, &child)?;
                 let floating = floating_boxes(&child);
                 let placed: Vec<Obb> = child.placed_boxes().iter().map(|p| p.obb).collect();
-                let stands = crate::bench::plausibility::support_with(&placed, 0.03).stands;
+                let stands = crate::geom::support::support_with(&placed, 0.03).stands;
                 let distance = self
                     .members
                     .iter()

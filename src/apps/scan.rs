@@ -204,7 +204,7 @@ pub fn completion_trial(
     opts: &crate::compose::optimize::ComposeOptions,
     rng: &mut impl Rng,
 ) -> Result<(ScanTrial, Shape, Shape)> {
-    use crate::compose::init::{assemble, Source};
+    use crate::compose::init::Source;
     let placed = truth.placed_boxes();
     let lowest = placed
         .iter()
@@ -222,13 +222,13 @@ pub fn completion_trial(
     let scan = sample_scan(truth, &missing, density, noise, rng);
     let (mut fitted, _) = boxes_from_scan(&scan, &format!("{}-scan", truth.id), 10)?;
     fitted.category = truth.category.clone();
-    let input = assemble(&[Source::whole(&fitted)])?.shape;
-    // One scan, placed as scanned: its holes show in the whole shape.
-    let opts = crate::compose::optimize::ComposeOptions {
-        single_source: true,
+    // One scan, placed as scanned: its holes show in the whole shape (one source), and
+    // nothing is attached (the boxes are where the scan put them).
+    let opts = crate::compose::ComposeOptions {
+        attach: false,
         ..opts.clone()
     };
-    let c = crate::compose::optimize::compose(model, &input, &opts)?;
+    let (_, c) = crate::compose::compose_sources(model, &[Source::whole(&fitted)], &opts)?;
     // Back to the scan's frame (assembly centred the fitted boxes on their bounds).
     let (lo, hi) = fitted.bounds();
     let centre = (lo + hi) * 0.5;
@@ -248,7 +248,7 @@ pub fn completion_trial(
         restored: output.placed_boxes().len() == placed.len(),
         distance_fitted: crate::apps::evolve::shape_distance(&fitted, truth),
         distance_output: crate::apps::evolve::shape_distance(&output, truth),
-        changes: c.changes,
+        changes: c.changes.iter().map(ToString::to_string).collect(),
     };
     Ok((trial, fitted, output))
 }

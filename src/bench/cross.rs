@@ -9,8 +9,9 @@
 //! the origin, so B's base lands roughly where A's was.
 
 use super::scorecard::{Scorecard, ScorecardOptions};
+use crate::compose::compose_assembly;
 use crate::compose::init::{assemble, Source};
-use crate::compose::optimize::{compose, ComposeOptions, CompositionModel};
+use crate::compose::optimize::{ComposeOptions, CompositionModel};
 use crate::error::{Error, Result};
 use crate::geom::Vec3;
 use crate::plot::{BarChart, BarSeries};
@@ -232,13 +233,12 @@ pub fn run_pair(
         ),
         other => other,
     };
-    let assembly = assemble(&sources).map_err(context)?;
+    let mut assembly = assemble(&sources).map_err(context)?;
     compose_opts.attach = opts.attach;
-    let compose_opts = compose_opts.for_assembly(&assembly);
-    let mut input = assembly.shape;
-    input.id = format!("pair{index:03}-input");
-    input.category = a.category.clone();
-    let comp = compose(model, &input, &compose_opts).map_err(context)?;
+    assembly.shape.id = format!("pair{index:03}-input");
+    assembly.shape.category = a.category.clone();
+    let comp = compose_assembly(model, &assembly, &compose_opts).map_err(context)?;
+    let input = assembly.shape;
     let mut output = comp.shape;
     output.id = format!("pair{index:03}-output");
     if let Some(d) = &opts.docking {

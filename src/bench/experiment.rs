@@ -491,9 +491,9 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench::structmerge::box_error;
     use crate::compose::optimize::{Adjustment, Substructure};
     use crate::compose::resample::NodeScorer;
+    use crate::geom::metrics::box_error;
     use crate::geom::Obb;
     use crate::structure::builder::{build_hierarchy, BuildOptions};
     use crate::structure::{synthetic, Hierarchy, NodeId, Part};

@@ -3,11 +3,12 @@
 //! against the ground truth.
 
 use super::structmerge::{box_error, perturb_box, random_direction, Case};
-use crate::compose::init::{assemble, induced_hierarchy, Source};
+use crate::compose::init::{assemble, Source};
 use crate::compose::optimize::{compose, ComposeOptions, CompositionModel};
 use crate::error::{Error, Result};
 use crate::geom::Vec3;
 use crate::io::dataset::stable_hash;
+use crate::structure::induced_hierarchy;
 use crate::structure::{Node, Part, Provenance, Shape};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

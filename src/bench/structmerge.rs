@@ -2,12 +2,12 @@
 //! back under noise and displacement, scored against the ground truth.
 
 use crate::error::{read_text, write_file, Error, Result};
-use crate::geom::{Obb, Vec3};
+
 use crate::io::dataset::stable_hash;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -119,87 +119,13 @@ impl Suite {
     }
 }
 
-/// Gaussian noise on the 12 box parameters: centre and lengths get sigma = `level * scale`,
-/// axes sigma = `level` (then re-orthonormalised); lengths stay positive.
-pub fn perturb_box(b: &Obb, level: f64, scale: f64, rng: &mut impl Rng) -> Obb {
-    if level <= 0.0 {
-        return *b;
-    }
-    let n = Normal::new(0.0, 1.0).expect("unit normal");
-    let mut g = || Vec3::new(n.sample(rng), n.sample(rng), n.sample(rng));
-    let center = b.center + g() * (level * scale);
-    let lengths = (b.lengths + g() * (level * scale)).map(|l| l.max(b.lengths.max() * 0.02).max(1e-6));
-    let a1 = b.axes[0] + g() * level;
-    let a2 = b.axes[1] + g() * level;
-    if a1.cross(&a2).norm() < 1e-6 {
-        return Obb::from_frame(center, lengths, b.axes[0], b.axes[1]);
-    }
-    Obb::from_frame(center, lengths, a1, a2)
-}
-
-/// A random unit direction.
-pub fn random_direction(rng: &mut impl Rng) -> Vec3 {
-    let n = Normal::new(0.0, 1.0).expect("unit normal");
-    loop {
-        let v = Vec3::new(n.sample(rng), n.sample(rng), n.sample(rng));
-        if v.norm() > 1e-6 {
-            return v.normalize();
-        }
-    }
-}
-
-/// The 12 parameters of `b` written in the axis order and signs closest to `reference`
-/// (a box has 24 right-handed parameterisations; the error must not depend on which one a
-/// decoder happens to output).
-pub fn params_aligned_to(b: &Obb, reference: &Obb) -> [f64; 12] {
-    let mut best = b.to_params();
-    let mut best_d = f64::INFINITY;
-    for perm in [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]] {
-        for signs in 0..4u8 {
-            let s1 = if signs & 1 == 1 { -1.0 } else { 1.0 };
-            let s2 = if signs & 2 == 2 { -1.0 } else { 1.0 };
-            let a1 = b.axes[perm[0]] * s1;
-            let a2 = b.axes[perm[1]] * s2;
-            let lengths = Vec3::new(b.lengths[perm[0]], b.lengths[perm[1]], b.lengths[perm[2]]);
-            let c = Obb {
-                center: b.center,
-                lengths,
-                axes: [a1, a2, a1.cross(&a2)],
-            };
-            let p = c.to_params();
-            let d: f64 = p
-                .iter()
-                .zip(reference.to_params().iter())
-                .map(|(x, y)| (x - y) * (x - y))
-                .sum();
-            if d < best_d {
-                best_d = d;
-                best = p;
-            }
-        }
-    }
-    best
-}
-
-/// Squared L2 distance between the ground-truth box parameters and the output's, invariant to
-/// how the output box is parameterised.
-pub fn box_error(output: &Obb, truth: &Obb) -> f64 {
-    params_aligned_to(output, truth)
-        .iter()
-        .zip(truth.to_params().iter())
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum()
-}
-
-/// Merge error: the sum of [`box_error`] over corresponding parts (part i of the output is part
-/// i of the ground truth).
-pub fn merge_error(output: &[Obb], truth: &[Obb]) -> f64 {
-    output.iter().zip(truth).map(|(o, t)| box_error(o, t)).sum()
-}
+pub use crate::geom::metrics::{box_error, merge_error, params_aligned_to};
+pub use crate::geom::noise::{perturb_box, random_direction};
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::{Obb, Vec3};
     use nalgebra::Rotation3;
 
     #[test]

@@ -4,9 +4,9 @@
 use anyhow::Context;
 use scores::apps::scan::{boxes_from_scan, read_scan};
 use scores::compose::optimize::ComposeOptions;
-use scores::compose::pipeline::{run as run_job, ComposeJob};
-use scores::compose::spec::SourceSpec;
 use scores::io::save_shape;
+use scores::jobs::compose::SourceSpec;
+use scores::jobs::compose::{run as run_job, ComposeJob};
 use scores::model::Model;
 use std::path::PathBuf;
 

@@ -1,6 +1,6 @@
+use crate::cli::spec::{parse_offset, parse_rotation, parse_source};
 use scores::compose::optimize::ComposeOptions;
-use scores::compose::pipeline::{run as run_job, ComposeJob};
-use scores::compose::spec::{parse_offset, parse_rotation, parse_source};
+use scores::jobs::compose::{run as run_job, ComposeJob};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

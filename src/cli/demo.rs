@@ -1,9 +1,9 @@
 //! `scores demo`: the main job on the bundled data, end to end, in a few seconds.
 
 use scores::compose::optimize::ComposeOptions;
-use scores::compose::pipeline::{run as compose_job, ComposeJob};
-use scores::compose::spec::SourceSpec;
 use scores::io::{self, DatasetIndex, ImportOptions, Split};
+use scores::jobs::compose::SourceSpec;
+use scores::jobs::compose::{run as compose_job, ComposeJob};
 use scores::structure::Shape;
 use std::path::{Path, PathBuf};
 

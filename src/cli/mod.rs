@@ -10,6 +10,7 @@ mod import;
 mod info;
 mod render;
 mod serve;
+mod spec;
 mod train;
 
 use clap::{Parser, Subcommand};

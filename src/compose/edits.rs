@@ -6,10 +6,10 @@
 //! code, which rarely keeps the other parts where they were; these edits change one part and
 //! leave the rest alone.
 
-use super::init::induced_hierarchy;
 use crate::error::{Error, Result};
 use crate::geom::contact::overlap_volume;
 use crate::geom::{Obb, Symmetry, Vec3};
+use crate::structure::induced_hierarchy;
 use crate::structure::{Hierarchy, Node, NodeId, Part, Shape};
 
 /// One proposed edit.

@@ -3,37 +3,22 @@
 use super::optimize::{Adjustment, CompositionModel, Substructure};
 use super::resample::NodeScorer;
 use crate::error::{Error, Result};
-use crate::geom::{Obb, Vec3};
-use crate::model::{Model, TreeRef};
+use crate::geom::Obb;
+use crate::model::{canonical_boxes, Model, TreeRef};
 use crate::structure::{Hierarchy, Node, NodeId};
-
-/// The boxes written the way the training data writes them: of a box's 24 right-handed
-/// labelings, the one whose axes are closest to the training set's mean axes (GRASS puts axis 1
-/// up and axis 2 forward). The boxes as point sets do not change, but a network only knows
-/// the parameterisation it was trained on.
-pub fn canonical_boxes(model: &Model, boxes: &[Obb]) -> Vec<Obb> {
-    let m = &model.config.normalizer.box_mean;
-    let a1 = Vec3::new(m[6] as f64, m[7] as f64, m[8] as f64);
-    let a2 = Vec3::new(m[9] as f64, m[10] as f64, m[11] as f64);
-    if a1.norm() < 1e-6 || a1.cross(&a2).norm() < 1e-6 {
-        return boxes.to_vec();
-    }
-    let reference = Obb::from_frame(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), a1, a2);
-    boxes.iter().map(|b| b.relabeled_like(&reference)).collect()
-}
 
 /// Node errors are E_VQ, or for a model without a substructure prior (the No-VQ ablation, the
 /// global baseline) the reconstruction residual of each substructure
 /// ([`Model::plausibility_errors`]).
 impl NodeScorer for Model {
     fn node_errors(&self, boxes: &[Obb], hierarchies: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
-        self.plausibility_errors(&canonical_boxes(self, boxes), hierarchies)
+        self.plausibility_errors(&canonical_boxes(boxes), hierarchies)
     }
 }
 
 impl CompositionModel for Model {
     fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
-        let boxes = &canonical_boxes(self, boxes)[..];
+        let boxes = &canonical_boxes(boxes)[..];
         let tree = TreeRef { boxes, hierarchy: h };
         // No-VQ models decode raw outer codes (`forward` never snaps them).
         let out = Model::adjust(self, &[tree], !self.config.ablations.no_vq)?
@@ -67,7 +52,7 @@ impl CompositionModel for Model {
         if let Some(e) = self.refuses_synthesis() {
             return Err(e);
         }
-        let boxes = &canonical_boxes(self, boxes)[..];
+        let boxes = &canonical_boxes(boxes)[..];
         let tree = TreeRef { boxes, hierarchy: h };
         let codes = self.synthesis_codes(&[tree], &[node])?;
         let s = Model::synthesize(self, &codes)?

@@ -2,8 +2,8 @@
 //! substructures whose error is too large), until the energy stops falling.
 
 use super::resample::{energy, infer_hierarchy, NodeScorer, ResampleOptions};
-use crate::bench::structmerge::box_error;
 use crate::error::{Error, Result};
+use crate::geom::metrics::box_error;
 use crate::geom::{Obb, Symmetry};
 use crate::structure::shape::make_instances_explicit;
 use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
@@ -251,8 +251,8 @@ pub struct Composition {
     pub initial_energy: f64,
     /// The shape after each iteration, when [`ComposeOptions::keep_history`] is set.
     pub history: Vec<Shape>,
-    /// Every kept re-synthesis or structural edit, in words.
-    pub changes: Vec<String>,
+    /// Every kept re-synthesis or structural edit.
+    pub changes: Vec<Change>,
     /// What attaching the sources at the start did (when [`ComposeOptions::attachment`] is set).
     pub attachment: Option<super::attach::AttachReport>,
 }
@@ -521,7 +521,7 @@ struct Candidate {
     /// Input parts it removes.
     removed: Vec<Part>,
     /// What it does, for [`Composition::changes`].
-    what: String,
+    change: Change,
     /// It is kept only if its mean internal node error stays below this.
     bar: f64,
     /// A structural edit (tried in order, first acceptable one kept) rather than a decoded
@@ -564,6 +564,96 @@ fn total_energy(
     Ok((e, total))
 }
 
+/// Why a structural edit removed a part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RemovalReason {
+    /// It duplicates another part (a twin in the same place).
+    Duplicate,
+    /// It is a slab stacked on a part of another source doing the same job (two seats).
+    StackedAcrossSources,
+}
+
+impl std::fmt::Display for RemovalReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RemovalReason::Duplicate => "a duplicate",
+            RemovalReason::StackedAcrossSources => "stacked on a part of another source doing its job",
+        })
+    }
+}
+
+/// A structural change a composition kept, with the evidence for it ([`Composition::changes`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Change {
+    /// An input part taken out by a structural edit.
+    Removed {
+        /// Iteration that kept the change (0 is the structure pass when there is one).
+        iteration: usize,
+        /// Index of the part in the shape before the change.
+        part: usize,
+        /// Why it was proposed.
+        reason: RemovalReason,
+        /// The geometric evidence for the edit (it passed `eta_threshold`).
+        evidence: f64,
+        /// The energy of the shape with the edit applied.
+        energy: f64,
+    },
+    /// A part added to complete a symmetry with one hole.
+    Added {
+        /// Iteration that kept the change.
+        iteration: usize,
+        /// Index of the new part in the shape after the change.
+        part: usize,
+        /// The symmetry completed ([`Symmetry::kind_name`]).
+        symmetry: String,
+        /// The geometric evidence for the edit.
+        evidence: f64,
+        /// The energy of the shape with the edit applied.
+        energy: f64,
+    },
+    /// A substructure decoded anew by the synthesis decoder.
+    Resynthesized {
+        /// Iteration that kept the change.
+        iteration: usize,
+        /// The hierarchy node whose substructure was replaced.
+        node: NodeId,
+        /// That node's eta (why it was picked).
+        eta: f64,
+    },
+}
+
+impl std::fmt::Display for Change {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Change::Removed {
+                iteration,
+                part,
+                reason,
+                evidence,
+                energy,
+            } => write!(
+                f,
+                "iteration {iteration}: removed part {part} ({reason}), evidence {evidence:.2}, energy {energy:.3}"
+            ),
+            Change::Added {
+                iteration,
+                symmetry,
+                evidence,
+                energy,
+                ..
+            } => write!(
+                f,
+                "iteration {iteration}: added a part completing a {symmetry} symmetry, evidence {evidence:.2}, energy {energy:.3}"
+            ),
+            Change::Resynthesized { iteration, node, eta } => {
+                write!(f, "iteration {iteration}: re-synthesised node {node} (eta {eta:.2})")
+            }
+        }
+    }
+}
+
 /// Runs the optimisation on an assembled input shape (parts + initial hierarchy).
 ///
 /// Below eta_T = 1, a structure pass comes first (logged as iteration 0): structural edits on
@@ -576,6 +666,82 @@ fn total_energy(
 /// less than `tolerance` (relative) in an iteration without re-synthesis, or after
 /// `iterations`.
 pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
+    check_input(model, input, opts)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut shape = with_provenance(input);
+    let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
+    let mut current = initial_energy;
+    let mut attachment = None;
+    if let Some(a) = &opts.attachment {
+        let (attached, report) = attach_at_start(&shape, a, &opts.energy);
+        shape = attached;
+        current = total_energy(model, &shape, &opts.energy)?.1;
+        attachment = Some(report);
+    }
+    let (mut removed, mut changes, mut log, mut history) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut resyntheses = 0;
+    let structure_pass =
+        opts.structural_edits && opts.edits_on_input && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
+    for iteration in 0..opts.iterations + usize::from(structure_pass) {
+        // The structure pass: only structural changes, on the input's geometry.
+        let settle = !(structure_pass && iteration == 0);
+        let t0 = std::time::Instant::now();
+        let (mut candidates_scored, mut energy_hierarchy) = (0, current);
+        if opts.resample && settle {
+            let h = shape.hierarchy.as_ref().expect("has hierarchy");
+            let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample_options, &mut rng)?;
+            candidates_scored = out.candidates_scored;
+            energy_hierarchy = super::energy::combine(out.energy_after, &shape, &opts.energy);
+            shape.hierarchy = Some(out.hierarchy);
+        }
+        let t1 = std::time::Instant::now();
+        let (errors, mut after) = adjust_step(model, &mut shape, energy_hierarchy, opts, settle)?;
+        let mut resynthesized = 0;
+        if resyntheses < opts.max_resyntheses && opts.eta_threshold < 1.0 {
+            if let Some(kept) = structural_change(model, &shape, &errors, opts, settle, iteration)? {
+                changes.push(kept.change);
+                shape = kept.shape;
+                removed.extend(kept.removed);
+                resyntheses += 1;
+                resynthesized = 1;
+                after = total_energy(model, &shape, &opts.energy)?.1;
+            }
+        }
+        log.push(IterationLog {
+            iteration,
+            energy_hierarchy,
+            energy: after,
+            candidates_scored,
+            resynthesized_nodes: resynthesized,
+            seconds_inference: (t1 - t0).as_secs_f64(),
+            seconds_adjustment: t1.elapsed().as_secs_f64(),
+        });
+        if opts.keep_history {
+            history.push(shape.clone());
+        }
+        let relative = (current - after) / current.abs().max(1e-12);
+        current = after;
+        if settle && resynthesized == 0 && relative < opts.tolerance {
+            break;
+        }
+    }
+    let added = (0..shape.parts.len())
+        .filter(|&i| shape.parts[i].provenance.is_none())
+        .collect();
+    Ok(Composition {
+        shape,
+        removed,
+        added,
+        log,
+        initial_energy,
+        history,
+        changes,
+        attachment,
+    })
+}
+
+/// The checks [`compose`] makes before anything runs.
+fn check_input(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<()> {
     opts.validate()?;
     input.validate()?;
     if input.parts.len() < 2 {
@@ -601,319 +767,344 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             return Err(e);
         }
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    Ok(())
+}
+
+/// The input with a provenance on every part, so synthesised parts (without one) stand out.
+fn with_provenance(input: &Shape) -> Shape {
     let mut shape = input.clone();
-    // Every input part gets a provenance, so synthesised parts (without one) stand out.
     for (i, part) in shape.parts.iter_mut().enumerate() {
         part.provenance.get_or_insert_with(|| Provenance {
             shape: input.id.clone(),
             part: i,
         });
     }
-    let (_, initial_energy) = total_energy(model, &shape, &opts.energy)?;
-    // Attaching the sources, or only settling them (floating groups moved to touch, legs
-    // grounded), or neither: whichever stands and holds together best (the physical terms of
-    // the energy; attached first among equals). The prior is not asked here: on cross-shape
-    // merges it often preferred the unattached placement, legs hanging and all (see
-    // docs/results.md).
-    let mut current = initial_energy;
-    let mut attachment = None;
-    if let Some(a) = &opts.attachment {
-        let mut attached = shape.clone();
-        let mut report = super::attach::attach(&mut attached, a);
-        super::attach::settle(&mut attached, &a.options);
-        let mut settled = shape.clone();
-        super::attach::settle(&mut settled, &a.options);
-        let mut best: Option<(f64, Shape, bool)> = None;
-        for (candidate, is_attached) in [(attached, true), (settled, false), (shape.clone(), false)] {
-            let e = super::energy::physical(&candidate, &opts.energy);
-            if best.as_ref().is_none_or(|b| e < b.0 - 1e-9) {
-                best = Some((e, candidate, is_attached));
-            }
+    shape
+}
+
+/// Attaching the sources, or only settling them (floating groups moved to touch, legs
+/// grounded), or neither: whichever stands and holds together best (the physical terms of the
+/// energy; attached first among equals). The prior is not asked here: on cross-shape merges it
+/// often preferred the unattached placement, legs hanging and all (see docs/results.md).
+fn attach_at_start(
+    shape: &Shape,
+    a: &super::attach::Attachment,
+    weights: &super::energy::EnergyWeights,
+) -> (Shape, super::attach::AttachReport) {
+    let mut attached = shape.clone();
+    let mut report = super::attach::attach(&mut attached, a);
+    super::attach::settle(&mut attached, &a.options);
+    let mut settled = shape.clone();
+    super::attach::settle(&mut settled, &a.options);
+    let mut best: Option<(f64, Shape, bool)> = None;
+    for (candidate, is_attached) in [(attached, true), (settled, false), (shape.clone(), false)] {
+        let e = super::energy::physical(&candidate, weights);
+        if best.as_ref().is_none_or(|b| e < b.0 - 1e-9) {
+            best = Some((e, candidate, is_attached));
         }
-        let (_, chosen, is_attached) = best.expect("three candidates");
-        shape = chosen;
-        current = total_energy(model, &shape, &opts.energy)?.1;
-        report.applied = is_attached;
-        attachment = Some(report);
     }
-    let mut removed = Vec::new();
-    let mut changes = Vec::new();
-    let mut resyntheses = 0;
-    let mut log = Vec::new();
-    let mut history = Vec::new();
-    let structure_pass =
-        opts.structural_edits && opts.edits_on_input && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
-    for iteration in 0..opts.iterations + usize::from(structure_pass) {
-        // The structure pass: only structural changes, on the input's geometry.
-        let settle = !(structure_pass && iteration == 0);
-        let t0 = std::time::Instant::now();
-        let mut candidates_scored = 0;
-        let mut energy_hierarchy = current;
-        if opts.resample && settle {
-            let h = shape.hierarchy.as_ref().expect("has hierarchy");
-            let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample_options, &mut rng)?;
-            candidates_scored = out.candidates_scored;
-            energy_hierarchy = super::energy::combine(out.energy_after, &shape, &opts.energy);
-            shape.hierarchy = Some(out.hierarchy);
+    let (_, chosen, is_attached) = best.expect("three candidates");
+    report.applied = is_attached;
+    (chosen, report)
+}
+
+/// One local adjustment pass (when `settle` and [`ComposeOptions::adjust`]), kept when it is
+/// decisive, lowers the energy below `energy_hierarchy` and leaves no more boxes floating.
+/// Returns the node errors and energy of the shape kept.
+fn adjust_step(
+    model: &dyn CompositionModel,
+    shape: &mut Shape,
+    energy_hierarchy: f64,
+    opts: &ComposeOptions,
+    settle: bool,
+) -> Result<(Vec<f64>, f64)> {
+    let mut adjusted = shape.clone();
+    // An adjustment within the model's noise floor is reconstruction error, not a repair.
+    let mut decisive = true;
+    if opts.adjust && settle {
+        let adj = model.adjust(
+            &adjusted.boxes(),
+            adjusted.hierarchy.as_ref().expect("has hierarchy"),
+        )?;
+        apply_adjustment(&mut adjusted, &adj)?;
+        decisive = model
+            .adjustment_floor()
+            .is_none_or(|f| mean_shift(shape, &adjusted) > f);
+        if let Some(a) = &opts.attachment {
+            super::attach::attach(&mut adjusted, a);
+            super::attach::settle(&mut adjusted, &a.options);
         }
-        let t1 = std::time::Instant::now();
-        let mut adjusted = shape.clone();
-        // An adjustment within the model's noise floor is reconstruction error, not a repair.
-        let mut decisive = true;
-        if opts.adjust && settle {
-            let adj = model.adjust(
-                &adjusted.boxes(),
-                adjusted.hierarchy.as_ref().expect("has hierarchy"),
-            )?;
-            apply_adjustment(&mut adjusted, &adj)?;
-            decisive = model
-                .adjustment_floor()
-                .is_none_or(|f| mean_shift(&shape, &adjusted) > f);
-            if let Some(a) = &opts.attachment {
-                super::attach::attach(&mut adjusted, a);
-                super::attach::settle(&mut adjusted, &a.options);
-            }
-        }
-        let (mut errors, mut after) = total_energy(model, &adjusted, &opts.energy)?;
-        // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
-        // more boxes floating is refused (a guard the paper does not have).
-        // Checked only when the energy dropped (the contact graph is the costlier test).
-        let keeps_contact = || !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(&shape);
-        if decisive && after < energy_hierarchy && keeps_contact() {
-            shape = adjusted;
+    }
+    let (errors, after) = total_energy(model, &adjusted, &opts.energy)?;
+    // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
+    // more boxes floating is refused (a guard the paper does not have).
+    // Checked only when the energy dropped (the contact graph is the costlier test).
+    let keeps_contact = || !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(shape);
+    if decisive && after < energy_hierarchy && keeps_contact() {
+        *shape = adjusted;
+        Ok((errors, after))
+    } else {
+        Ok((total_energy(model, shape, &opts.energy)?.0, energy_hierarchy))
+    }
+}
+
+/// A structural change that was kept: the new shape, the input parts it took out, and what
+/// it was.
+struct Kept {
+    shape: Shape,
+    removed: Vec<Part>,
+    change: Change,
+}
+
+/// What a candidate change is measured against.
+struct Baseline {
+    /// Mean internal node error of the current shape.
+    mean: f64,
+    /// [`ComposeOptions::match_distance`] in the shape's units.
+    reach: f64,
+    /// Boxes (symmetry instances included) of the current shape.
+    boxes: usize,
+    /// Its floating boxes (0 without [`ComposeOptions::keep_contact`]).
+    floating: usize,
+}
+
+/// The structural change of one iteration: structural edits first, best supported first (the
+/// first one the checks accept is kept); only when none is, decoded substructures compete on
+/// their mean error.
+fn structural_change(
+    model: &dyn CompositionModel,
+    shape: &Shape,
+    errors: &[f64],
+    opts: &ComposeOptions,
+    settle: bool,
+    iteration: usize,
+) -> Result<Option<Kept>> {
+    let h = shape.hierarchy.clone().expect("has hierarchy");
+    let base = Baseline {
+        mean: mean_internal_error(&h, errors),
+        reach: opts.match_distance * shape.diagonal(),
+        boxes: shape.placed_boxes().len(),
+        floating: if opts.keep_contact {
+            floating_boxes(shape)
         } else {
-            after = energy_hierarchy;
-            errors = total_energy(model, &shape, &opts.energy)?.0;
-        }
-        let mut resynthesized = 0;
-        if resyntheses < opts.max_resyntheses && opts.eta_threshold < 1.0 {
-            let h = shape.hierarchy.clone().expect("has hierarchy");
-            let etas = eta(&h, &errors, opts.alpha);
-            let current_mean = mean_internal_error(&h, &errors);
-            let reach = opts.match_distance * shape.diagonal();
-            let current_boxes = shape.placed_boxes().len();
-            let current_floating = if opts.keep_contact {
-                floating_boxes(&shape)
-            } else {
-                0
-            };
-            // Structural edits first, best supported first: the first one the checks accept is
-            // kept. Only when none is, decoded substructures compete on their mean error.
-            let mut candidates: Vec<Candidate> = Vec::new();
-            if opts.structural_edits {
-                // (edit, why it was proposed)
-                let proposed: Vec<(super::edits::Edit, &str)> = if settle {
-                    if opts.edits_after_adjustment {
-                        super::edits::propose(&shape, reach)
-                            .into_iter()
-                            .map(|e| (e, "a duplicate"))
-                            .collect()
-                    } else {
-                        Vec::new()
-                    }
-                } else {
-                    // On the input as placed: twins anywhere, slabs of two sources doing one
-                    // job, holes within a source (across roughly placed sources every symmetry
-                    // shows holes).
-                    let mut edits: Vec<_> = super::edits::propose_removals(&shape)
-                        .into_iter()
-                        .map(|e| (e, "a duplicate"))
-                        .collect();
-                    if !opts.single_source {
-                        let expected = |p: usize, q: usize| {
-                            opts.attachment
-                                .as_ref()
-                                .is_some_and(|a| super::attach::replaces_neighbour(&shape, a, p, q, 0.9))
-                        };
-                        edits.extend(
-                            super::edits::propose_stacked(&shape, opts.source_of.as_deref(), &expected)
-                                .into_iter()
-                                .map(|e| (e, "stacked on a part of another source doing its job")),
-                        );
-                    }
-                    let completions = if opts.single_source {
-                        super::edits::propose_completions(&shape, reach)
-                    } else {
-                        super::edits::propose_within_groups(&shape, reach, opts.source_of.as_deref())
-                    };
-                    edits.extend(completions.into_iter().map(|e| (e, "")));
-                    edits
-                };
-                let mut ranked: Vec<(f64, f64, Candidate)> = Vec::new();
-                for (edit, why) in proposed
-                    .into_iter()
-                    .filter(|(e, _)| e.evidence > opts.eta_threshold)
-                {
-                    let Ok(mut trial) = super::edits::apply(&shape, &edit) else {
-                        continue;
-                    };
-                    // A removed part's neighbours attach to what is left.
-                    if let Some(a) = &opts.attachment {
-                        super::attach::attach(&mut trial, a);
-                        super::attach::settle(&mut trial, &a.options);
-                    }
-                    let completes = match edit.kind {
-                        super::edits::EditKind::Complete { source, .. } => shape
-                            .placed_boxes()
-                            .get(source)
-                            .map(|b| (b.obb, trial.parts.len() - 1)),
-                        super::edits::EditKind::Remove { .. } => None,
-                    };
-                    let (removed, what, bar) = match edit.kind {
-                        // A twin is the geometry's own verdict; the prior is not asked.
-                        super::edits::EditKind::Remove { part } => (
-                            vec![shape.parts[part].clone()],
-                            format!("removed part {part} ({why})"),
-                            f64::INFINITY,
-                        ),
-                        super::edits::EditKind::Complete { symmetry, .. } => (
-                            vec![],
-                            format!("added a part completing a {} symmetry", symmetry.kind_name()),
-                            // (At least a hair above, so a perfect shape can still grow.)
-                            if settle {
-                                current_mean * (1.0 + opts.edit_tolerance) + 1e-12
-                            } else {
-                                // A hole within a source is the geometry's own verdict, as a
-                                // twin is; on the unadjusted input the prior is no judge.
-                                f64::INFINITY
-                            },
-                        ),
-                    };
-                    // Between edits the geometry supports equally (either of two stacked
-                    // slabs), the lower energy goes first.
-                    let energy = total_energy(model, &trial, &opts.energy)?.1;
-                    ranked.push((
-                        edit.evidence,
-                        energy,
-                        Candidate {
-                            shape: trial,
-                            removed,
-                            what: format!("{what}, evidence {:.2}, energy {energy:.3}", edit.evidence),
-                            bar,
-                            edit: true,
-                            completes,
-                        },
-                    ));
-                }
-                ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
-                candidates.extend(ranked.into_iter().map(|(_, _, c)| c));
+            0
+        },
+    };
+    let mut candidates = if opts.structural_edits {
+        edit_candidates(model, shape, opts, settle, iteration, &base)?
+    } else {
+        Vec::new()
+    };
+    if settle {
+        let etas = eta(&h, errors, opts.alpha);
+        for node in synthesis_candidates(&h, &etas, opts) {
+            let sub = model.synthesize(&shape.boxes(), &h, node)?;
+            let mut trial = shape.clone();
+            if let Ok((removed, _)) = splice_substructure(&mut trial, node, &sub, base.reach) {
+                candidates.push(Candidate {
+                    shape: trial,
+                    removed,
+                    change: Change::Resynthesized {
+                        iteration,
+                        node,
+                        eta: etas[node],
+                    },
+                    // A decoded substructure must earn its place.
+                    bar: base.mean * (1.0 - opts.synthesis_gain),
+                    edit: false,
+                    completes: None,
+                });
             }
-            for node in synthesis_candidates(&h, &etas, opts)
+        }
+    }
+    pick_candidate(model, candidates, opts, settle, &base)
+}
+
+/// The structural edits proposed for `shape` whose evidence passes the threshold, applied (and
+/// re-attached), ranked by evidence and then energy.
+fn edit_candidates(
+    model: &dyn CompositionModel,
+    shape: &Shape,
+    opts: &ComposeOptions,
+    settle: bool,
+    iteration: usize,
+    base: &Baseline,
+) -> Result<Vec<Candidate>> {
+    use super::edits::{self, EditKind};
+    use RemovalReason::{Duplicate, StackedAcrossSources};
+    let proposed: Vec<(edits::Edit, RemovalReason)> = if settle {
+        if opts.edits_after_adjustment {
+            edits::propose(shape, base.reach)
                 .into_iter()
-                .filter(|_| settle)
-            {
-                let sub = model.synthesize(&shape.boxes(), &h, node)?;
-                let mut trial = shape.clone();
-                if let Ok((removed, _)) = splice_substructure(&mut trial, node, &sub, reach) {
-                    candidates.push(Candidate {
-                        shape: trial,
-                        removed,
-                        what: format!("re-synthesised node {node} (eta {:.2})", etas[node]),
-                        // A decoded substructure must earn its place.
-                        bar: current_mean * (1.0 - opts.synthesis_gain),
-                        edit: false,
-                        completes: None,
-                    });
-                }
-            }
-            let mut best: Option<(f64, Shape, Vec<Part>, String)> = None;
-            for c in candidates {
-                if c.edit && best.is_some() {
-                    break;
-                }
-                // The new substructure gets one adjustment pass, as the rest already had.
-                let th = c.shape.hierarchy.clone().expect("has hierarchy");
-                let mut adjusted = c.shape.clone();
-                if opts.adjust && settle {
-                    let adj = model.adjust(&c.shape.boxes(), &th)?;
-                    apply_adjustment(&mut adjusted, &adj)?;
-                }
-                let (e_trial, _) = total_energy(model, &c.shape, &opts.energy)?;
-                let (e_adj, _) = total_energy(model, &adjusted, &opts.energy)?;
-                let (m_trial, m_adj) = (
-                    mean_internal_error(&th, &e_trial),
-                    mean_internal_error(&th, &e_adj),
-                );
-                let (m, candidate) = if m_adj < m_trial {
-                    (m_adj, adjusted)
+                .map(|e| (e, Duplicate))
+                .collect()
+        } else {
+            Vec::new()
+        }
+    } else {
+        // On the input as placed: twins anywhere, slabs of two sources doing one job, holes
+        // within a source (across roughly placed sources every symmetry shows holes).
+        let mut proposed: Vec<_> = edits::propose_removals(shape)
+            .into_iter()
+            .map(|e| (e, Duplicate))
+            .collect();
+        if !opts.single_source {
+            let expected = |p: usize, q: usize| {
+                opts.attachment
+                    .as_ref()
+                    .is_some_and(|a| super::attach::replaces_neighbour(shape, a, p, q, 0.9))
+            };
+            proposed.extend(
+                edits::propose_stacked(shape, opts.source_of.as_deref(), &expected)
+                    .into_iter()
+                    .map(|e| (e, StackedAcrossSources)),
+            );
+        }
+        let completions = if opts.single_source {
+            edits::propose_completions(shape, base.reach)
+        } else {
+            edits::propose_within_groups(shape, base.reach, opts.source_of.as_deref())
+        };
+        // (A completion's reason is never read.)
+        proposed.extend(completions.into_iter().map(|e| (e, Duplicate)));
+        proposed
+    };
+    let mut ranked: Vec<(f64, f64, Candidate)> = Vec::new();
+    for (edit, reason) in proposed
+        .into_iter()
+        .filter(|(e, _)| e.evidence > opts.eta_threshold)
+    {
+        let Ok(mut trial) = edits::apply(shape, &edit) else {
+            continue;
+        };
+        // A removed part's neighbours attach to what is left.
+        if let Some(a) = &opts.attachment {
+            super::attach::attach(&mut trial, a);
+            super::attach::settle(&mut trial, &a.options);
+        }
+        // Between edits the geometry supports equally (either of two stacked slabs), the
+        // lower energy goes first.
+        let energy = total_energy(model, &trial, &opts.energy)?.1;
+        let evidence = edit.evidence;
+        let (removed, change, bar, completes) = match edit.kind {
+            // A twin is the geometry's own verdict; the prior is not asked.
+            EditKind::Remove { part } => (
+                vec![shape.parts[part].clone()],
+                Change::Removed {
+                    iteration,
+                    part,
+                    reason,
+                    evidence,
+                    energy,
+                },
+                f64::INFINITY,
+                None,
+            ),
+            EditKind::Complete { symmetry, source } => (
+                vec![],
+                Change::Added {
+                    iteration,
+                    part: trial.parts.len() - 1,
+                    symmetry: symmetry.kind_name().to_string(),
+                    evidence,
+                    energy,
+                },
+                // (At least a hair above, so a perfect shape can still grow.) A hole within a
+                // source on the unadjusted input is the geometry's own verdict, as a twin is.
+                if settle {
+                    base.mean * (1.0 + opts.edit_tolerance) + 1e-12
                 } else {
-                    (m_trial, c.shape)
-                };
-                // One re-synthesis fixes a part too many or too few; a substructure decoded with
-                // a very different count is the decoder falling back to a generic layout (and
-                // collapsing a substructure would also game the mean error).
-                let change = candidate.placed_boxes().len().abs_diff(current_boxes);
-                if change > opts.synthesis_max_change {
-                    continue;
-                }
-                // On the input as placed the sources stand apart and contact across them says
-                // nothing (a completed leg floats when the seat above it came from the other
-                // source): a new part need only stand as the part it copies does.
-                let floats = match (settle, c.completes) {
-                    (false, Some((source, new))) => new_part_floats(&candidate, &source, new),
-                    _ => floating_boxes(&candidate) > current_floating,
-                };
-                if opts.keep_contact && floats {
-                    continue;
-                }
-                if m < c.bar && (c.edit || best.as_ref().is_none_or(|b| m < b.0)) {
-                    best = Some((m, candidate, c.removed, c.what));
-                }
-            }
-            // A decoded substructure is judged by the mean, not the sum, of the node errors, so
-            // adding a part is not penalised for its nodes.
-            if let Some((_, s, r, what)) = best {
-                changes.push(format!("iteration {iteration}: {what}"));
-                shape = s;
-                removed.extend(r);
-                resyntheses += 1;
-                resynthesized = 1;
-                after = total_energy(model, &shape, &opts.energy)?.1;
-            }
-        }
-        let t2 = std::time::Instant::now();
-        log.push(IterationLog {
-            iteration,
-            energy_hierarchy,
-            energy: after,
-            candidates_scored,
-            resynthesized_nodes: resynthesized,
-            seconds_inference: (t1 - t0).as_secs_f64(),
-            seconds_adjustment: (t2 - t1).as_secs_f64(),
-        });
-        if opts.keep_history {
-            history.push(shape.clone());
-        }
-        let relative = (current - after) / current.abs().max(1e-12);
-        current = after;
-        if settle && resynthesized == 0 && relative < opts.tolerance {
+                    f64::INFINITY
+                },
+                shape
+                    .placed_boxes()
+                    .get(source)
+                    .map(|b| (b.obb, trial.parts.len() - 1)),
+            ),
+        };
+        ranked.push((
+            evidence,
+            energy,
+            Candidate {
+                shape: trial,
+                removed,
+                change,
+                bar,
+                edit: true,
+                completes,
+            },
+        ));
+    }
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
+    Ok(ranked.into_iter().map(|(_, _, c)| c).collect())
+}
+
+/// The candidate kept: the first structural edit that passes every check, else the decoded
+/// substructure with the lowest mean internal node error below its bar. A decoded
+/// substructure is judged by the mean, not the sum, so adding a part is not penalised for its
+/// nodes.
+fn pick_candidate(
+    model: &dyn CompositionModel,
+    candidates: Vec<Candidate>,
+    opts: &ComposeOptions,
+    settle: bool,
+    base: &Baseline,
+) -> Result<Option<Kept>> {
+    let mut best: Option<(f64, Kept)> = None;
+    for c in candidates {
+        if c.edit && best.is_some() {
             break;
         }
+        // The new substructure gets one adjustment pass, as the rest already had.
+        let th = c.shape.hierarchy.clone().expect("has hierarchy");
+        let mut adjusted = c.shape.clone();
+        if opts.adjust && settle {
+            let adj = model.adjust(&c.shape.boxes(), &th)?;
+            apply_adjustment(&mut adjusted, &adj)?;
+        }
+        let (e_trial, _) = total_energy(model, &c.shape, &opts.energy)?;
+        let (e_adj, _) = total_energy(model, &adjusted, &opts.energy)?;
+        let (m_trial, m_adj) = (
+            mean_internal_error(&th, &e_trial),
+            mean_internal_error(&th, &e_adj),
+        );
+        let (m, candidate) = if m_adj < m_trial {
+            (m_adj, adjusted)
+        } else {
+            (m_trial, c.shape)
+        };
+        // One re-synthesis fixes a part too many or too few; a substructure decoded with a very
+        // different count is the decoder falling back to a generic layout (and collapsing a
+        // substructure would also game the mean error).
+        if candidate.placed_boxes().len().abs_diff(base.boxes) > opts.synthesis_max_change {
+            continue;
+        }
+        // On the input as placed the sources stand apart and contact across them says nothing
+        // (a completed leg floats when the seat above it came from the other source): a new
+        // part need only stand as the part it copies does.
+        let floats = match (settle, c.completes) {
+            (false, Some((source, new))) => new_part_floats(&candidate, &source, new),
+            _ => floating_boxes(&candidate) > base.floating,
+        };
+        if opts.keep_contact && floats {
+            continue;
+        }
+        if m < c.bar && (c.edit || best.as_ref().is_none_or(|b| m < b.0)) {
+            let kept = Kept {
+                shape: candidate,
+                removed: c.removed,
+                change: c.change,
+            };
+            best = Some((m, kept));
+        }
     }
-    let added = shape
-        .parts
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| p.provenance.is_none())
-        .map(|(i, _)| i)
-        .collect();
-    Ok(Composition {
-        shape,
-        removed,
-        added,
-        log,
-        initial_energy,
-        history,
-        changes,
-        attachment,
-    })
+    Ok(best.map(|(_, k)| k))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench::structmerge::merge_error;
+    use crate::geom::metrics::merge_error;
     use crate::geom::Vec3;
 
     /// A stand-in for the network: plausible = close to a known layout. Node error = summed
@@ -1049,7 +1240,11 @@ mod tests {
         assert!(new.corner_distance(&stool(&CORNERS).parts[4].obb) < 1e-6);
         assert!(out.removed.is_empty());
         assert_eq!(out.changes.len(), 1);
-        assert!(out.changes[0].contains("reflect"), "{:?}", out.changes);
+        assert!(
+            matches!(&out.changes[0], Change::Added { symmetry, .. } if symmetry.contains("reflect")),
+            "{:?}",
+            out.changes
+        );
         let exact = compose(
             &oracle,
             &input,

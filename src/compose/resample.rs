@@ -436,4 +436,49 @@ mod tests {
             assert_eq!(c.type_counts().2, 1);
         }
     }
+
+    /// The form composition asks for: many regroupings of one set of boxes, sharing subtrees.
+    #[test]
+    fn fast_pass_matches_tensors_on_candidate_hierarchies_with_the_chair_model() {
+        use crate::model::{same_as_tensors, Model, TreeRef};
+        use crate::structure::builder::{build_hierarchy, BuildOptions};
+        use crate::structure::synthetic;
+        use rand::SeedableRng;
+        use rand_chacha::ChaCha8Rng;
+        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/chair")).unwrap();
+        let s = synthetic::random_structured(24, 4);
+        let scale = 1.5
+            / crate::geom::obb::bounds_of(&s.boxes)
+                .map(|(l, h)| (h - l).norm())
+                .unwrap();
+        let boxes: Vec<Obb> = s
+            .boxes
+            .iter()
+            .map(|b| Obb {
+                center: b.center * scale,
+                lengths: b.lengths * scale,
+                axes: b.axes,
+            })
+            .collect();
+        let h0 = build_hierarchy(&boxes, &BuildOptions::default());
+        assert!(h0.type_counts().2 > 0, "the layout has symmetry groups");
+        let errors = model
+            .vq_errors(&boxes, std::slice::from_ref(&h0))
+            .unwrap()
+            .remove(0);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut hs: Vec<Hierarchy> = vec![h0.clone()];
+        for _ in 0..12 {
+            let units = select_units(&h0, &errors, 0.6, &mut rng);
+            hs.push(random_regroup(&h0, &units, &boxes, 1.5, 8.0, &mut rng));
+        }
+        let forest: Vec<TreeRef> = hs
+            .iter()
+            .map(|h| TreeRef {
+                boxes: &boxes,
+                hierarchy: h,
+            })
+            .collect();
+        same_as_tensors(&model, &forest);
+    }
 }

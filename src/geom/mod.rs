@@ -3,6 +3,8 @@
 pub mod contact;
 pub mod fit;
 pub mod mesh;
+pub mod metrics;
+pub mod noise;
 pub mod obb;
 pub mod support;
 pub mod symmetry;

@@ -7,8 +7,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::fold::{decode_outer, encode};
 use super::{Ablations, Model, ModelConfig, Plan, Snap, TreeRef};
-use crate::train::synthetic::random_forest;
-use crate::train::{fit_normalizer, Tree};
+use crate::model::synthetic::random_forest;
+use crate::model::{fit_normalizer, Tree};
 
 fn model(trees: &[Tree], ablations: Ablations) -> Model {
     let cfg = ModelConfig {

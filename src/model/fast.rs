@@ -716,42 +716,18 @@ pub(crate) fn synthesis_codes(
     })
 }
 
+/// Checks shared by the fast pass's tests and the composition's: every output of the fast
+/// pass against the tensor pass.
 #[cfg(test)]
-mod tests {
+pub(crate) mod checks {
     use super::*;
-    use crate::compose::resample::{random_regroup, select_units};
-    use crate::geom::Obb;
-    use crate::model::ModelConfig;
-    use crate::structure::builder::{build_hierarchy, BuildOptions};
-    use crate::structure::{synthetic, Hierarchy};
-    use crate::train::data::refs;
-    use crate::train::synthetic::random_forest;
-    use crate::train::{fit_normalizer, Tree};
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-
-    #[test]
-    fn fast_tanh_is_within_5e7_of_tanh() {
-        let xs: Vec<f32> = (-200_000..=200_000)
-            .map(|i| i as f32 * 5e-5)
-            .chain([-30.0, 30.0, 1e-6, f32::MIN_POSITIVE])
-            .collect();
-        let mut t = xs.clone();
-        tanh_in_place(&mut t);
-        let mut worst = 0.0f64;
-        for (x, y) in xs.iter().zip(&t) {
-            let exact = (*x as f64).tanh();
-            worst = worst.max((*y as f64 - exact).abs());
-        }
-        assert!(worst < 5e-7, "worst error {worst}");
-    }
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() <= 1e-5 * (1.0 + a.abs().max(b.abs()))
     }
 
     /// Every output of the fast pass against the tensor pass over the same forest.
-    fn same_as_tensors(model: &Model, forest: &[TreeRef]) {
+    pub(crate) fn same_as_tensors(model: &Model, forest: &[TreeRef]) {
         assert!(applies(model));
         let fast = model.vq_errors_forest(forest).unwrap();
         let slow = model.vq_errors_forest_tensors(forest).unwrap();
@@ -795,6 +771,34 @@ mod tests {
         let bad: Vec<NodeId> = forest.iter().map(|t| t.hierarchy.nodes.len()).collect();
         assert!(model.synthesis_codes(forest, &bad).is_err());
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::checks::same_as_tensors;
+    use super::*;
+    use crate::model::synthetic::random_forest;
+    use crate::model::tree::refs;
+    use crate::model::ModelConfig;
+    use crate::model::{fit_normalizer, Tree};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn fast_tanh_is_within_5e7_of_tanh() {
+        let xs: Vec<f32> = (-200_000..=200_000)
+            .map(|i| i as f32 * 5e-5)
+            .chain([-30.0, 30.0, 1e-6, f32::MIN_POSITIVE])
+            .collect();
+        let mut t = xs.clone();
+        tanh_in_place(&mut t);
+        let mut worst = 0.0f64;
+        for (x, y) in xs.iter().zip(&t) {
+            let exact = (*x as f64).tanh();
+            worst = worst.max((*y as f64 - exact).abs());
+        }
+        assert!(worst < 5e-7, "worst error {worst}");
+    }
 
     #[test]
     fn fast_pass_matches_tensors_on_random_forests() {
@@ -815,46 +819,6 @@ mod tests {
             .book
             .init_from(f.internal.as_ref().unwrap(), &mut rng)
             .unwrap();
-        same_as_tensors(&model, &forest);
-    }
-
-    /// The form composition asks for: many regroupings of one set of boxes, sharing subtrees.
-    #[test]
-    fn fast_pass_matches_tensors_on_candidate_hierarchies_with_the_chair_model() {
-        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/chair")).unwrap();
-        let s = synthetic::random_structured(24, 4);
-        let scale = 1.5
-            / crate::geom::obb::bounds_of(&s.boxes)
-                .map(|(l, h)| (h - l).norm())
-                .unwrap();
-        let boxes: Vec<Obb> = s
-            .boxes
-            .iter()
-            .map(|b| Obb {
-                center: b.center * scale,
-                lengths: b.lengths * scale,
-                axes: b.axes,
-            })
-            .collect();
-        let h0 = build_hierarchy(&boxes, &BuildOptions::default());
-        assert!(h0.type_counts().2 > 0, "the layout has symmetry groups");
-        let errors = model
-            .vq_errors(&boxes, std::slice::from_ref(&h0))
-            .unwrap()
-            .remove(0);
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let mut hs: Vec<Hierarchy> = vec![h0.clone()];
-        for _ in 0..12 {
-            let units = select_units(&h0, &errors, 0.6, &mut rng);
-            hs.push(random_regroup(&h0, &units, &boxes, 1.5, 8.0, &mut rng));
-        }
-        let forest: Vec<TreeRef> = hs
-            .iter()
-            .map(|h| TreeRef {
-                boxes: &boxes,
-                hierarchy: h,
-            })
-            .collect();
         same_as_tensors(&model, &forest);
     }
 }

@@ -10,6 +10,8 @@ mod ablation_tests;
 pub mod codebook;
 pub mod config;
 mod fast;
+#[cfg(test)]
+pub(crate) use fast::checks::same_as_tensors;
 pub mod fold;
 pub mod nets;
 pub mod nn;
@@ -18,7 +20,9 @@ pub mod plan;
 pub mod residual;
 pub mod symparams;
 mod synth;
+pub mod synthetic;
 pub mod timing;
+pub mod tree;
 
 pub use codebook::{Codebook, Usage};
 pub use config::{Ablations, ModelConfig, Normalizer, BOX_SIZE, SYM_SIZE};
@@ -26,6 +30,7 @@ pub use fold::{Forward, Snap};
 use plan::check_forest;
 pub use plan::{Plan, TreeRef};
 pub use synth::Synthesized;
+pub use tree::{canonical_box, canonical_boxes, fit_normalizer, Tree};
 
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};

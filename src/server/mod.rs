@@ -2,8 +2,7 @@
 //! the result. [`respond`] answers one request (so it is tested without sockets); [`serve`] runs
 //! it behind a small HTTP server bound to the address given (127.0.0.1 by default in the CLI).
 
-use crate::compose::init::{assemble, Source};
-use crate::compose::optimize::{compose, ComposeOptions};
+use crate::compose::{compose_sources, ComposeOptions, Source};
 use crate::error::{Error, Result};
 use crate::geom::Vec3;
 use crate::model::Model;
@@ -268,19 +267,14 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
             ..Source::whole(b)
         },
     ];
-    let assembly = assemble(&sources)?;
-    let input = assembly.shape.clone();
     let start = std::time::Instant::now();
-    let c = compose(
-        &state.model,
-        &input,
-        &ComposeOptions {
-            eta_threshold: req.eta,
-            iterations: req.iterations,
-            ..Default::default()
-        }
-        .for_assembly(&assembly),
-    )?;
+    let options = ComposeOptions {
+        eta_threshold: req.eta,
+        iterations: req.iterations,
+        ..Default::default()
+    };
+    let (assembly, c) = compose_sources(&state.model, &sources, &options)?;
+    let input = assembly.shape;
     let seconds = start.elapsed().as_secs_f64();
     let by = ColorBy::Provenance {
         sources: vec![a.id.clone(), b.id.clone()],
@@ -312,7 +306,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         "output_parts": c.shape.parts.len(),
         "added": c.added,
         "removed": c.removed.len(),
-        "changes": c.changes,
+        "changes": c.changes.iter().map(ToString::to_string).collect::<Vec<_>>(),
         "initial_energy": c.initial_energy,
         "final_energy": c.log.last().map(|l| l.energy).unwrap_or(c.initial_energy),
         "iterations": c.log.len(),

@@ -2,6 +2,8 @@
 //! with [`Symmetry::expand`]: test and benchmark input for the hierarchy builder.
 
 use crate::geom::{Obb, Symmetry, Vec3};
+use crate::structure::builder::{build_hierarchy, BuildOptions};
+use crate::structure::{Part, Shape};
 use nalgebra::Rotation3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,6 +20,16 @@ pub struct SyntheticShape {
 }
 
 impl SyntheticShape {
+    /// A [`Shape`] of these boxes (part i = box i) with the hierarchy the builder finds
+    /// for them, of category `chair`: test and example input for composition.
+    pub fn to_shape(&self, id: &str) -> Shape {
+        let hierarchy = build_hierarchy(&self.boxes, &BuildOptions::default());
+        let parts = self.boxes.iter().copied().map(Part::from_obb).collect();
+        let mut shape = Shape::new(id, parts, Some(hierarchy));
+        shape.category = Some("chair".into());
+        shape
+    }
+
     fn push(&mut self, b: Obb) -> usize {
         self.boxes.push(b);
         self.boxes.len() - 1

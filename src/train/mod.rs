@@ -10,12 +10,13 @@ pub mod losses;
 pub mod noise;
 mod plot;
 mod run;
-pub mod synthetic;
+pub use crate::model::synthetic;
 
+pub use crate::model::fit_normalizer;
 pub use data::Tree;
 pub use eval::{adjustment_floor, evaluate, EvalReport};
 pub use noise::NoiseConfig;
-pub use run::{bench, fit_normalizer, train, BenchReport, LogRow, TrainOptions, TrainOutcome};
+pub use run::{bench, train, BenchReport, LogRow, TrainOptions, TrainOutcome};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

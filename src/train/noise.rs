@@ -34,7 +34,7 @@ pub struct NoiseConfig {
     /// Largest distance the second group moves, relative to the scale (uniform up to it).
     pub merge_distance: f64,
     /// Largest box noise level of merged samples (uniform up to it), in the units of
-    /// [`crate::bench::structmerge::perturb_box`].
+    /// [`crate::geom::noise::perturb_box`].
     pub merge_noise: f64,
     /// Corrector stage: largest relative scale change of a group in a cross-shape sample
     /// ([`crossed`]).
@@ -163,8 +163,8 @@ fn perturb_symmetry(sym: &Symmetry, dir_sd: f64, point_sd: f64, rng: &mut impl R
 /// groups with it), every box perturbed at a level up to `merge_noise`. `None` for a tree with
 /// fewer than two parts.
 pub fn merged(tree: &Tree, cfg: &NoiseConfig, scale: f64, rng: &mut impl Rng) -> Option<(Tree, Tree)> {
-    use crate::bench::structmerge::{perturb_box, random_direction};
-    use crate::compose::init::induced_hierarchy;
+    use crate::geom::noise::{perturb_box, random_direction};
+    use crate::structure::induced_hierarchy;
     let n = tree.boxes.len();
     if n < 2 {
         return None;
@@ -240,8 +240,8 @@ fn stretched(b: &Obb, d: &Vec3, c: &Vec3, t: &Vec3) -> Obb {
 /// groups' induced subtrees joined under a new root. `None` when either tree has no upper or
 /// no lower parts.
 pub fn crossed(t: &Tree, u: &Tree, cfg: &NoiseConfig, rng: &mut impl Rng) -> Option<(Tree, Tree)> {
-    use crate::bench::structmerge::perturb_box;
-    use crate::compose::init::induced_hierarchy;
+    use crate::geom::noise::perturb_box;
+    use crate::structure::induced_hierarchy;
     let split = |tr: &Tree| -> Option<(Vec<usize>, Vec<usize>)> {
         let h = cut_height(&tr.boxes)?;
         let (up, low): (Vec<usize>, Vec<usize>) =

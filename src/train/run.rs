@@ -12,8 +12,8 @@ use super::losses::{self, BatchLoss, Terms};
 use super::noise;
 use super::{epoch_rng, plot, Stage, TrainConfig};
 use crate::error::{read_text, write_file, Error, Result};
-use crate::model::{symparams, Model, ModelConfig, Normalizer, TreeRef, BOX_SIZE, SYM_SIZE};
-use crate::structure::{Node, NodeId};
+use crate::model::{fit_normalizer, Model, ModelConfig, TreeRef};
+use crate::structure::NodeId;
 
 const STATE_FORMAT: &str = "scores-train-state";
 const STATE_VERSION: u32 = 1;
@@ -170,29 +170,6 @@ fn read_log_csv(path: &Path) -> Result<Vec<LogRow>> {
         });
     }
     Ok(rows)
-}
-
-/// Normaliser fitted to the leaf boxes and symmetry nodes of the training trees.
-pub fn fit_normalizer(trees: &[Tree]) -> Normalizer {
-    let mut b = Vec::new();
-    let mut s = Vec::new();
-    for t in trees {
-        let h = &t.hierarchy;
-        for id in h.post_order() {
-            match h.nodes[id] {
-                Node::Leaf { part } => {
-                    let p: [f32; BOX_SIZE] = t.boxes[part].to_params().map(|v| v as f32);
-                    b.push(p);
-                }
-                Node::Sym { .. } => {
-                    let p: [f32; SYM_SIZE] = symparams::encode(h, &t.boxes, id).unwrap();
-                    s.push(p);
-                }
-                Node::Adj { .. } => {}
-            }
-        }
-    }
-    Normalizer::fit(&b, &s)
 }
 
 fn params_of(model: &Model, stage: Stage) -> Vec<(String, candle_core::Var)> {

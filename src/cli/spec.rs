@@ -1,16 +1,9 @@
-//! Parsing of composition inputs as written on the command line:
+//! Composition inputs as written on the command line (the jobs take them parsed):
 //! `--source file.json:0,3,5` and `--offset b=dx,dy,dz` (sources named a, b, c... in order).
 
-use crate::error::{Error, Result};
-use crate::geom::Vec3;
-use std::path::PathBuf;
-
-/// `path[:i,j,k]`: a shape file and the parts to take (all when no list is given).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SourceSpec {
-    pub path: PathBuf,
-    pub parts: Option<Vec<usize>>,
-}
+use scores::error::{Error, Result};
+use scores::geom::Vec3;
+use scores::jobs::compose::SourceSpec;
 
 pub fn parse_source(spec: &str) -> Result<SourceSpec> {
     let bad = |m: &str| Error::invalid(format!("--source {spec:?}"), m.to_string());
@@ -130,6 +123,7 @@ pub fn parse_rotation(spec: &str, sources: usize) -> Result<(usize, nalgebra::Ma
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     #[test]
     fn rotations_parse() {

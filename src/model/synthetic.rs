@@ -3,7 +3,7 @@
 
 use rand::Rng;
 
-use super::data::Tree;
+use super::tree::Tree;
 use crate::geom::{Obb, Symmetry, Vec3};
 use crate::structure::{Hierarchy, Node};
 
@@ -65,7 +65,8 @@ pub fn random_tree(leaves: usize, rng: &mut impl Rng) -> Tree {
     }
     h.root = units[0];
     Tree {
-        boxes,
+        // Labelled as training data from shapes is (and as composition labels its boxes).
+        boxes: boxes.iter().map(super::tree::canonical_box).collect(),
         hierarchy: h.compacted(),
     }
 }

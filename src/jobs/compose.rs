@@ -1,9 +1,9 @@
 //! The whole composition job as one call: load sources and model, assemble, optimise, move the
 //! real part geometry, and write every result file (what `scores compose` runs).
 
-use super::init::{assemble, Source};
-use super::optimize::{compose, ComposeOptions, Composition};
-use super::spec::SourceSpec;
+use crate::compose::compose_assembly;
+use crate::compose::init::{assemble, Source};
+use crate::compose::optimize::{Change, ComposeOptions, Composition};
 use crate::compose::resample::{energy, NodeScorer};
 use crate::error::{write_file, Error, Result};
 use crate::geom::Vec3;
@@ -54,6 +54,13 @@ pub const OUTPUT_FILES: &[&str] = &[
     "log.png",
     "report.json",
 ];
+
+/// `path[:i,j,k]`: a shape file and the parts to take (all when no list is given).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceSpec {
+    pub path: PathBuf,
+    pub parts: Option<Vec<usize>>,
+}
 
 #[derive(Debug, Clone)]
 pub struct ComposeJob {
@@ -159,6 +166,8 @@ pub struct ComposeReport {
     pub removed: Vec<PartReport>,
     /// Every kept re-synthesis or structural edit, in words (why parts were added or removed).
     pub changes: Vec<String>,
+    /// The same changes as data, with their evidence.
+    pub structural_changes: Vec<Change>,
     /// Degrees each source was turned about the up axis by `auto_orient` (0 for the others).
     pub orientation_degrees: Vec<f64>,
     pub initial_energy: f64,
@@ -173,8 +182,8 @@ pub struct ComposeReport {
     /// Gaps between adjacent parts before and after docking (when enabled).
     pub docking: Option<DockingReport>,
     /// How the sources were attached at their seams (when they were).
-    pub attachment: Option<super::attach::AttachReport>,
-    pub log: Vec<super::optimize::IterationLog>,
+    pub attachment: Option<crate::compose::attach::AttachReport>,
+    pub log: Vec<crate::compose::optimize::IterationLog>,
 }
 
 /// The turn about the up axis (0, 90, 180 or 270 degrees) under which the model gives `shape`
@@ -203,8 +212,17 @@ pub fn orient_by_prior(model: &Model, shape: &Shape, scale: f64) -> Result<(Matr
     Ok((r, degrees))
 }
 
-/// Loads, composes and writes everything; returns the composition and its report.
+/// Loads the model named by the job, then [`run_with_model`].
 pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
+    check_job(job)?;
+    let model = Model::load(&job.model_dir)?;
+    run_with_model(job, &model)
+}
+
+/// Loads the sources, composes them with `model` (loaded once by the caller, e.g. a server or
+/// a batch of jobs; `job.model_dir` names where it came from, for messages and so that it is
+/// never written over), and writes every result file; returns the composition and its report.
+pub fn run_with_model(job: &ComposeJob, model: &Model) -> Result<(Composition, ComposeReport)> {
     let start = std::time::Instant::now();
     check_job(job)?;
     let protected = protected_inputs(job);
@@ -227,7 +245,6 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             )
         })?;
     }
-    let model = Model::load(&job.model_dir)?;
     let shapes: Vec<Shape> = job
         .sources
         .iter()
@@ -272,7 +289,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
             rotations.push(given.into_iter().fold(Matrix3::identity(), |acc, r| r * acc));
             orientation_degrees.push(0.0);
         } else if job.auto_orient {
-            let (r, degrees) = orient_by_prior(&model, shape, scale_of(shape))?;
+            let (r, degrees) = orient_by_prior(model, shape, scale_of(shape))?;
             rotations.push(r);
             orientation_degrees.push(degrees);
         } else {
@@ -299,11 +316,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         ),
         other => other,
     })?;
-    let options = ComposeOptions {
-        single_source: job.options.single_source || job.sources.len() == 1,
-        ..job.options.for_assembly(&assembly)
-    };
-    let composition = compose(&model, &assembly.shape, &options)?;
+    let composition = compose_assembly(model, &assembly, &job.options)?;
 
     let dir = stage.path();
     let folders: Vec<Option<PathBuf>> = job
@@ -323,7 +336,7 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         .collect();
     let mut result = composition.shape.clone();
     let mut meshes = transfer_meshes(&mut result, &geometry, dir)?;
-    let (retrieval, docking) = fill_and_dock(job, dir, &model, &mut result, &geometry, &mut meshes)?;
+    let (retrieval, docking) = fill_and_dock(job, dir, model, &mut result, &geometry, &mut meshes)?;
     let mut input = assembly.shape.clone();
     transfer_meshes(&mut input, &geometry, &dir.join("input"))?;
     for p in input.parts.iter_mut() {
@@ -394,7 +407,8 @@ pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
         removed: (0..removed_shape.parts.len())
             .map(|i| part_report(&removed_shape, i))
             .collect(),
-        changes: composition.changes.clone(),
+        changes: composition.changes.iter().map(ToString::to_string).collect(),
+        structural_changes: composition.changes.clone(),
         orientation_degrees,
         initial_energy: composition.initial_energy,
         final_energy: composition
