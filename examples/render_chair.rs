@@ -1,5 +1,6 @@
 //! Renders the synthetic sample chair: `cargo run --release --example render_chair -- out.png`.
-//! Draws the 3/4, front, side and top views side by side, coloured by part.
+//! Draws the 3/4, front, side and top views side by side, coloured by part, and checks that
+//! the chair shows.
 
 use scores::render::{render_shape, sample_chair, save_png, RenderOptions, View};
 
@@ -16,6 +17,15 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let img = render_shape(&sample_chair(), None, &opts)?;
+    // The chair covers a good part of every panel: count pixels unlike the background corner.
+    let background = &img.pixels[..3];
+    let drawn = img.pixels.chunks(3).filter(|p| p != &background).count();
+    let share = drawn as f64 / (img.width * img.height) as f64;
+    anyhow::ensure!(
+        share > 0.05,
+        "only {:.1}% of the picture shows the chair",
+        share * 100.0
+    );
     save_png(&img, out.as_ref())?;
     println!("wrote {out} ({}x{})", img.width, img.height);
     Ok(())

@@ -11,7 +11,9 @@ pub enum Error {
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file or folder that could not be read or written.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
@@ -19,17 +21,26 @@ pub enum Error {
     /// `place` says where (a line, a byte offset, a JSON path, a shape index...).
     #[error("{path}: {place}: {message}")]
     Parse {
+        /// The malformed file.
         path: PathBuf,
+        /// Where in the file: a line, a byte offset, a JSON path, a shape index...
         place: String,
+        /// What is wrong there.
         message: String,
     },
     /// A value is well-formed but geometrically or structurally invalid
     /// (NaN, degenerate box, hierarchy that does not cover its parts...).
     #[error("{context}: {message}")]
-    Invalid { context: String, message: String },
+    Invalid {
+        /// What the value is or where it came from (an option, a shape, a part...).
+        context: String,
+        /// What is wrong with it.
+        message: String,
+    },
 }
 
 impl Error {
+    /// An [`Error::Io`] for `path`.
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.as_ref().to_path_buf(),
@@ -37,6 +48,7 @@ impl Error {
         }
     }
 
+    /// An [`Error::Parse`] at `place` in the file `path`.
     pub fn parse(path: impl AsRef<Path>, place: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Parse {
             path: path.as_ref().to_path_buf(),
@@ -45,6 +57,7 @@ impl Error {
         }
     }
 
+    /// An [`Error::Invalid`] with its context and message.
     pub fn invalid(context: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Invalid {
             context: context.into(),

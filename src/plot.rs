@@ -19,13 +19,21 @@ use crate::io::export::Rgb;
 use crate::render::{save_png, RgbImage};
 
 // Okabe–Ito colours: distinguishable with the common colour-vision deficiencies.
+/// Okabe–Ito black.
 pub const BLACK: Rgb = [0, 0, 0];
+/// Okabe–Ito orange.
 pub const ORANGE: Rgb = [230, 159, 0];
+/// Okabe–Ito sky blue.
 pub const SKY_BLUE: Rgb = [86, 180, 233];
+/// Okabe–Ito bluish green.
 pub const GREEN: Rgb = [0, 158, 115];
+/// Okabe–Ito yellow: pale on white, so the last of [`SERIES_COLORS`].
 pub const YELLOW: Rgb = [240, 228, 66];
+/// Okabe–Ito blue: the first of [`SERIES_COLORS`].
 pub const BLUE: Rgb = [0, 114, 178];
+/// Okabe–Ito vermillion.
 pub const VERMILLION: Rgb = [213, 94, 0];
+/// Okabe–Ito reddish purple.
 pub const PURPLE: Rgb = [204, 121, 167];
 
 /// Colours given in turn to series without their own (Okabe–Ito; pale yellow last, as it is
@@ -43,26 +51,37 @@ const LIGHT_GRID: RGBColor = RGBColor(242, 242, 242);
 /// data points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LegendPos {
+    /// The corner whose legend box covers the fewest points and line samples.
     #[default]
     Auto,
+    /// Top right corner of the plot area.
     UpperRight,
+    /// Top left corner of the plot area.
     UpperLeft,
+    /// Bottom right corner of the plot area.
     LowerRight,
+    /// Bottom left corner of the plot area.
     LowerLeft,
+    /// No legend.
     Hidden,
 }
 
 /// One line of a [`LineChart`]. An empty name keeps it out of the legend.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Series {
+    /// Legend text (with a note of any points left out); empty: not in the legend.
     pub name: String,
+    /// `(x, y)` points, joined in the given order. NaN/infinite ones (and y ≤ 0 on a log axis)
+    /// are left out and break the line; a point left alone is drawn as a dot.
     pub points: Vec<(f64, f64)>,
     /// `None`: the next unused colour of [`SERIES_COLORS`].
     pub color: Option<Rgb>,
+    /// Dashed instead of solid line (lone points are dots either way).
     pub dashed: bool,
 }
 
 impl Series {
+    /// A solid line in the next unused palette colour.
     pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
         Series {
             name: name.into(),
@@ -71,11 +90,13 @@ impl Series {
         }
     }
 
+    /// Sets the colour instead of taking the next one of the palette.
     pub fn color(mut self, color: Rgb) -> Self {
         self.color = Some(color);
         self
     }
 
+    /// Draws the line dashed.
     pub fn dashed(mut self) -> Self {
         self.dashed = true;
         self
@@ -85,11 +106,17 @@ impl Series {
 /// Lines over a shared x axis, linear or log10 y.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LineChart {
+    /// Bold text above the plot; empty: none.
     pub title: String,
+    /// Text under the x axis; empty: none.
     pub x_label: String,
+    /// Text beside the y axis; empty: none.
     pub y_label: String,
+    /// Log10 y axis with ticks at decades (labelled with the values); y ≤ 0 is left out.
     pub log_y: bool,
+    /// The lines, drawn in order (later ones on top).
     pub series: Vec<Series>,
+    /// Where the legend goes; there is none when no series has a name.
     pub legend: LegendPos,
     /// Width and height in pixels.
     pub size: (u32, u32),
@@ -113,13 +140,18 @@ impl Default for LineChart {
 /// standard deviation) belong to category `i`. Empty `errors`: no error bars.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BarSeries {
+    /// Legend text; empty: not in the legend.
     pub name: String,
+    /// Bar height per category (bars grow from 0); NaN/infinite values are not drawn.
     pub values: Vec<f64>,
+    /// ± half-length per category, not negative; a NaN/infinite one draws no error bar.
     pub errors: Vec<f64>,
+    /// `None`: the next unused colour of [`SERIES_COLORS`].
     pub color: Option<Rgb>,
 }
 
 impl BarSeries {
+    /// Bars without error bars in the next unused palette colour.
     pub fn new(name: impl Into<String>, values: Vec<f64>) -> Self {
         BarSeries {
             name: name.into(),
@@ -128,11 +160,13 @@ impl BarSeries {
         }
     }
 
+    /// Sets the error bars: one non-negative ± half-length per category.
     pub fn errors(mut self, errors: Vec<f64>) -> Self {
         self.errors = errors;
         self
     }
 
+    /// Sets the colour instead of taking the next one of the palette.
     pub fn color(mut self, color: Rgb) -> Self {
         self.color = Some(color);
         self
@@ -143,12 +177,19 @@ impl BarSeries {
 /// (e.g. mean error ± std per method and data set).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BarChart {
+    /// Bold text above the plot; empty: none.
     pub title: String,
+    /// Text under the category names; empty: none.
     pub x_label: String,
+    /// Text beside the y axis; empty: none.
     pub y_label: String,
+    /// Group names along the x axis, in order; every series has one value per category.
     pub categories: Vec<String>,
+    /// One bar per series in each group, left to right in this order.
     pub series: Vec<BarSeries>,
+    /// Where the legend goes; there is none when no series has a name.
     pub legend: LegendPos,
+    /// Width and height in pixels (200x150 ..= 16384x16384).
     pub size: (u32, u32),
 }
 
@@ -167,6 +208,7 @@ impl Default for BarChart {
 }
 
 impl LineChart {
+    /// An empty chart with this title: linear y, legend placed automatically, [`DEFAULT_SIZE`].
     pub fn new(title: impl Into<String>) -> Self {
         LineChart {
             title: title.into(),
@@ -313,6 +355,7 @@ impl LineChart {
 }
 
 impl BarChart {
+    /// An empty chart with this title: legend placed automatically, [`DEFAULT_SIZE`].
     pub fn new(title: impl Into<String>) -> Self {
         BarChart {
             title: title.into(),

@@ -150,10 +150,11 @@ fn no_vq_is_trained_and_scored_without_the_codebook_prior() {
 fn the_committed_baseline_and_ablations_load() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let dae = root.join("baselines/global-dae");
-    if !dae.join("model.safetensors").exists() {
-        eprintln!("no committed baseline; skipped");
-        return;
-    }
+    assert!(
+        dae.join("model.safetensors").exists(),
+        "no committed baseline at {}",
+        dae.display()
+    );
     let g = GlobalDae::load(&dae).unwrap();
     assert_eq!(g.model.config.ablations, Ablations::global_dae());
     for (name, want) in [

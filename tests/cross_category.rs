@@ -1,6 +1,6 @@
 //! Cross-category composition on real ShapeAssembly shapes (the paper's chair + table merge):
 //! a table top on chair legs with the PartNet table model, and a chair's seat and back on
-//! table legs with the PartNet chair model. Skipped when the shared data is missing.
+//! table legs with the PartNet chair model. Needs the shared data (see `scores::shared_data_for_test`).
 
 use scores::compose::optimize::ComposeOptions;
 use scores::geom::contact::{box_distance, ContactGraph};
@@ -24,11 +24,7 @@ fn model(name: &str) -> PathBuf {
 
 /// The two sources converted from their programs and saved as shape files in `dir`.
 fn sources(dir: &Path) -> Option<(PathBuf, PathBuf, PathBuf)> {
-    let data = scores::shared_data_dir().join("shapeassembly");
-    if !data.is_dir() {
-        eprintln!("skipped: {} is missing", data.display());
-        return None;
-    }
+    let data = scores::shared_data_for_test("shapeassembly")?;
     let save = |rel: &str, id: &str, cat: &str| {
         let shape = convert_file(data.join(rel), id, Some(cat)).unwrap().shape;
         let path = dir.join(format!("{id}.json"));

@@ -35,10 +35,11 @@ fn dataset(dir: &Path) {
 #[test]
 fn evolve_writes_generations_resumes_and_refuses_to_overwrite() {
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
-    if !model.join("config.json").exists() {
-        eprintln!("skipping: no model at {}", model.display());
-        return;
-    }
+    assert!(
+        model.join("config.json").exists(),
+        "no model at {}",
+        model.display()
+    );
     let tmp = tempfile::tempdir().unwrap();
     dataset(&tmp.path().join("data"));
     let model = model.to_str().unwrap();

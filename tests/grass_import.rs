@@ -1,4 +1,4 @@
-//! The GRASS importer on the real chairs (skipped when the shared data is missing).
+//! The GRASS importer on the real chairs (needs the shared data: fails without it unless SCORES_SKIP_DATA_TESTS is set).
 
 use scores::geom::Vec3;
 use scores::io::grass::{self, GrassData};
@@ -7,13 +7,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn grass_dir() -> Option<PathBuf> {
-    let dir = scores::shared_data_dir().join("grass-chairs");
-    if dir.join(grass::OP_FILE).exists() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: {} not found", dir.display());
-        None
-    }
+    scores::shared_data_for_test(&format!("grass-chairs/{}", grass::OP_FILE))
+        .map(|f| f.parent().unwrap().to_path_buf())
 }
 
 /// Source box `slot` of shape `shape`, with axes normalised the way the importer must.

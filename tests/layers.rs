@@ -26,7 +26,14 @@ const LAYERS: &[(&str, u32)] = &[
 ];
 
 /// Items of the crate root every layer may use.
-const ROOT_ITEMS: &[&str] = &["Error", "Result", "shared_data_dir", "self"];
+const ROOT_ITEMS: &[&str] = &[
+    "Error",
+    "Result",
+    "shared_data_dir",
+    "shared_data_for_test",
+    "SKIP_DATA_TESTS",
+    "self",
+];
 
 fn layer_of(module: &str) -> Option<u32> {
     LAYERS.iter().find(|(m, _)| *m == module).map(|(_, l)| *l)

@@ -430,15 +430,15 @@ fn roc_auc_counts_pairs() {
 }
 
 /// Real GRASS chairs through the batched networks: plan sizes, a training step and VQ errors
-/// of many candidate hierarchies (skipped when the shared data is missing).
+/// of many candidate hierarchies (needs the shared data).
 #[test]
 fn grass_chairs_run_through_the_networks() {
     use scores::io::grass::{self, GrassData};
-    let dir = scores::shared_data_dir().join("grass-chairs");
-    if !dir.join(grass::OP_FILE).exists() {
-        eprintln!("skipped: {} not found", dir.display());
+    let Some(dir) = scores::shared_data_for_test(&format!("grass-chairs/{}", grass::OP_FILE))
+        .map(|f| f.parent().unwrap().to_path_buf())
+    else {
         return;
-    }
+    };
     let data = GrassData::read(&dir).unwrap();
     let shapes: Vec<_> = (0..48).map(|i| data.decode(i).unwrap().shape).collect();
     let (trees, skipped) = scores::train::data::trees_of(&shapes).unwrap();

@@ -148,11 +148,10 @@ fn made_up_benchmark_with_broken_models() {
 #[cfg(unix)]
 #[test]
 fn real_models_of_every_category_import_with_meshes() {
-    let input = scores::shared_data_dir().join("psb");
-    if !input.join("off").exists() {
-        eprintln!("skipping: {} not found", input.display());
+    let Some(input) = scores::shared_data_for_test("psb/off").map(|off| off.parent().unwrap().to_path_buf())
+    else {
         return;
-    }
+    };
     let tmp = tempfile::tempdir().unwrap();
     let sample = tmp.path().join("psb");
     let models = ["61", "70", "101", "113", "150", "156"];

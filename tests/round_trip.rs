@@ -6,11 +6,9 @@ use scores::io::{self, DatasetIndex, ImportOptions, Split};
 
 #[test]
 fn grass_export_obj_import_gives_the_same_boxes() {
-    let data = scores::shared_data_dir().join("grass-chairs");
-    if !data.exists() {
-        eprintln!("skipped: {} is missing", data.display());
+    let Some(data) = scores::shared_data_for_test("grass-chairs") else {
         return;
-    }
+    };
     let tmp = tempfile::tempdir().unwrap();
     let ds = tmp.path().join("grass");
     io::grass::import(&data, &ds, &ImportOptions::default()).unwrap();

@@ -11,10 +11,11 @@ use std::process::Command;
 #[test]
 fn a_scan_missing_a_leg_is_completed_and_bad_scans_are_named() {
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
-    if !model.join("config.json").exists() {
-        eprintln!("skipping: no model at {}", model.display());
-        return;
-    }
+    assert!(
+        model.join("config.json").exists(),
+        "no model at {}",
+        model.display()
+    );
     let tmp = tempfile::tempdir().unwrap();
     let boxes = chair(false).boxes;
     let h = build_hierarchy(&boxes, &BuildOptions::default());

@@ -397,13 +397,7 @@ impl WithId for Shape {
 }
 
 fn data_dir() -> Option<PathBuf> {
-    let d = scores::shared_data_dir().join("shapeassembly");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("skipping: {} is missing", d.display());
-        None
-    }
+    scores::shared_data_for_test("shapeassembly")
 }
 
 /// Every `step`-th program of each category.

@@ -14,11 +14,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// Settings of set evolution: how many crossovers a generation makes and what a child must pass.
 #[derive(Debug, Clone)]
 pub struct EvolveOptions {
     /// Crossovers per generation (two children each).
     pub offspring: usize,
+    /// Seed for picking parents and pieces; each generation mixes in its number.
     pub seed: u64,
+    /// Composition settings for each child; its seed is varied per generation and child.
     pub compose: ComposeOptions,
     /// A child is plausible when its mean internal node error is at most this quantile of the
     /// founders' errors (1 = the worst founder's).
@@ -49,28 +52,40 @@ impl Default for EvolveOptions {
 /// One member of the population.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Member {
+    /// The shape, with its hierarchy; its id names the member (`g<generation>-<k><a|b>` for
+    /// children).
     pub shape: Shape,
     /// 0 for founders.
     pub generation: usize,
     /// Ids of the two parents (empty for founders).
     pub parents: Vec<String>,
+    /// Mean internal node error of the shape under the prior (lower is more plausible).
     pub mean_error: f64,
 }
 
 /// One crossover attempt and its verdict.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Attempt {
+    /// Generation the attempt belongs to (1 for the first).
     pub generation: usize,
+    /// Id the child has (or would have had), `g<generation>-<k><a|b>`.
     pub child: String,
+    /// Id of the host: the parent that keeps all but its replaced parts.
     pub parent_a: String,
+    /// Id of the donor: the parent whose piece is put in.
     pub parent_b: String,
     /// Parts of A replaced, and the parts of B put in their place.
     pub replaced: Vec<usize>,
+    /// Part indices of B put in place of `replaced` (empty when no child was made).
     pub inserted: Vec<usize>,
     /// `None` when no child was made.
     pub mean_error: Option<f64>,
+    /// Boxes of the child out of contact with the rest (0 when no child was made).
     pub floating: usize,
+    /// Least [`shape_distance`] from the child to the members and the children accepted before
+    /// it; `None` when no child was made.
     pub distance_to_population: Option<f64>,
+    /// Whether the child passed every test and joined the population.
     pub accepted: bool,
     /// Why it was refused (empty when accepted).
     pub reason: String,
@@ -79,6 +94,7 @@ pub struct Attempt {
 /// The population and the plausibility bar set by its founders.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Population {
+    /// Founders first, then accepted children in the order they were born.
     pub members: Vec<Member>,
     /// Mean internal node error a child must not exceed.
     pub bar: f64,
@@ -293,9 +309,14 @@ fn refused(generation: usize, id: &str, a: &Shape, b: &Shape, reason: &str) -> A
 /// after both are centred, as [`assemble`] centres sources).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Crossover {
+    /// Part indices of A kept in the child.
     pub keep_a: Vec<usize>,
+    /// Part indices of A's swapped substructure (all of A's parts not in `keep_a`).
     pub replaced: Vec<usize>,
+    /// Part indices of B's substructure put in their place.
     pub take_b: Vec<usize>,
+    /// Offset of B's parts, in shape units, that puts the centre of their bounds on the centre
+    /// of the replaced piece's bounds.
     pub offset_b: Vec3,
 }
 

@@ -19,11 +19,12 @@ use std::path::Path;
 /// Points with segment labels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scan {
+    /// Point positions, in the shape's units.
     pub points: Vec<Vec3>,
+    /// Segment label of each point, parallel to `points`.
     pub labels: Vec<u32>,
 }
 
-/// Reads a scan file (see the module docs).
 /// Most points a scan file may hold.
 pub const MAX_SCAN_POINTS: usize = 10_000_000;
 
@@ -179,16 +180,23 @@ pub fn sample_scan(shape: &Shape, missing: &[usize], density: f64, noise: f64, r
 /// One scan-completion trial of the benchmark.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ScanTrial {
+    /// Id of the true shape scanned.
     pub shape: String,
     /// "missing-lowest" (the box reaching lowest, a leg on chairs, left unscanned) or "complete".
     pub case: String,
+    /// Placed boxes of the truth (symmetry instances included).
     pub truth_boxes: usize,
+    /// Placed boxes fitted to the scan's segments.
     pub fitted_boxes: usize,
+    /// Placed boxes after composition.
     pub output_boxes: usize,
+    /// Whether the output has as many placed boxes as the truth.
     pub restored: bool,
     /// [`crate::apps::evolve::shape_distance`] to the truth, of the fitted boxes and of the output.
     pub distance_fitted: f64,
+    /// [`crate::apps::evolve::shape_distance`] from the output to the truth.
     pub distance_output: f64,
+    /// Structural edits composition made, one line each (parts added, removed, re-synthesised).
     pub changes: Vec<String>,
 }
 

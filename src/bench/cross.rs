@@ -71,13 +71,18 @@ pub fn split_parts(shape: &Shape, rule: CutRule) -> (Vec<usize>, Vec<usize>) {
     (0..shape.parts.len()).partition(|&i| shape.parts[i].obb.center.y >= h)
 }
 
+/// Settings of the cross-shape benchmark: which pairs, how they are cut, composed and scored.
 #[derive(Debug, Clone)]
 pub struct CrossOptions {
+    /// Most pairs to draw (or shapes to compose in place).
     pub pairs: usize,
+    /// Seed for drawing the pairs ([`pick_pairs`]).
     pub seed: u64,
+    /// Where each shape is cut into upper and lower parts.
     pub cut: CutRule,
     /// Composition settings; each pair composes with `seed + pair index`.
     pub compose: ComposeOptions,
+    /// Tolerances of the scorecards of input and output.
     pub scorecard: ScorecardOptions,
     /// Dock the composed boxes (the least-squares gap closing `scores compose` runs after the
     /// optimisation) before scoring the output; `None` scores the optimiser's boxes as they are.
@@ -107,9 +112,13 @@ impl Default for CrossOptions {
 /// One merge to make: the upper parts of shape `a` with the lower parts of shape `b`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct PairSpec {
+    /// Index of shape A, which gives its upper parts.
     pub a: usize,
+    /// Index of shape B, which gives its lower parts (equal to `a` in place).
     pub b: usize,
+    /// Part indices of A at or above its cut.
     pub upper: Vec<usize>,
+    /// Part indices of B below its cut.
     pub lower: Vec<usize>,
 }
 
@@ -157,17 +166,29 @@ pub fn pick_pairs(shapes: &[Shape], opts: &CrossOptions) -> Vec<PairSpec> {
 /// Scores and bookkeeping of one merge.
 #[derive(Debug, Clone, Serialize)]
 pub struct PairResult {
+    /// Index of the pair in the list run; the composition seed is `compose.seed` plus it.
     pub pair: usize,
+    /// Id of shape A (upper parts).
     pub shape_a: String,
+    /// Id of shape B (lower parts); `#2` is appended when it is A itself.
     pub shape_b: String,
+    /// Parts taken from A.
     pub upper_parts: usize,
+    /// Parts taken from B.
     pub lower_parts: usize,
+    /// Scorecard of the assembled input, before composition.
     pub input: Scorecard,
+    /// Scorecard of the composed output (docked first when [`CrossOptions::docking`] is set).
     pub output: Scorecard,
+    /// Composition energy of the assembled input.
     pub initial_energy: f64,
+    /// Composition energy after the last iteration (`initial_energy` when none ran).
     pub final_energy: f64,
+    /// Composition iterations run.
     pub iterations: usize,
+    /// Parts synthesis added.
     pub added: usize,
+    /// Parts synthesis removed.
     pub removed: usize,
     /// How far composition moved the kept input parts: the mean corner distance between each
     /// output part and the input part of the same provenance, relative to the input diagonal.
@@ -176,17 +197,22 @@ pub struct PairResult {
     /// the sources ([`crate::compose::attach::AttachReport`]), relative to the diagonal (0
     /// when the sources were not attached).
     pub seam_gap_before: f64,
+    /// Seam gap after attaching, relative to the diagonal (see `seam_gap_before`).
     pub seam_gap_after: f64,
     /// Whether composition kept the attached placement (see [`crate::compose::attach::AttachReport::applied`]).
     pub attached: bool,
+    /// Wall-clock time of the pair (assembly, composition, docking, scoring), in seconds.
     pub seconds: f64,
 }
 
 /// A merge with its shapes, for pictures and files.
 #[derive(Debug, Clone)]
 pub struct PairOutcome {
+    /// Scores and bookkeeping.
     pub result: PairResult,
+    /// The assembled input, id `pair<NNN>-input`.
     pub input: Shape,
+    /// The composed (and, if asked, docked) output, id `pair<NNN>-output`.
     pub output: Shape,
 }
 
@@ -313,7 +339,9 @@ pub fn run_pairs(
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Better {
+    /// Smaller values are better (errors, gaps, counts of faults).
     Lower,
+    /// Larger values are better (standing, support margin).
     Higher,
 }
 
@@ -321,32 +349,49 @@ pub enum Better {
 /// and the fractions of pairs where the output is better, worse, or the same.
 #[derive(Debug, Clone, Serialize)]
 pub struct MeasureSummary {
+    /// Name of the measure, as listed by [`measures`].
     pub name: String,
+    /// Which way is better.
     pub better: Better,
+    /// Mean over the inputs (NaN when no pair ran).
     pub mean_input: f64,
+    /// Mean over the outputs (NaN when no pair ran).
     pub mean_output: f64,
+    /// Standard error of `mean_input` (0 for one pair).
     pub sem_input: f64,
+    /// Standard error of `mean_output` (0 for one pair).
     pub sem_output: f64,
     /// Mean over the whole source shapes the pairs were drawn from: what real shapes score
     /// (NaN when not given).
     pub mean_sources: f64,
+    /// Fraction of pairs (0..=1) where the output is better than the input.
     pub improved: f64,
+    /// Fraction of pairs (0..=1) where the output is worse than the input.
     pub worse: f64,
+    /// Fraction of pairs (0..=1) where the two are the same within tolerance.
     pub unchanged: f64,
 }
 
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct CrossSummary {
+    /// Pairs that ran and were scored.
     pub pairs: usize,
+    /// Pairs that failed with an error.
     pub failed: usize,
+    /// Cut rule used.
     pub cut: CutRule,
+    /// Seed the pairs were drawn with.
     pub seed: u64,
+    /// Scorecard contact tolerance, relative to the diagonal.
     pub contact_tolerance: f64,
+    /// Scorecard ground tolerance, relative to the diagonal.
     pub ground_tolerance: f64,
+    /// Wall-clock time of the whole run as given to [`summarize`], in seconds.
     pub seconds: f64,
     /// Mean composition energy (total VQ error) before and after.
     pub mean_initial_energy: f64,
+    /// Mean [`PairResult::final_energy`].
     pub mean_final_energy: f64,
     /// Fraction of pairs where synthesis added or removed parts.
     pub resynthesized: f64,
@@ -354,6 +399,7 @@ pub struct CrossSummary {
     pub mean_part_shift: f64,
     /// Fraction of pairs whose attached placement composition kept.
     pub attached: f64,
+    /// One summary per measure of [`measures`], in that order.
     pub measures: Vec<MeasureSummary>,
 }
 

@@ -24,9 +24,13 @@ use serde::Serialize;
 pub struct EnergyCheckOptions {
     /// How far the lower parts are lowered, shares of the diagonal.
     pub drops: Vec<f64>,
+    /// Where shapes are cut into upper and lower parts.
     pub cut: CutRule,
+    /// Weights of the detachment and support terms in the full energy.
     pub weights: EnergyWeights,
+    /// Settings of the hierarchy inference each configuration is scored under.
     pub resample: ResampleOptions,
+    /// Seed of the hierarchy inference (the same for every configuration).
     pub seed: u64,
 }
 
@@ -46,15 +50,20 @@ impl Default for EnergyCheckOptions {
 /// and the whole.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Energy {
+    /// The prior's VQ error summed over the nodes of the inferred hierarchy.
     pub prior: f64,
+    /// The full energy: `prior` plus the weighted detachment and support terms.
     pub total: f64,
 }
 
 /// One shape: its energy as it is and with its lower parts lowered by each drop.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShapeEnergies {
+    /// Id of the shape.
     pub shape: String,
+    /// Energy of the shape as it is.
     pub original: Energy,
+    /// Energy with the lower parts lowered, one per drop, in the order of the drops.
     pub lowered: Vec<Energy>,
 }
 
@@ -62,11 +71,17 @@ pub struct ShapeEnergies {
 /// prior alone, and the mean relative change of each.
 #[derive(Debug, Clone, Serialize)]
 pub struct DropSummary {
+    /// How far the lower parts were lowered, share of the diagonal.
     pub drop: f64,
+    /// Shapes checked.
     pub shapes: usize,
+    /// Share of shapes (0..=1) whose full energy is higher lowered.
     pub worse_total: f64,
+    /// Share of shapes (0..=1) whose prior energy is higher lowered.
     pub worse_prior: f64,
+    /// Mean change of the full energy lowered, relative to the original's magnitude.
     pub mean_change_total: f64,
+    /// Mean change of the prior energy lowered, relative to the original's magnitude.
     pub mean_change_prior: f64,
 }
 
@@ -167,6 +182,7 @@ pub struct WeightFit {
     pub prior_worse: f64,
     /// The smallest weight scoring `coverage` of them worse.
     pub weight: f64,
+    /// The coverage asked for, clamped to 0..=1.
     pub coverage: f64,
 }
 

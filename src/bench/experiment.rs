@@ -18,8 +18,11 @@ use std::path::Path;
 
 /// A way of merging: a model (none = the unadjusted input) and composition options.
 pub struct Method<'a> {
+    /// Name in records, tables and chart legends.
     pub name: String,
+    /// The model composing; `None` scores the input unadjusted (the baseline).
     pub model: Option<&'a (dyn CompositionModel + Sync)>,
+    /// Composition settings; [`run`] replaces the seed per trial.
     pub options: ComposeOptions,
 }
 
@@ -27,20 +30,30 @@ pub struct Method<'a> {
 /// experiment's x value it belongs to.
 #[derive(Debug, Clone)]
 pub struct Trial {
+    /// Index of the shape in the shapes given to [`trials`].
     pub shape: usize,
+    /// The partition of the shape's parts into two groups.
     pub case: Case,
+    /// The corruption applied.
     pub setting: Setting,
+    /// The experiment's x value (a noise level, a distance, ...) the trial is summarised under.
     pub x: f64,
 }
 
 /// The record of one method on one trial.
 #[derive(Debug, Clone, Serialize)]
 pub struct Record {
+    /// [`Method::name`].
     pub method: String,
+    /// [`Trial::x`].
     pub x: f64,
+    /// Id of the shape.
     pub shape: String,
+    /// Index of the trial in the list run.
     pub trial: usize,
+    /// The corruption applied.
     pub setting: Setting,
+    /// Scores of input and output, and the run's bookkeeping.
     #[serde(flatten)]
     pub outcome: Outcome,
     /// The output has exactly the truth's number of boxes.
@@ -50,20 +63,30 @@ pub struct Record {
 /// Mean results of a method at one x value.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// [`Method::name`].
     pub method: String,
+    /// [`Trial::x`].
     pub x: f64,
+    /// Trials that ran (failed ones are left out of the means).
     pub trials: usize,
+    /// Trials that failed with an error.
     pub failed: usize,
+    /// Mean merge error of the input ([`crate::bench::merge::MergeScore::error`]).
     pub input_error: f64,
+    /// Mean merge error of the output.
     pub output_error: f64,
     /// Standard error of the mean output error.
     pub output_error_se: f64,
     /// Mean of output error / input error over trials with a non-zero input error.
     pub ratio: f64,
+    /// Share of trials (0..=1) whose output has exactly the truth's number of boxes.
     pub count_restored: f64,
     /// Share of trials whose structure came back ([`crate::bench::merge::structure_restored`]).
     pub restored: f64,
+    /// Mean seconds per trial.
     pub seconds: f64,
+    /// Mean merge error after each iteration (index 0 = the input); a trial that stopped early
+    /// counts with its last value.
     pub per_iteration: Vec<f64>,
 }
 
@@ -417,13 +440,17 @@ pub fn markdown_table(
 /// The settings of the four experiments.
 #[derive(Debug, Clone)]
 pub struct Plan {
+    /// Noise levels of the noise experiment, relative to the shape diagonal.
     pub noise_levels: Vec<f64>,
+    /// Distances of the distance experiment, relative to the shape diagonal.
     pub distances: Vec<f64>,
     /// Noise of the distance, iteration and flexible experiments.
     pub fixed_noise: f64,
     /// Distance of the noise, iteration and flexible experiments.
     pub fixed_distance: f64,
+    /// Re-synthesis thresholds (`eta_threshold`) of the flexible experiment, one method each.
     pub etas: Vec<f64>,
+    /// Corruptions of the flexible experiment, each run with every threshold.
     pub flex_cases: Vec<Flex>,
 }
 
@@ -447,6 +474,7 @@ impl Default for Plan {
 }
 
 impl Plan {
+    /// Settings of the noise experiment: x = each noise level, at the fixed distance, exact.
     pub fn noise_settings(&self) -> Vec<(f64, Setting)> {
         self.noise_levels
             .iter()
@@ -463,6 +491,7 @@ impl Plan {
             .collect()
     }
 
+    /// Settings of the distance experiment: x = each distance, at the fixed noise, exact.
     pub fn distance_settings(&self) -> Vec<(f64, Setting)> {
         self.distances
             .iter()
@@ -479,6 +508,7 @@ impl Plan {
             .collect()
     }
 
+    /// The fixed noise and distance with the given corruption.
     pub fn fixed_setting(&self, flex: Flex) -> Setting {
         Setting {
             noise: self.fixed_noise,

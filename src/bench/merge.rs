@@ -38,6 +38,7 @@ pub enum Pick {
 }
 
 impl Flex {
+    /// Short name for tables and file names: `exact`, `missing-<pick>` or `redundant-<pick>`.
     pub fn name(&self) -> String {
         match self {
             Flex::Exact => "exact".into(),
@@ -48,6 +49,7 @@ impl Flex {
 }
 
 impl Pick {
+    /// Short name: `random`, `lowest` or `highest`.
     pub fn name(&self) -> &'static str {
         match self {
             Pick::Random => "random",
@@ -64,6 +66,7 @@ pub struct Setting {
     pub noise: f64,
     /// Distance group b is moved away from group a, relative to the shape diagonal.
     pub distance: f64,
+    /// Whether a part is left out or duplicated.
     pub flex: Flex,
 }
 
@@ -72,7 +75,10 @@ pub struct Setting {
 /// provenance shape `"<id>#duplicate"`.
 #[derive(Debug, Clone)]
 pub struct Prepared {
+    /// The corrupted input the method merges, id `<shape>+<shape>`.
     pub input: Shape,
+    /// The uncorrupted assembly of the two groups (group a's parts first), with the shape's id;
+    /// for flexible settings its implied symmetry instances are parts of their own.
     pub truth: Shape,
 }
 
@@ -298,6 +304,7 @@ pub struct MergeScore {
     pub error: f64,
     /// Boxes of the truth (symmetry instances included).
     pub truth_boxes: usize,
+    /// Boxes of the output (symmetry instances included).
     pub output_boxes: usize,
     /// Truth boxes with no output box (after matching leftovers).
     pub missing: usize,
@@ -399,15 +406,20 @@ pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
 /// What one method made of one trial.
 #[derive(Debug, Clone, Serialize)]
 pub struct Outcome {
+    /// Score of the corrupted input.
     pub input: MergeScore,
+    /// Score of the method's output (the input itself for the unadjusted baseline).
     pub output: MergeScore,
     /// Merge error after each iteration (index 0 = the input), padded with the final value up
     /// to `iterations + 1` entries when the composition stopped early.
     pub per_iteration: Vec<f64>,
+    /// Parts synthesis added.
     pub parts_added: usize,
+    /// Parts synthesis removed.
     pub parts_removed: usize,
     /// The output has the truth's structure back: see [`structure_restored`].
     pub restored: bool,
+    /// Wall-clock time of the composition and scoring, in seconds (0 for the baseline).
     pub seconds: f64,
 }
 
@@ -510,6 +522,8 @@ pub struct SlotFrame<'a> {
 }
 
 impl<'a> SlotFrame<'a> {
+    /// Fits the frame of `output` against the truth of `p`: by provenance first, then again
+    /// after pairing each symmetry orbit's members with their nearest slots.
     pub fn fit(p: &'a Prepared, output: &Shape) -> Self {
         let mut slots: Vec<Option<usize>> = output.parts.iter().map(|q| stood_for(p, q)).collect();
         let orbit = symmetry_orbits(&p.truth);

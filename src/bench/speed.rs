@@ -71,10 +71,15 @@ impl StepTimes {
 /// Calls of each kind a composition made.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct CallCounts {
+    /// Scoring calls over more than one hierarchy (batches of inference candidates).
     pub scoring_calls: usize,
+    /// Hierarchies scored in those batches, summed.
     pub candidates_scored: usize,
+    /// Calls to the model's local adjustment.
     pub adjustments: usize,
+    /// Scoring calls over a single hierarchy (energy evaluations).
     pub rescorings: usize,
+    /// Calls to the model's substructure synthesis.
     pub syntheses: usize,
 }
 
@@ -85,6 +90,7 @@ pub struct Timed<'a> {
 }
 
 impl<'a> Timed<'a> {
+    /// Wraps `inner`, with all times and counts at zero.
     pub fn new(inner: &'a dyn CompositionModel) -> Self {
         Timed {
             inner,
@@ -152,21 +158,30 @@ impl CompositionModel for Timed<'_> {
 /// One benchmark input.
 #[derive(Debug, Clone)]
 pub struct SpeedCase {
+    /// Label in reports: the input's id, or for a merge the chair's id and its two groups.
     pub name: String,
     /// Which group of cases it belongs to (`compose30`, `merge5-8`).
     pub group: String,
+    /// The shape to compose.
     pub input: Shape,
+    /// Composition settings (see [`fixed_iterations`]).
     pub options: ComposeOptions,
 }
 
 /// Timing of one composition.
 #[derive(Debug, Clone, Serialize)]
 pub struct CaseTiming {
+    /// [`SpeedCase::name`] of the case.
     pub name: String,
+    /// [`SpeedCase::group`] of the case.
     pub group: String,
+    /// Parts of the input.
     pub parts: usize,
+    /// Iterations the composition ran (0 when it failed).
     pub iterations: usize,
+    /// Seconds per step.
     pub steps: StepTimes,
+    /// Calls per kind.
     pub calls: CallCounts,
     /// Why the composition failed (then the times are not counted).
     pub error: Option<String>,
@@ -208,15 +223,21 @@ pub fn profile(model: &dyn CompositionModel, cases: &[SpeedCase]) -> Vec<CaseTim
 /// Summary of the timings of one group of cases.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupSummary {
+    /// Name of the group ([`SpeedCase::group`]).
     pub group: String,
     /// Compositions that ran to the end (failed ones are left out of the numbers).
     pub cases: usize,
+    /// Compositions that failed with an error.
     pub failed: usize,
+    /// Median total time of a composition, in seconds (NaN when none ran to the end).
     pub median_seconds: f64,
+    /// Shortest total time, in seconds (NaN when none ran to the end).
     pub min_seconds: f64,
+    /// Longest total time, in seconds (NaN when none ran to the end).
     pub max_seconds: f64,
     /// Summed step times of all cases of the group, and their shares.
     pub steps: StepTimes,
+    /// `steps` as fractions of their total ([`StepTimes::shares`]).
     pub shares: StepTimes,
 }
 

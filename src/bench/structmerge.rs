@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::Path;
 
+/// Value of a suite file's `format` field.
 pub const SUITE_FORMAT: &str = "scores-structmerge";
+/// Version of the suite file format; [`Suite::load`] accepts only this one.
 pub const SUITE_VERSION: u32 = 1;
 /// At most this many partitions per shape (paper: 12).
 pub const MAX_PARTITIONS: usize = 12;
@@ -20,16 +22,24 @@ pub const MAX_PARTITIONS: usize = 12;
 /// One benchmark case: a shape's parts split into groups `a` and `b` (part indices).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Case {
+    /// Id of the shape.
     pub shape: String,
+    /// Part indices of the first group (never empty).
     pub a: Vec<usize>,
+    /// Part indices of the second group (never empty).
     pub b: Vec<usize>,
 }
 
+/// The benchmark's cases, as saved in a suite file (JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Suite {
+    /// Always [`SUITE_FORMAT`].
     pub format: String,
+    /// Always [`SUITE_VERSION`].
     pub version: u32,
+    /// Seed the partitions were drawn with.
     pub seed: u64,
+    /// The cases, grouped by shape in the order the shapes were given.
     pub cases: Vec<Case>,
 }
 
@@ -90,6 +100,7 @@ impl Suite {
         }
     }
 
+    /// Writes the suite as pretty-printed JSON.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         write_file(
             path,
@@ -99,6 +110,8 @@ impl Suite {
         )
     }
 
+    /// Reads a suite file; errors when it is not valid JSON, not this format and version, or a
+    /// case has an empty group.
     pub fn load(path: impl AsRef<Path>) -> Result<Suite> {
         let path = path.as_ref();
         let s: Suite = serde_json::from_str(&read_text(path)?)

@@ -1,6 +1,7 @@
 //! `scores complete`: scan completion. Fits a box to each segment of a labelled point scan,
 //! then composes the boxes like `scores compose` does with one source.
 
+use crate::cli::ModelArg;
 use anyhow::Context;
 use scores::apps::scan::{boxes_from_scan, read_scan};
 use scores::compose::optimize::ComposeOptions;
@@ -13,9 +14,8 @@ use std::path::PathBuf;
 /// The options `scores complete` and `scores bench scan` share.
 #[derive(clap::Args)]
 pub struct CompletionArgs {
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    pub model: PathBuf,
+    #[command(flatten)]
+    pub model: ModelArg,
     /// Re-synthesis threshold (1 = only rectify the fitted boxes, never add or remove parts).
     #[arg(long, default_value_t = 0.7)]
     pub eta: f64,
@@ -97,8 +97,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("fitting boxes to {}", args.scan.display()))?;
     let category = match args.category {
         Some(c) => Some(c),
-        None => Model::load(&args.common.model)
-            .with_context(|| format!("loading the model {}", args.common.model.display()))?
+        None => Model::load(&args.common.model.dir)
+            .with_context(|| format!("loading the model {}", args.common.model.dir.display()))?
             .config
             .category
             .clone(),
@@ -127,7 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // Composition centres its sources; the offset puts the result back in the scan's frame.
     let (lo, hi) = boxes.bounds();
     let job = ComposeJob {
-        model_dir: args.common.model,
+        model_dir: args.common.model.dir,
         sources: vec![SourceSpec {
             path: fitted.clone(),
             parts: None,

@@ -1,13 +1,13 @@
 use crate::cli::spec::{parse_offset, parse_rotation, parse_source};
+use crate::cli::ModelArg;
 use scores::compose::optimize::ComposeOptions;
 use scores::jobs::compose::{run as run_job, ComposeJob};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Trained model folder (from `scores train`).
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// A source: SHAPE.json[:i,j,k] (part indices; all parts when omitted). Repeat for each source.
     #[arg(long = "source", required = true)]
     sources: Vec<String>,
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     options.resample_options.candidates = args.candidates;
     options.resample_options.rounds = args.rounds;
     let job = ComposeJob {
-        model_dir: args.model,
+        model_dir: args.model.dir,
         sources,
         offsets,
         options,

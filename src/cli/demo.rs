@@ -1,5 +1,6 @@
 //! `scores demo`: the main job on the bundled data, end to end, in a few seconds.
 
+use crate::cli::ModelArg;
 use scores::compose::optimize::ComposeOptions;
 use scores::io::{self, DatasetIndex, ImportOptions, Split};
 use scores::jobs::compose::SourceSpec;
@@ -12,9 +13,8 @@ pub struct Args {
     /// Output folder (datasets are imported into it, one folder per composition).
     #[arg(short, long, default_value = "out/demo")]
     out: PathBuf,
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// Shared data folder (default: $SCORES_DATA or ../shared/data).
     #[arg(long)]
     data: Option<PathBuf>,
@@ -58,7 +58,7 @@ fn compose_pair(
     let (upper, _) = upper_and_lower(&sa);
     let (_, lower) = upper_and_lower(&sb);
     let job = ComposeJob {
-        model_dir: args.model.clone(),
+        model_dir: args.model.dir.clone(),
         sources: vec![
             SourceSpec {
                 path: a.to_path_buf(),

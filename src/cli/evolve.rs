@@ -1,5 +1,6 @@
 //! `scores evolve`: set evolution by crossover, generation by generation, resumable.
 
+use crate::cli::ModelArg;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use scores::apps::evolve::{attempts_csv, gallery, Attempt, EvolveOptions, Population};
@@ -16,9 +17,8 @@ pub struct Args {
     /// Dataset folder (index.json) the founders come from.
     #[arg(long)]
     data: PathBuf,
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// Founders: this many shapes of the split, drawn by the seed.
     #[arg(long, default_value_t = 8)]
     founders: usize,
@@ -67,8 +67,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         !(args.resume && args.force),
         "--resume and --force exclude each other"
     );
-    let model =
-        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let model = Model::load(&args.model.dir)
+        .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let opts = EvolveOptions {
         offspring: args.offspring,
         seed: args.seed,

@@ -14,6 +14,19 @@ mod spec;
 mod train;
 
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// The shipped chair model, the default of every `--model`.
+pub const DEFAULT_MODEL: &str = "models/chair";
+
+/// `--model DIR`: a trained model folder (from `scores train`), shared by every command that
+/// composes or scores shapes.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ModelArg {
+    /// Trained model folder (from `scores train`).
+    #[arg(long = "model", value_name = "DIR", default_value = DEFAULT_MODEL)]
+    pub dir: PathBuf,
+}
 
 #[derive(Parser)]
 #[command(

@@ -1,5 +1,6 @@
 //! `scores serve`: the interactive tool, a local web page for composing parts of two shapes.
 
+use crate::cli::ModelArg;
 use anyhow::Context;
 use scores::io::DatasetIndex;
 use scores::model::Model;
@@ -11,8 +12,8 @@ pub struct Args {
     /// Dataset folder (index.json) whose shapes the page offers.
     #[arg(long)]
     data: PathBuf,
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// Split offered: test, train or all.
     #[arg(long, default_value = "test")]
     split: String,
@@ -25,8 +26,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model =
-        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let model = Model::load(&args.model.dir)
+        .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let split = super::split_arg(&args.split)?;
     let mut shapes = index.load_shapes(&args.data, split)?;

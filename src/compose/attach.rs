@@ -41,6 +41,7 @@ pub struct Seam {
     pub on_part_face: FacePoint,
     /// The neighbour it touched, and which placed copy of it.
     pub lost_part: Provenance,
+    /// Which placed copy of the neighbour (0: its own box; else an implied symmetry instance).
     pub lost_instance: u32,
     /// The neighbour's box, placed as its source was in the assembly.
     pub lost: Obb,
@@ -55,9 +56,14 @@ pub struct Seam {
 /// a thin seat plate sinks 1 cm into a thick cushion, not half way through it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FacePoint {
+    /// The box axis (0, 1 or 2) the face is normal to.
     pub axis: usize,
+    /// Which of the two faces along `axis`: 1.0 or -1.0.
     pub side: f64,
+    /// Coordinates along the other two axes over their half lengths (-1..=1 on the face); 0
+    /// along `axis`.
     pub across: Vec3,
+    /// Distance outside the face, in world units (negative inside).
     pub depth: f64,
 }
 
@@ -180,15 +186,18 @@ impl Default for AttachOptions {
 /// that involve a chosen part), and which source each input part came from.
 #[derive(Debug, Clone, Default)]
 pub struct Attachment {
+    /// The seams of every source ([`source_seams`]).
     pub seams: Vec<Seam>,
     /// The source of every input part, by provenance.
     pub source_of: HashMap<Provenance, usize>,
+    /// Settings of the solve.
     pub options: AttachOptions,
 }
 
 /// Motion given to one source.
 #[derive(Debug, Clone, Serialize)]
 pub struct SourceMotion {
+    /// Index of the source (in the order given to `assemble`).
     pub source: usize,
     /// Translation, relative to the shape diagonal.
     pub translation: [f64; 3],
@@ -201,12 +210,15 @@ pub struct SourceMotion {
 /// What one solve did.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct AttachReport {
+    /// Seams recorded for the shape, matched or not.
     pub seams: usize,
     /// Seams whose part and a counterpart were found.
     pub matched: usize,
     /// Mean distance between the seam points and their targets, relative to the diagonal.
     pub residual_before: f64,
+    /// The same mean after the solve.
     pub residual_after: f64,
+    /// Motion of every source but the anchor (the lowest-numbered source, held still).
     pub motions: Vec<SourceMotion>,
     /// Whether composition kept the attached placement (it keeps whichever of attached,
     /// only settled, or as given has the lowest energy).
@@ -373,12 +385,15 @@ fn scale_freedom(shape: &Shape, part_source: &[Option<usize>], source: usize) ->
 pub struct SeamMatch {
     /// Index into [`Attachment::seams`].
     pub seam: usize,
+    /// Source of the seam's chosen part.
     pub source: usize,
     /// The placed box (index into [`Shape::placed_boxes`]) standing in for the left-out part.
     pub counterpart: usize,
+    /// Source of the counterpart.
     pub target_source: usize,
     /// The seam point on the chosen part and where it should be.
     pub p: Vec3,
+    /// Where `p` should be: the seam's contact point mapped onto the counterpart (world).
     pub q: Vec3,
     /// How much the seam counts (1 for a counterpart just like the left-out part).
     pub weight: f64,
@@ -565,7 +580,9 @@ fn mirrored(boxes: &[Obb], k: usize, centre: &Vec3, diag: f64) -> bool {
     error <= MIRROR_TOLERANCE * diag
 }
 
-/// See [`mirrored`].
+/// Mean corner distance (relative to the diagonal) within which a source's boxes count as
+/// mirror images of each other across a world-axis plane through its centre; mirror planes
+/// that two sources share are lined up by the solve.
 pub const MIRROR_TOLERANCE: f64 = 0.03;
 
 /// A point on the axis of a rotation group about the up axis whose parts all come from
@@ -806,9 +823,10 @@ fn stands(shape: &Shape, ground_tolerance: f64) -> (bool, f64) {
     (s.stands, s.margin)
 }
 
-/// When a shape does not stand ([`stands`] with `ground_tolerance`), stretches every leg-like
-/// part (a box whose longest axis points within 45 degrees of up and is at least 1.5 times
-/// its other sides) whose foot stops short of the floor, by at most `reach` of the diagonal,
+/// When a shape does not stand (its centre of mass is not over the support polygon of the box
+/// corners within `ground_tolerance` of the diagonal of its lowest point), stretches every
+/// leg-like part (a box whose longest axis points within 45 degrees of up and is at least 1.5
+/// times its other sides) whose foot stops short of the floor, by at most `reach` of the diagonal,
 /// down to it, its upper end kept in place; kept when the shape then stands better. Legs of
 /// one chair under the seat of another at a different height, or unequal legs in the data,
 /// otherwise leave the shape on two legs. A shape that stands is left alone. Symmetry copies

@@ -31,6 +31,7 @@ use crate::structure::{Hierarchy, NodeId};
 /// The global denoising autoencoder baseline.
 #[derive(Clone)]
 pub struct GlobalDae {
+    /// The model, trained with [`Ablations::global_dae`].
     pub model: Model,
 }
 

@@ -16,15 +16,25 @@ use crate::structure::{Hierarchy, Node, NodeId, Part, Shape};
 #[derive(Debug, Clone, PartialEq)]
 pub enum EditKind {
     /// Remove this part (it nearly coincides with another box).
-    Remove { part: usize },
+    Remove {
+        /// Index of the part in `Shape::parts`.
+        part: usize,
+    },
     /// Add instance 1 of `symmetry` (a reflection, or one step of a rotation) applied to
     /// placed box `source` (an index into [`Shape::placed_boxes`]): the missing member of a
     /// symmetric arrangement.
-    Complete { source: usize, symmetry: Symmetry },
+    Complete {
+        /// Index into [`Shape::placed_boxes`] of the box to reflect or turn.
+        source: usize,
+        /// The reflection or rotation whose instance 1 is the new box.
+        symmetry: Symmetry,
+    },
 }
 
+/// A proposed structural edit and how strongly the shape asks for it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Edit {
+    /// What the edit changes.
     pub kind: EditKind,
     /// How strongly the shape asks for the edit, in [0, 1]: for a completion, the share of the
     /// boxes (all of them for a reflection, those at the orbit's height for a rotation) that
@@ -52,7 +62,8 @@ fn overlap_ratio(a: &Obb, b: &Obb) -> f64 {
 pub const TWIN_DISSIMILARITY: f64 = 0.3;
 
 /// A part this close to another box ([`dissimilarity`]) is proposed for removal: the same part
-/// placed twice, not two neighbouring parts alike in shape (those differ by 0.15 and more; duplicates after noise and adjustment by 0.04 to 0.08).
+/// placed twice, not two neighbouring parts alike in shape (those differ by 0.15 and more;
+/// duplicates after noise and adjustment by 0.04 to 0.08).
 pub const DUPLICATE_DISSIMILARITY: f64 = 0.15;
 
 /// A completed part must be at least this far (centre to centre, relative to the shape
@@ -108,7 +119,8 @@ impl<'a> Landing<'a> {
     }
 }
 
-/// Share of `boxes` that `plane` maps onto a box ([`lands_on`]).
+/// Share of `boxes` (0..=1) whose image across `plane` lands on a box: within `reach` (corner
+/// distance) of it and a twin of it ([`dissimilarity`] under [`TWIN_DISSIMILARITY`]).
 pub fn coverage(boxes: &[Obb], plane: &Symmetry, reach: f64) -> f64 {
     let landing = Landing::new(boxes);
     let matched = boxes

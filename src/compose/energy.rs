@@ -32,6 +32,7 @@ pub struct EnergyWeights {
 
 /// The fitted weights (see the module docs).
 pub const DETACHMENT_WEIGHT: f64 = 60.0;
+/// Fitted weight of the support term ([`EnergyWeights::support`]).
 pub const SUPPORT_WEIGHT: f64 = 20.0;
 
 impl Default for EnergyWeights {

@@ -11,9 +11,14 @@ use nalgebra::Matrix3;
 /// and a uniform scale about its centroid, and an extra offset applied after centroid alignment.
 #[derive(Debug, Clone)]
 pub struct Source<'a> {
+    /// The shape the parts come from.
     pub shape: &'a Shape,
+    /// Indices into `shape.parts` of the parts taken (`None`: all); [`assemble`] refuses an
+    /// empty list, an index out of range or a repeated one.
     pub parts: Option<Vec<usize>>,
+    /// Where the source's centroid (the centre of its bounds) goes, after rotation and scaling.
     pub offset: Vec3,
+    /// Uniform scale about the centroid (must be positive).
     pub scale: f64,
     /// A rotation (orthogonal, determinant 1) about the centroid.
     pub rotation: Matrix3<f64>,
@@ -36,6 +41,8 @@ impl<'a> Source<'a> {
 /// source each came from, and the initial hierarchy.
 #[derive(Debug, Clone)]
 pub struct Assembly {
+    /// The chosen parts, placed, with the initial hierarchy; its id joins the sources' ids with
+    /// `+`.
     pub shape: Shape,
     /// Index of the source of every part.
     pub source_of: Vec<usize>,

@@ -24,7 +24,9 @@ pub struct Adjustment {
 /// A substructure decoded from scratch: boxes and a hierarchy over them.
 #[derive(Debug, Clone)]
 pub struct Substructure {
+    /// The decoded boxes, in the input's coordinates.
     pub boxes: Vec<Obb>,
+    /// A hierarchy over `boxes` (leaf `part`s index them).
     pub hierarchy: Hierarchy,
 }
 
@@ -47,8 +49,12 @@ pub trait CompositionModel: NodeScorer {
     }
 }
 
+/// Every setting of a composition: ranges are checked by [`ComposeOptions::validate`],
+/// defaults come from `ComposeOptions::default()`.
 #[derive(Debug, Clone)]
 pub struct ComposeOptions {
+    /// Most optimisation iterations (at most [`MAX_ITERATIONS`]; the structure pass comes on
+    /// top).
     pub iterations: usize,
     /// Re-synthesis threshold on eta (1 = exact composition: never re-synthesise).
     pub eta_threshold: f64,
@@ -59,6 +65,7 @@ pub struct ComposeOptions {
     /// Run local adjustment (off: boxes stay where they are, e.g. boxes fitted to a scan;
     /// only structural changes and re-synthesised substructures alter the shape).
     pub adjust: bool,
+    /// Settings of hierarchy inference (used when `resample` is on).
     pub resample_options: ResampleOptions,
     /// Stop when an iteration lowers the energy by less than this fraction.
     pub tolerance: f64,
@@ -67,6 +74,7 @@ pub struct ComposeOptions {
     pub match_distance: f64,
     /// Most substructures re-synthesised in one composition.
     pub max_resyntheses: usize,
+    /// Seed of the random draws of hierarchy inference.
     pub seed: u64,
     /// Keep the shape after every iteration in [`Composition::history`] (for benchmarks).
     pub keep_history: bool,
@@ -149,7 +157,10 @@ impl Default for ComposeOptions {
 /// Most iterations, candidates and rounds a composition accepts (each is far beyond what
 /// converges; the bound keeps a mistyped value from running for days).
 pub const MAX_ITERATIONS: usize = 10_000;
+/// Most candidate regroupings per round of hierarchy inference
+/// ([`ResampleOptions::candidates`]).
 pub const MAX_CANDIDATES: usize = 1_000;
+/// Most rounds of hierarchy inference ([`ResampleOptions::rounds`]).
 pub const MAX_ROUNDS: usize = 1_000;
 
 impl ComposeOptions {
@@ -228,26 +239,35 @@ impl ComposeOptions {
 /// One iteration's record.
 #[derive(Debug, Clone, Serialize)]
 pub struct IterationLog {
+    /// Iteration number from 0 (0 is the structure pass when there is one).
     pub iteration: usize,
     /// Energy after hierarchy inference.
     pub energy_hierarchy: f64,
     /// Energy after adjustment (the iteration's result).
     pub energy: f64,
+    /// Hierarchies scored by hierarchy inference (the current one included; 0 when it did
+    /// not run).
     pub candidates_scored: usize,
+    /// Structural changes kept in this iteration (0 or 1): a re-synthesis or structural edit.
     pub resynthesized_nodes: usize,
+    /// Wall time of hierarchy inference, in seconds.
     pub seconds_inference: f64,
+    /// Wall time of adjustment and the structural change, in seconds.
     pub seconds_adjustment: f64,
 }
 
 /// The result of a composition.
 #[derive(Debug, Clone)]
 pub struct Composition {
+    /// The composed shape; parts it added have no provenance.
     pub shape: Shape,
     /// Parts of the input that synthesis removed.
     pub removed: Vec<Part>,
     /// Indices (in `shape.parts`) of parts that synthesis added.
     pub added: Vec<usize>,
+    /// One record per iteration run (the structure pass included).
     pub log: Vec<IterationLog>,
+    /// Energy of the input as given, before the sources are attached.
     pub initial_energy: f64,
     /// The shape after each iteration, when [`ComposeOptions::keep_history`] is set.
     pub history: Vec<Shape>,

@@ -15,6 +15,7 @@ use rand::Rng;
 /// Scores candidate hierarchies over the same boxes: the VQ error of every node of every
 /// hierarchy (0 for leaves). Implementations batch all candidates through the network at once.
 pub trait NodeScorer {
+    /// For each of `hierarchies` over `boxes`, the error of every node, indexed by node id.
     fn node_errors(&self, boxes: &[Obb], hierarchies: &[Hierarchy]) -> Result<Vec<Vec<f64>>>;
 }
 
@@ -23,6 +24,7 @@ pub fn energy(errors: &[f64]) -> f64 {
     errors.iter().sum()
 }
 
+/// Settings of hierarchy inference ([`infer_hierarchy`]).
 #[derive(Debug, Clone)]
 pub struct ResampleOptions {
     /// Width of the selection probability (paper: 0.6).
@@ -50,10 +52,15 @@ impl Default for ResampleOptions {
 /// What hierarchy inference did.
 #[derive(Debug, Clone)]
 pub struct ResampleOutcome {
+    /// The best hierarchy found (the input one when no candidate lowered the energy).
     pub hierarchy: Hierarchy,
+    /// Node errors of `hierarchy`, indexed by node id.
     pub errors: Vec<f64>,
+    /// Energy (summed node errors) of the input hierarchy.
     pub energy_before: f64,
+    /// Energy of `hierarchy` (at most `energy_before`).
     pub energy_after: f64,
+    /// Hierarchies scored, the input one included.
     pub candidates_scored: usize,
 }
 

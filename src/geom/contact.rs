@@ -31,8 +31,11 @@ pub(crate) fn to_parry(o: &Obb) -> (Pose, Cuboid) {
 /// touching point), which is what "docking point" fits want.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClosestPoints {
+    /// The point of box `a` nearest to box `b`.
     pub on_a: Vec3,
+    /// The point of box `b` nearest to box `a`.
     pub on_b: Vec3,
+    /// Distance between `on_a` and `on_b`, in shape units; 0 when the boxes overlap or touch.
     pub distance: f64,
 }
 
@@ -247,7 +250,9 @@ pub fn aabb_gap(a: &Obb, b: &Obb) -> f64 {
 /// The intersection of two boxes as a convex solid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intersection {
+    /// Volume of the common solid, in cubed shape units; 0 for a flat contact.
     pub volume: f64,
+    /// Centre of mass of the common solid (the mean of its vertices when it is flat).
     pub centroid: Vec3,
 }
 
@@ -447,14 +452,18 @@ pub fn spanning_tree_gaps(boxes: &[Obb]) -> Vec<f64> {
 /// One edge of a [`ContactGraph`]: boxes `a < b` at `distance` apart.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactEdge {
+    /// Index of the first box (the smaller index).
     pub a: usize,
+    /// Index of the second box (the larger index).
     pub b: usize,
+    /// Distance between the two solid boxes ([`box_distance`]), in shape units.
     pub distance: f64,
 }
 
 /// Boxes within a tolerance of each other.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContactGraph {
+    /// Number of boxes the graph was built over; box indices run `0..num_boxes`.
     pub num_boxes: usize,
     /// Absolute tolerance the edges were built with.
     pub tolerance: f64,
@@ -550,6 +559,7 @@ impl ContactGraph {
         comps
     }
 
+    /// Whether all boxes form one component (true for zero or one box).
     pub fn is_connected(&self) -> bool {
         self.components().len() <= 1
     }

@@ -7,11 +7,15 @@ use nalgebra::{Matrix4, Point3};
 /// An indexed triangle mesh.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, in shape units.
     pub positions: Vec<Vec3>,
+    /// Vertex indices into `positions`, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
 }
 
 impl Mesh {
+    /// Builds a mesh, checking it with [`Mesh::validate`]; errors on a NaN or infinite
+    /// coordinate or an index past the last vertex.
     pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Result<Self> {
         let m = Mesh { positions, triangles };
         m.validate()?;
@@ -42,6 +46,7 @@ impl Mesh {
         Ok(())
     }
 
+    /// Whether the mesh has no triangles (it may still have vertices).
     pub fn is_empty(&self) -> bool {
         self.triangles.is_empty()
     }

@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// A 3D point or direction in shape units (`f64`).
 pub type Vec3 = Vector3<f64>;
 
 /// Smallest edge length a box may have (in shape units); anything below is degenerate.
@@ -18,8 +19,11 @@ pub const AXIS_TOLERANCE: f64 = 1e-3;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ObbRepr", into = "ObbRepr")]
 pub struct Obb {
+    /// Centre of the box, in world coordinates.
     pub center: Vec3,
+    /// Full edge lengths along `axes[0]`, `axes[1]` and `axes[2]` (not half lengths).
     pub lengths: Vec3,
+    /// Unit edge directions, orthonormal and right-handed; set directly, nothing checks them.
     pub axes: [Vec3; 3],
 }
 
@@ -155,10 +159,12 @@ impl Obb {
         Matrix3::from_columns(&self.axes)
     }
 
+    /// Half the edge lengths: the distance from the centre to each face along its axis.
     pub fn half_lengths(&self) -> Vec3 {
         self.lengths * 0.5
     }
 
+    /// Product of the three edge lengths, in cubed shape units.
     pub fn volume(&self) -> f64 {
         self.lengths.x * self.lengths.y * self.lengths.z
     }

@@ -73,10 +73,12 @@ pub fn signed_distance_to_polygon(q: &Vector2<f64>, poly: &[Vector2<f64>]) -> f6
 /// convex hull of the corners touching the ground.
 #[derive(Debug, Clone, Serialize)]
 pub struct Support {
+    /// Whether the centre of mass lies strictly inside the support polygon (`margin > 0`).
     pub stands: bool,
     /// Signed distance of the centre of mass (projected) to the support polygon's edge,
     /// relative to the shape diagonal: positive inside.
     pub margin: f64,
+    /// Number of box corners counted as touching the ground.
     pub contact_points: usize,
 }
 

@@ -11,16 +11,35 @@ use serde::{Deserialize, Serialize};
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Symmetry {
     /// Mirror across the plane through `point` with unit `normal`.
-    Reflect { normal: Vec3, point: Vec3 },
+    Reflect {
+        /// Unit normal of the mirror plane.
+        normal: Vec3,
+        /// Any point on the mirror plane, in shape units.
+        point: Vec3,
+    },
     /// `count` copies spaced by 2*pi/count around the line through `point` along unit `axis`.
-    Rotate { axis: Vec3, point: Vec3, count: u32 },
+    Rotate {
+        /// Unit direction of the rotation axis (copies turn by the right-hand rule).
+        axis: Vec3,
+        /// Any point on the rotation axis, in shape units.
+        point: Vec3,
+        /// Number of copies including the generator, `2..=MAX_INSTANCES`.
+        count: u32,
+    },
     /// `count` copies, copy k moved by k * `displacement`.
-    Translate { displacement: Vec3, count: u32 },
+    Translate {
+        /// Offset from one copy to the next, in shape units (nonzero; not normalised).
+        displacement: Vec3,
+        /// Number of copies including the generator, `2..=MAX_INSTANCES`.
+        count: u32,
+    },
 }
 
 /// The GRASS type codes (first of the 8 numbers).
 pub const GRASS_ROTATE: f64 = -1.0;
+/// GRASS type code of a translation (see [`GRASS_ROTATE`]).
 pub const GRASS_TRANSLATE: f64 = 0.0;
+/// GRASS type code of a reflection (see [`GRASS_ROTATE`]).
 pub const GRASS_REFLECT: f64 = 1.0;
 
 /// Most instances a group may have; more would be a corrupt file rather than a shape.
@@ -89,6 +108,7 @@ impl Symmetry {
         }
     }
 
+    /// `"reflect"`, `"rotate"` or `"translate"`: the `type` tag of the JSON format.
     pub fn kind_name(&self) -> &'static str {
         match self {
             Symmetry::Reflect { .. } => "reflect",

@@ -9,26 +9,37 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// Name of the index file at the top of a dataset folder.
 pub const INDEX_FILE: &str = "index.json";
+/// Value of [`DatasetIndex::format`] in every index we write and accept.
 pub const INDEX_FORMAT: &str = "scores-dataset";
+/// Index format version we write; [`DatasetIndex::load`] accepts only this one.
 pub const INDEX_VERSION: u32 = 1;
 
+/// Which half of a dataset a shape belongs to; serialised as `"train"` / `"test"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
+    /// Shapes to train on.
     Train,
+    /// Held-out shapes for evaluation.
     Test,
 }
 
+/// One shape listed in a dataset's `index.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IndexEntry {
+    /// The shape's id (also its file name, see [`check_id`]); unique within the dataset.
     pub id: String,
     /// Path of the shape file relative to the dataset folder.
     pub file: String,
+    /// Split the shape belongs to.
     pub split: Split,
+    /// The shape's category, if it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub category: Option<String>,
+    /// Number of parts in the shape.
     pub parts: usize,
 }
 
@@ -38,13 +49,17 @@ pub struct IndexEntry {
 pub struct Skipped {
     /// The source item (file name, shape index...).
     pub source: String,
+    /// Why it was skipped, for the user.
     pub reason: String,
 }
 
+/// Contents of a dataset's `index.json`: the shapes with their split, and what was skipped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetIndex {
+    /// Always [`INDEX_FORMAT`].
     pub format: String,
+    /// Always [`INDEX_VERSION`].
     pub version: u32,
     /// Importer that made it (`grass`, `psb`, `obj`, `shapeassembly`).
     pub kind: String,
@@ -52,12 +67,16 @@ pub struct DatasetIndex {
     pub source: String,
     /// How the split was made.
     pub split_rule: String,
+    /// The shapes (sorted by id when written by [`DatasetWriter`]).
     pub shapes: Vec<IndexEntry>,
+    /// Source items the importer left out (empty when the field is absent).
     #[serde(default)]
     pub skipped: Vec<Skipped>,
 }
 
 impl DatasetIndex {
+    /// Reads `index.json` in the dataset folder `dir`. Errors when it is missing or malformed, has
+    /// another format or version, or lies in the unfinished staging folder of an interrupted run.
     pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
         let path = dir.as_ref().join(INDEX_FILE);
         crate::io::staged::check_not_staging(&path)?;
@@ -78,6 +97,7 @@ impl DatasetIndex {
         Ok(idx)
     }
 
+    /// Entries of one split (all when `None`), in index order.
     pub fn entries(&self, split: Option<Split>) -> impl Iterator<Item = &IndexEntry> {
         self.shapes
             .iter()
@@ -188,6 +208,9 @@ pub struct DatasetWriter {
 const DATASET_ENTRIES: &[&str] = &[INDEX_FILE, "shapes"];
 
 impl DatasetWriter {
+    /// Starts writing a dataset into `dir` through a staging sibling. `kind`, `source` and
+    /// `split_rule` go into the index as given. Errors when `dir` has content and `overwrite` is
+    /// not set, when it is not a dataset folder of ours, or when it would hold the input `source`.
     pub fn create(
         dir: impl AsRef<Path>,
         kind: &str,
@@ -252,6 +275,7 @@ impl DatasetWriter {
         Ok(())
     }
 
+    /// Records a source item that was not imported, and why.
     pub fn skip(&mut self, source: impl Into<String>, reason: impl Into<String>) {
         self.index.skipped.push(Skipped {
             source: source.into(),

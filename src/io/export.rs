@@ -28,8 +28,11 @@ pub const DEFAULT_COLOR: Rgb = [180, 180, 180];
 /// The file formats we write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// Wavefront OBJ text, optionally with an MTL file of part colours.
     Obj,
+    /// Stanford PLY with per-vertex colours.
     Ply,
+    /// Binary glTF 2.0 (`.glb`).
     Glb,
 }
 
@@ -79,9 +82,13 @@ impl Default for ExportOptions {
 /// What an export wrote.
 #[derive(Debug, Clone, Default)]
 pub struct ExportReport {
+    /// Files written, the export itself first (then the MTL beside an OBJ).
     pub files: Vec<PathBuf>,
+    /// Part instances written, symmetry copies included.
     pub instances: usize,
+    /// Vertices written over all instances.
     pub vertices: usize,
+    /// Triangles written over all instances.
     pub triangles: usize,
     /// Instances drawn from part meshes (the rest are boxes).
     pub from_meshes: usize,

@@ -29,16 +29,24 @@ use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+/// File of a GRASS folder holding the box matrix.
 pub const BOX_FILE: &str = "box_data.mat";
+/// File of a GRASS folder holding the op matrix.
 pub const OP_FILE: &str = "op_data.mat";
+/// File of a GRASS folder holding the symmetry matrix.
 pub const SYM_FILE: &str = "sym_data.mat";
+/// Name of the box matrix variable in [`BOX_FILE`].
 pub const BOX_VAR: &str = "boxes";
+/// Name of the op matrix variable in [`OP_FILE`].
 pub const OP_VAR: &str = "ops";
+/// Name of the symmetry matrix variable in [`SYM_FILE`].
 pub const SYM_VAR: &str = "syms";
+/// Category of every GRASS shape (the data holds only chairs).
 pub const CATEGORY: &str = "chair";
 
 /// Numbers per box and per symmetry vector.
 pub const BOX_PARAMS: usize = 12;
+/// Numbers per symmetry vector (rows of the symmetry matrix).
 pub const SYM_PARAMS: usize = 8;
 
 const OP_LEAF: f64 = 0.0;
@@ -49,6 +57,7 @@ const OP_PAD: f64 = -1.0;
 /// The three matrices of a GRASS data folder, checked to agree on the number of shapes.
 #[derive(Debug, Clone)]
 pub struct GrassData {
+    /// The folder the files were read from; errors name files in it.
     pub dir: PathBuf,
     boxes: MatMatrix,
     ops: MatMatrix,
@@ -77,8 +86,11 @@ pub struct SymmetryInfo {
 /// One decoded shape and the symmetry vectors it used.
 #[derive(Debug, Clone)]
 pub struct DecodedShape {
+    /// Column of the shape in the op matrix (0-based).
     pub index: usize,
+    /// The shape, with id [`shape_id`]`(index)`, category [`CATEGORY`] and its hierarchy.
     pub shape: Shape,
+    /// One entry per symmetry op, in op order.
     pub symmetries: Vec<SymmetryInfo>,
     /// Source slots of zero-volume boxes left out of the shape.
     pub dropped_boxes: Vec<usize>,
@@ -525,7 +537,9 @@ fn message_of(e: Error) -> String {
 /// Symmetry vectors by type, and how close translation step counts were to integers.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SymmetryStats {
+    /// Reflection symmetry vectors.
     pub reflect: usize,
+    /// Rotation symmetry vectors.
     pub rotate: usize,
     /// Translations, including those of zero steps.
     pub translate: usize,
@@ -551,6 +565,7 @@ pub struct SymmetryStats {
 pub const STEP_TOLERANCE: f64 = 0.05;
 
 impl SymmetryStats {
+    /// Tallies the symmetries, step deviations and repaired boxes of decoded shapes.
     pub fn of<'a>(shapes: impl IntoIterator<Item = &'a DecodedShape>) -> Self {
         let mut s = SymmetryStats::default();
         for d in shapes {
@@ -592,11 +607,13 @@ impl SymmetryStats {
 /// shapes left out with the reason.
 #[derive(Debug, Clone)]
 pub struct Decoded {
+    /// Shapes to write with their split, in file order.
     pub kept: Vec<(DecodedShape, Split)>,
     /// (shape index, reason): malformed shapes and duplicates, in file order.
     pub skipped: Vec<(usize, String)>,
     /// (duplicate index, index of the shape it repeats).
     pub duplicates: Vec<(usize, usize)>,
+    /// Symmetry census of the kept shapes.
     pub stats: SymmetryStats,
 }
 

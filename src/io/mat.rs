@@ -48,6 +48,7 @@ pub const MAX_MATRIX_VALUES: usize = 32 << 20;
 /// One real numeric matrix, converted to `f64`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MatMatrix {
+    /// The MATLAB variable name.
     pub name: String,
     /// The MATLAB class it was saved as (`double`, `int16`...).
     pub class: &'static str,
@@ -84,6 +85,7 @@ impl MatMatrix {
 /// A variable that is not a real numeric matrix, so it was not decoded.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SkippedVariable {
+    /// The MATLAB variable name.
     pub name: String,
     /// What it is (`cell`, `struct`, `complex double`...).
     pub what: String,
@@ -92,11 +94,15 @@ pub struct SkippedVariable {
 /// The numeric matrices of a MAT-file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MatFile {
+    /// The file it was read from, as given (errors name it).
     pub path: PathBuf,
     /// The text at the start of the header ("MATLAB 5.0 MAT-file, Platform: ...").
     pub description: String,
+    /// Whether the file is big-endian (its header's byte-order mark reads `MI`).
     pub big_endian: bool,
+    /// The real numeric matrices, in file order.
     pub matrices: Vec<MatMatrix>,
+    /// Variables that are not real numeric matrices, in file order.
     pub skipped: Vec<SkippedVariable>,
 }
 

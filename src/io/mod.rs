@@ -45,6 +45,7 @@ impl Default for ImportOptions {
 /// What an import did.
 #[derive(Debug, Clone)]
 pub struct ImportReport {
+    /// The dataset index the import wrote.
     pub index: DatasetIndex,
     /// Lines for the user (duplicates dropped, per-category counts...).
     pub notes: Vec<String>,

@@ -26,7 +26,9 @@ use std::path::{Path, PathBuf};
 /// One group (or object) of an OBJ file, with only the vertices its faces use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjGroup {
+    /// `object/group`, whichever of the two is set, or `default` when neither is.
     pub name: String,
+    /// The group's triangles (polygons fan-triangulated), renumbered over the vertices they use.
     pub mesh: Mesh,
 }
 

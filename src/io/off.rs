@@ -14,6 +14,7 @@ use std::path::Path;
 /// A mesh read from an OFF file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OffMesh {
+    /// The vertices and triangles, polygons fan-triangulated.
     pub mesh: Mesh,
     /// Number of faces (polygons) in the file.
     pub faces: usize,

@@ -58,17 +58,24 @@ pub const OUTPUT_FILES: &[&str] = &[
 /// `path[:i,j,k]`: a shape file and the parts to take (all when no list is given).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SourceSpec {
+    /// Shape file; its part mesh paths are relative to its folder.
     pub path: PathBuf,
+    /// Indices into the shape's parts; `None`: all parts.
     pub parts: Option<Vec<usize>>,
 }
 
+/// Everything one composition needs: sources, model, options and result folder ([`run`]).
 #[derive(Debug, Clone)]
 pub struct ComposeJob {
+    /// Folder of the trained model; never written to.
     pub model_dir: PathBuf,
+    /// Shapes to compose, in order (named a, b, ... in messages); at least one.
     pub sources: Vec<SourceSpec>,
     /// Extra offset per source (index into `sources`).
     pub offsets: Vec<(usize, Vec3)>,
+    /// Composition settings, validated before anything is loaded.
     pub options: ComposeOptions,
+    /// Result folder ([`OUTPUT_FILES`]): written as a staging sibling, renamed at the end.
     pub out_dir: PathBuf,
     /// Replace results of an earlier run in `out_dir`.
     pub overwrite: bool,
@@ -149,20 +156,29 @@ fn source_name(i: usize) -> String {
     }
 }
 
+/// A part the composition added or removed, and where it came from.
 #[derive(Debug, Clone, Serialize)]
 pub struct PartReport {
+    /// Index into the composed shape's parts (added) or into the removed parts (removed).
     pub index: usize,
+    /// Id of the source shape it came from; `None` for a synthesised part.
     pub source: Option<String>,
+    /// Its index in that source shape; `None` for a synthesised part.
     pub source_part: Option<usize>,
 }
 
 /// `report.json`: what happened, for people and scripts.
 #[derive(Debug, Clone, Serialize)]
 pub struct ComposeReport {
+    /// Ids of the source shapes in job order (`#<n>` appended to a repeated file's).
     pub sources: Vec<String>,
+    /// Parts of the assembled input: the selected parts of every source.
     pub input_parts: usize,
+    /// Parts of the composed shape.
     pub output_parts: usize,
+    /// Parts synthesis added, by index in the composed shape.
     pub added: Vec<PartReport>,
+    /// Parts of the input that synthesis removed.
     pub removed: Vec<PartReport>,
     /// Every kept re-synthesis or structural edit, in words (why parts were added or removed).
     pub changes: Vec<String>,
@@ -170,12 +186,19 @@ pub struct ComposeReport {
     pub structural_changes: Vec<Change>,
     /// Degrees each source was turned about the up axis by `auto_orient` (0 for the others).
     pub orientation_degrees: Vec<f64>,
+    /// Prior energy of the assembled input (lower is more plausible).
     pub initial_energy: f64,
+    /// Energy after the last iteration (the initial energy when none ran).
     pub final_energy: f64,
+    /// Optimisation iterations run.
     pub iterations: usize,
+    /// Wall time of the job in seconds, up to writing this report.
     pub seconds: f64,
+    /// Seconds spent in hierarchy inference, over all iterations.
     pub seconds_hierarchy_inference: f64,
+    /// Seconds spent in adjustment, over all iterations.
     pub seconds_adjustment: f64,
+    /// How part meshes were carried over or retrieved; file paths name the final folder.
     pub meshes: TransferReport,
     /// How synthesised boxes were filled with database parts (when there were any).
     pub retrieval: Option<RetrievalReport>,
@@ -183,6 +206,7 @@ pub struct ComposeReport {
     pub docking: Option<DockingReport>,
     /// How the sources were attached at their seams (when they were).
     pub attachment: Option<crate::compose::attach::AttachReport>,
+    /// One record per iteration (as in `log.csv`).
     pub log: Vec<crate::compose::optimize::IterationLog>,
 }
 

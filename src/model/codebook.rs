@@ -9,12 +9,18 @@ use rand::Rng;
 use super::params::{ce, ParamStore};
 use crate::error::Result;
 
+/// The VQ codebook: `size` entries of length `dim`, fitted by moving averages, not by
+/// gradients.
 #[derive(Clone)]
 pub struct Codebook {
+    /// The entries, `[size, dim]` (parameter `vq.entries`), written by
+    /// [`Codebook::init_from`] and [`Codebook::ema_update`].
     pub entries: Var,
     ema_count: Var,
     ema_sum: Var,
+    /// Number of entries K (the config's `codebook`).
     pub size: usize,
+    /// Length of every entry: the model's code length (the config's `feature`).
     pub dim: usize,
 }
 
@@ -28,6 +34,8 @@ pub struct Usage {
 }
 
 impl Codebook {
+    /// Registers the entries (small random values) and zeroed moving averages in `ps` under
+    /// `vq.` names; errors when those names are taken.
     pub fn new(ps: &mut ParamStore, size: usize, dim: usize) -> Result<Self> {
         // Small random entries; real values come from the first batch (`init_from`).
         ps.uniform("vq.entries", &[size, dim], 0.1)?;

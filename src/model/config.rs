@@ -62,9 +62,13 @@ impl Ablations {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Normalizer {
+    /// Mean of each of the 12 box parameters over the training leaves.
     pub box_mean: [f32; BOX_SIZE],
+    /// Standard deviation of each box parameter (at least `1e-3` when fitted).
     pub box_std: [f32; BOX_SIZE],
+    /// Mean of each of the 8 symmetry parameters over the training symmetry nodes.
     pub sym_mean: [f32; SYM_SIZE],
+    /// Standard deviation of each symmetry parameter (at least `1e-3` when fitted).
     pub sym_std: [f32; SYM_SIZE],
 }
 
@@ -113,18 +117,22 @@ impl Normalizer {
         }
     }
 
+    /// Standardises box parameters: `(p - mean) / std`, parameter by parameter.
     pub fn norm_box(&self, p: &[f32; BOX_SIZE]) -> [f32; BOX_SIZE] {
         std::array::from_fn(|k| (p[k] - self.box_mean[k]) / self.box_std[k])
     }
 
+    /// Undoes [`Normalizer::norm_box`] on the first 12 numbers of `p` (panics on fewer).
     pub fn denorm_box(&self, p: &[f32]) -> [f32; BOX_SIZE] {
         std::array::from_fn(|k| p[k] * self.box_std[k] + self.box_mean[k])
     }
 
+    /// Standardises symmetry parameters: `(p - mean) / std`, parameter by parameter.
     pub fn norm_sym(&self, p: &[f32; SYM_SIZE]) -> [f32; SYM_SIZE] {
         std::array::from_fn(|k| (p[k] - self.sym_mean[k]) / self.sym_std[k])
     }
 
+    /// Undoes [`Normalizer::norm_sym`] on the first 8 numbers of `p` (panics on fewer).
     pub fn denorm_sym(&self, p: &[f32]) -> [f32; SYM_SIZE] {
         std::array::from_fn(|k| p[k] * self.sym_std[k] + self.sym_mean[k])
     }
@@ -170,7 +178,10 @@ pub struct ModelConfig {
     pub max_depth: usize,
     /// Synthesis: most nodes a decoded substructure may have.
     pub max_nodes: usize,
+    /// Ablation switches (all off for full SCORES).
     pub ablations: Ablations,
+    /// Standardisation of the network inputs (identity by default; training fits it with
+    /// [`crate::model::fit_normalizer`]).
     pub normalizer: Normalizer,
     /// Category of the shapes the model was trained on (`chair`, `table`...), when known.
     pub category: Option<String>,

@@ -41,6 +41,7 @@ pub struct Forward {
     /// The corrector's boxes and symmetry parameters (input plus correction, normalised),
     /// when the model has one; rows as `boxes` and `syms`.
     pub fixed_boxes: Option<Tensor>,
+    /// The corrector's symmetry parameters; `None` without a corrector or symmetry nodes.
     pub fixed_syms: Option<Tensor>,
 }
 
@@ -249,7 +250,9 @@ pub fn corrected(
 
 /// What the synthesis decoder predicts along given (target) trees.
 pub struct SynthForward {
+    /// Node-type logits (leaf, adjacency, symmetry) of every outer row, [num_down, 3].
     pub logits: Tensor,
+    /// Decoded leaf boxes (normalised) in the plan's leaf order, [num_leaves, 12].
     pub boxes: Tensor,
     /// Symmetry parameters in the plan's `sym_keys` order.
     pub syms: Option<Tensor>,

@@ -44,6 +44,7 @@ use params::{ce, ParamStore};
 
 /// File names inside a model folder.
 pub const CONFIG_FILE: &str = "config.json";
+/// Name of the weights file (safetensors) inside a model folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 const FORMAT: &str = "scores-model";
 const VERSION: u32 = 1;
@@ -83,6 +84,8 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 /// The trained SCORES model.
 #[derive(Clone)]
 pub struct Model {
+    /// Sizes, switches and normalisation the networks were built with (saved as
+    /// `config.json`).
     pub config: ModelConfig,
     pub(crate) ps: ParamStore,
     pub(crate) nets: Nets,
@@ -108,6 +111,8 @@ impl Model {
         Self::new_on(config, seed, Device::Cpu, DType::F32)
     }
 
+    /// A freshly initialised model on `device` with weights of type `dtype`; `seed` fixes the
+    /// initial weights. Errors when `config` is invalid ([`ModelConfig::validate`]).
     pub fn new_on(config: ModelConfig, seed: u64, device: Device, dtype: DType) -> Result<Self> {
         config.validate()?;
         let mut ps = ParamStore::new(seed, device.clone(), dtype);
@@ -135,18 +140,23 @@ impl Model {
         Ok(self)
     }
 
+    /// The device the weights live on.
     pub fn device(&self) -> &Device {
         &self.ps.device
     }
 
+    /// Total number of numbers in the parameter store (weights and the codebook's moving
+    /// averages).
     pub fn num_params(&self) -> usize {
         self.ps.num_params()
     }
 
+    /// The named tensors of every network and of the codebook.
     pub fn params(&self) -> &ParamStore {
         &self.ps
     }
 
+    /// The VQ codebook over the outer codes of internal nodes.
     pub fn codebook(&self) -> &Codebook {
         &self.book
     }
@@ -190,6 +200,7 @@ impl Model {
         Self::load_on(dir, Device::Cpu)
     }
 
+    /// [`Model::load`] with the weights placed on `device` (in f32).
     pub fn load_on(dir: impl AsRef<Path>, device: Device) -> Result<Self> {
         Self::load_checked(dir.as_ref(), device, false)
     }

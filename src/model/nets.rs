@@ -39,11 +39,13 @@ pub struct Decoder {
 /// The synthesis decoder f_dec^gen over codes [inner, outer] of length 2F.
 #[derive(Clone)]
 pub struct Synth {
+    /// Code -> leaf / adjacency / symmetry logits (the node's type).
     pub classify: Mlp,
     /// Parent -> [left, right] (tanh, 4F).
     pub adj: Mlp,
     /// Parent -> [generator (2F, tanh applied after), 8 numbers].
     pub sym: Mlp,
+    /// Leaf code -> 12 box numbers (normalised).
     pub boxes: Mlp,
 }
 
@@ -60,6 +62,7 @@ pub struct Corrector {
 }
 
 impl Corrector {
+    /// A corrector sized by `c`, its fresh parameters (`fix.box`, `fix.sym`) registered in `ps`.
     pub fn new(ps: &mut ParamStore, c: &ModelConfig) -> Result<Self> {
         let (f, h) = (c.feature, c.hidden);
         Ok(Corrector {
@@ -69,16 +72,22 @@ impl Corrector {
     }
 }
 
+/// Every network of a model; which inputs each decoder sees follows the config's ablations.
 #[derive(Clone)]
 pub struct Nets {
+    /// Bottom-up encoders (parameters `enc.`).
     pub enc: Encoder,
+    /// Top-down decoders and heads (parameters `dec.`).
     pub dec: Decoder,
+    /// The synthesis decoder (parameters `gen.`).
     pub gen: Synth,
     /// Present when the config asks for a corrector.
     pub fix: Option<Corrector>,
 }
 
 impl Nets {
+    /// Builds every network sized and switched by `c` (the corrector when `c.corrector`), with
+    /// fresh parameters registered in `ps`; errors when a parameter name is taken.
     pub fn new(ps: &mut ParamStore, c: &ModelConfig) -> Result<Self> {
         let (f, h) = (c.feature, c.hidden);
         let a = c.ablations;

@@ -14,6 +14,8 @@ pub struct Linear {
 }
 
 impl Linear {
+    /// A layer from `input` to `output` numbers, its weight `{name}.w` and bias `{name}.b`
+    /// registered in `ps`, uniform in +-1/sqrt(input).
     pub fn new(ps: &mut ParamStore, name: &str, input: usize, output: usize) -> Result<Self> {
         // PyTorch's default: uniform in +-1/sqrt(fan_in).
         let bound = 1.0 / (input as f64).sqrt();
@@ -31,6 +33,7 @@ impl Linear {
         &self.b
     }
 
+    /// Applies the layer to the rows of `x`: `[n, input]` -> `[n, output]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         x.matmul(&self.w)
             .and_then(|y| y.broadcast_add(&self.b))
@@ -74,6 +77,8 @@ impl Mlp {
         self.out == Out::Tanh
     }
 
+    /// Runs the rows of `x` (`[n, input]`) through every layer, tanh between layers (and after
+    /// the last for [`Out::Tanh`]).
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         let last = self.layers.len() - 1;

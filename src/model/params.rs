@@ -18,12 +18,15 @@ pub(crate) fn ce(context: &str) -> impl Fn(candle_core::Error) -> Error + '_ {
 #[derive(Clone)]
 pub struct ParamStore {
     vars: BTreeMap<String, Var>,
+    /// Device every tensor is created on.
     pub device: Device,
+    /// Element type every tensor is stored in.
     pub dtype: DType,
     rng: ChaCha8Rng,
 }
 
 impl ParamStore {
+    /// An empty store; `seed` starts the initialisation stream.
     pub fn new(seed: u64, device: Device, dtype: DType) -> Self {
         ParamStore {
             vars: BTreeMap::new(),
@@ -42,6 +45,7 @@ impl ParamStore {
         self.insert(name, data, shape)
     }
 
+    /// A new tensor of zeros; errors when `name` is already defined.
     pub fn zeros(&mut self, name: &str, shape: &[usize]) -> Result<Tensor> {
         let n: usize = shape.iter().product();
         self.insert(name, vec![0.0; n], shape)
@@ -65,10 +69,12 @@ impl ParamStore {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
+    /// The tensor named `name`, if there is one.
     pub fn get(&self, name: &str) -> Option<&Var> {
         self.vars.get(name)
     }
 
+    /// Every parameter name, in name order.
     pub fn names(&self) -> impl Iterator<Item = &String> {
         self.vars.keys()
     }
@@ -82,6 +88,7 @@ impl ParamStore {
             .collect()
     }
 
+    /// Total number of elements over all tensors.
     pub fn num_params(&self) -> usize {
         self.vars.values().map(|v| v.elem_count()).sum()
     }

@@ -17,15 +17,20 @@ use super::symparams;
 /// One tree of a forest: its boxes (indexed by the leaves' `part`) and its hierarchy.
 #[derive(Clone, Copy)]
 pub struct TreeRef<'a> {
+    /// Boxes of the tree, indexed by the leaves' `part`.
     pub boxes: &'a [Obb],
+    /// The hierarchy over `boxes`.
     pub hierarchy: &'a Hierarchy,
 }
 
 /// Nodes of one height, bottom-up. Children are rows of the inner table built so far.
 #[derive(Debug, Clone, Default)]
 pub struct UpLevel {
+    /// Inner rows of the left children of this height's adjacency nodes.
     pub adj_left: Vec<u32>,
+    /// Inner rows of their right children (same order).
     pub adj_right: Vec<u32>,
+    /// Inner rows of the children of this height's symmetry nodes.
     pub sym_child: Vec<u32>,
     /// Normalised symmetry parameters, `sym_child.len() * 8`.
     pub sym_params: Vec<f32>,
@@ -34,37 +39,49 @@ pub struct UpLevel {
 /// Children of the nodes of one depth, top-down. Parents are positions in that depth's block.
 #[derive(Debug, Clone, Default)]
 pub struct DownLevel {
+    /// Position in the depth's block of each adjacency node (its two children are decoded from it).
     pub adj_parent: Vec<u32>,
     /// Inner rows of the parents (for the parent-concatenation ablation).
     pub adj_parent_up: Vec<u32>,
     /// Inner rows of the left and right children (each is the other's sibling).
     pub adj_left_up: Vec<u32>,
+    /// Inner rows of the right children (same order as `adj_left_up`).
     pub adj_right_up: Vec<u32>,
+    /// Position in the depth's block of each symmetry node.
     pub sym_parent: Vec<u32>,
+    /// Inner rows of those symmetry nodes (for the parent-concatenation ablation).
     pub sym_parent_up: Vec<u32>,
+    /// Their normalised symmetry parameters, `sym_parent.len() * 8`.
     pub sym_params: Vec<f32>,
 }
 
 /// Where one node of one tree sits in the batched tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Slot {
+    /// Row in the inner-code (bottom-up) table.
     pub up: u32,
+    /// Row in the outer-code (top-down) table.
     pub down: u32,
 }
 
 /// The batched layout of a forest.
 #[derive(Debug, Clone)]
 pub struct Plan {
+    /// Number of trees in the forest.
     pub num_trees: usize,
     /// Normalised leaf boxes in inner-table order, `num_leaves * 12`.
     pub leaf_boxes: Vec<f32>,
+    /// One level per height 1, 2, ... (height 0, the leaves, is `leaf_boxes`).
     pub up: Vec<UpLevel>,
+    /// Rows of the inner-code table: every node reachable from a root, over all trees.
     pub num_up: usize,
     /// Inner rows of the roots, in tree order (= outer rows 0..num_trees).
     pub roots_up: Vec<u32>,
+    /// One level per depth whose nodes have children, from the roots down.
     pub down: Vec<DownLevel>,
     /// Size of each depth block of the outer table.
     pub down_sizes: Vec<usize>,
+    /// Rows of the outer-code table (equal to `num_up`).
     pub num_down: usize,
     /// Per tree, per node id: its rows (`None` for nodes unreachable from the root).
     pub slots: Vec<Vec<Option<Slot>>>,
@@ -74,11 +91,15 @@ pub struct Plan {
     pub leaf_keys: Vec<(usize, usize)>,
     /// Symmetry nodes: inner and outer rows, (tree, node), normalised parameters.
     pub sym_up: Vec<u32>,
+    /// Outer rows of the symmetry nodes (same order as `sym_up`).
     pub sym_down: Vec<u32>,
+    /// (tree, node id) of each symmetry node.
     pub sym_keys: Vec<(usize, usize)>,
+    /// Normalised symmetry parameters of each symmetry node, 8 per node.
     pub sym_params: Vec<f32>,
     /// Internal (adjacency and symmetry) nodes: outer rows and (tree, node).
     pub internal_down: Vec<u32>,
+    /// (tree, node id) of each internal node, in `internal_down` order.
     pub internal_keys: Vec<(usize, usize)>,
     /// Node type (0 leaf, 1 adj, 2 sym) of every outer row.
     pub types_down: Vec<u32>,
@@ -103,10 +124,12 @@ pub(crate) fn check_forest(trees: &[TreeRef]) -> Result<()> {
 }
 
 impl Plan {
+    /// Number of leaves over all trees (the first rows of the inner table).
     pub fn num_leaves(&self) -> usize {
         self.leaf_keys.len()
     }
 
+    /// Number of nodes reachable from the roots, over all trees.
     pub fn num_nodes(&self) -> usize {
         self.num_down
     }

@@ -13,7 +13,9 @@ use crate::structure::{Hierarchy, Node};
 /// A synthesised substructure: a hierarchy over its own new boxes.
 #[derive(Debug, Clone)]
 pub struct Synthesized {
+    /// Hierarchy over `boxes` (leaves numbered left to right).
     pub hierarchy: Hierarchy,
+    /// The decoded boxes (denormalised: in the same frame as the boxes the model was given).
     pub boxes: Vec<Obb>,
     /// A depth or size guard forced leaves somewhere.
     pub truncated: bool,

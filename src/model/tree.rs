@@ -13,11 +13,15 @@ use crate::structure::{Hierarchy, Node, NodeId, Shape};
 /// A tree with its own boxes (leaf `part`s index `boxes`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tree {
+    /// Boxes, indexed by the leaves' `part` ([`canonical_box`] labelling when built by
+    /// [`Tree::from_shape`]).
     pub boxes: Vec<Obb>,
+    /// The hierarchy over `boxes`.
     pub hierarchy: Hierarchy,
 }
 
 impl Tree {
+    /// A borrowed view of this tree, the form in which the model takes forests.
     pub fn as_ref(&self) -> TreeRef<'_> {
         TreeRef {
             boxes: &self.boxes,

@@ -8,10 +8,14 @@ use crate::geom::Vec3;
 /// Which horizontal direction the front of the shape faces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Front {
+    /// Faces +x, as GRASS chairs do (the default).
     #[default]
     PlusX,
+    /// Faces +z.
     PlusZ,
+    /// Faces -x.
     MinusX,
+    /// Faces -z.
     MinusZ,
 }
 
@@ -43,6 +47,7 @@ impl Front {
 pub enum View {
     /// From front-right-above: shows the seat, back and legs of a chair at once.
     ThreeQuarter,
+    /// Straight at the front, level (the shape's right appears on the left).
     Front,
     /// From the shape's right.
     Side,
@@ -50,7 +55,9 @@ pub enum View {
     Top,
     /// Azimuth (degrees from the front towards the shape's right) and elevation (degrees up).
     Custom {
+        /// Degrees from the front towards the shape's right; any value.
         azimuth: f64,
+        /// Degrees above the horizon; clamped to -90..=90.
         elevation: f64,
     },
 }
@@ -64,6 +71,7 @@ impl View {
             .collect()
     }
 
+    /// Short label for panel captions: `3/4`, `front`, `side`, `top` or `az A el E`.
     pub fn name(&self) -> String {
         match self {
             View::ThreeQuarter => "3/4".into(),
@@ -90,12 +98,16 @@ impl View {
 /// (a right-handed frame). Depth grows toward the viewer.
 #[derive(Debug, Clone, Copy)]
 pub struct Camera {
+    /// Unit world direction of screen x; always horizontal.
     pub right: Vec3,
+    /// Unit world direction of screen y.
     pub up: Vec3,
+    /// Unit world direction from the shape toward the viewer.
     pub toward: Vec3,
 }
 
 impl Camera {
+    /// The camera for `view` of a shape whose front faces `front`.
     pub fn new(view: View, front: Front) -> Camera {
         let (az, el) = view.angles();
         let az = (az + front.azimuth()).to_radians();

@@ -6,8 +6,11 @@ use std::path::Path;
 /// An RGB picture, rows top to bottom, 3 bytes per pixel (sRGB).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RgbImage {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// `width * height * 3` bytes: R, G, B of each pixel, row by row from the top left.
     pub pixels: Vec<u8>,
 }
 

@@ -31,6 +31,7 @@ use std::path::Path;
 pub struct RenderOptions {
     /// Size of each panel (one view of one shape) in pixels.
     pub panel_width: u32,
+    /// Height of each panel in pixels (at least 16, like the width).
     pub panel_height: u32,
     /// The views, one column each.
     pub views: Vec<View>,
@@ -38,6 +39,7 @@ pub struct RenderOptions {
     pub front: Front,
     /// Colours of shapes given without explicit colours.
     pub color_by: ColorBy,
+    /// Whether parts are drawn as boxes, their meshes, or meshes with box wireframes.
     pub geometry: Geometry,
     /// Outline box edges.
     pub edges: bool,
@@ -49,6 +51,7 @@ pub struct RenderOptions {
     pub captions: bool,
     /// Frame each shape on its own instead of one scale per view for all shapes.
     pub fit_each: bool,
+    /// Colour of the empty picture behind the shapes.
     pub background: Rgb,
 }
 
@@ -130,13 +133,19 @@ impl RenderOptions {
 /// index, and an optional caption (else its id).
 #[derive(Debug, Clone)]
 pub struct RenderItem<'a> {
+    /// The shape to draw.
     pub shape: &'a Shape,
+    /// Folder that part mesh paths are relative to; `None` fails on a part with a mesh unless
+    /// the geometry is `Geometry::Boxes`.
     pub folder: Option<&'a Path>,
+    /// Colour per part index (missing parts grey); `None` colours by `RenderOptions::color_by`.
     pub colors: Option<Vec<Rgb>>,
+    /// Caption text; `None` uses the shape id.
     pub caption: Option<String>,
 }
 
 impl<'a> RenderItem<'a> {
+    /// An item with the default colours and caption.
     pub fn new(shape: &'a Shape, folder: Option<&'a Path>) -> Self {
         RenderItem {
             shape,

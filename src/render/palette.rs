@@ -53,7 +53,10 @@ pub enum ColorBy {
     /// follow in order of first appearance; parts without provenance are blue, except in a shape
     /// that is itself listed and has no provenance at all (a source shape's own parts come from
     /// it).
-    Provenance { sources: Vec<String> },
+    Provenance {
+        /// Source shape ids in colour order.
+        sources: Vec<String>,
+    },
 }
 
 /// Colour number `i` of the categorical palette (any `i`).

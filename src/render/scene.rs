@@ -24,25 +24,37 @@ pub enum Geometry {
 /// surfaces, which may be culled when they face away.
 #[derive(Debug, Clone)]
 pub struct SceneTriangle {
+    /// Corners in shape coordinates.
     pub p: [Vec3; 3],
+    /// Unit face normal from the winding (zero for a degenerate triangle).
     pub normal: Vec3,
+    /// Unshaded colour.
     pub color: Rgb,
+    /// Whether the first two edges are box edges to outline.
     pub outline: bool,
+    /// Whether the triangle belongs to a closed outward surface (may be back-face culled).
     pub closed: bool,
     /// Position of the part instance in drawing order; breaks depth ties between coplanar faces.
     pub layer: u32,
 }
 
+/// A wireframe segment (box edges under [`Geometry::Both`]), drawn over surfaces it lies on.
 #[derive(Debug, Clone)]
 pub struct SceneLine {
+    /// One end, in shape coordinates.
     pub a: Vec3,
+    /// The other end, in shape coordinates.
     pub b: Vec3,
+    /// Line colour.
     pub color: Rgb,
 }
 
+/// Everything drawn for one shape, in shape coordinates; the same for every view.
 #[derive(Debug, Clone, Default)]
 pub struct Scene {
+    /// Filled triangles, part by part in drawing order.
     pub triangles: Vec<SceneTriangle>,
+    /// Wireframe segments (empty unless the geometry is [`Geometry::Both`]).
     pub lines: Vec<SceneLine>,
 }
 

@@ -41,6 +41,8 @@ pub struct State {
 }
 
 impl State {
+    /// Serves `shapes` (looked up by id; of equal ids the last wins) with `model`. Errors when
+    /// there are no shapes.
     pub fn new(model: Model, shapes: Vec<Shape>) -> Result<State> {
         if shapes.is_empty() {
             return Err(Error::invalid("server", "no shapes to offer"));
@@ -69,8 +71,11 @@ impl State {
 /// An HTTP answer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reply {
+    /// HTTP status code: 200, or 400, 404, 405 or 500 with a JSON `{"error": ...}` body.
     pub status: u16,
+    /// Value of the Content-Type header.
     pub content_type: &'static str,
+    /// The response bytes (HTML, JSON or PNG).
     pub body: Vec<u8>,
 }
 

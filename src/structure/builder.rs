@@ -41,6 +41,7 @@ pub struct BuildOptions {
     /// Reflection planes whose normals differ by less than this angle (radians) and whose
     /// offsets differ by less than `match_tol` are one plane. Default 0.05 (about 3 degrees).
     pub plane_angle_tol: f64,
+    /// Reflective groups: pairs of equal boxes mirrored across a plane.
     pub reflections: bool,
     /// Rotational groups: at least 3 equal boxes equally spaced on a circle, turning with it.
     pub rotations: bool,
@@ -76,8 +77,11 @@ impl Default for BuildOptions {
 /// `generator` reproduces part `copies[k - 1]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SymmetryGroup {
+    /// The group; its instance count is `copies.len() + 1`.
     pub symmetry: Symmetry,
+    /// Index of the part the group acts on.
     pub generator: usize,
+    /// Indices of the parts realising instances `1..count`, in instance order.
     pub copies: Vec<usize>,
 }
 
@@ -872,6 +876,7 @@ pub struct SymmetryRecovery {
     /// Expected groups found exactly (same set of parts under one symmetry node, nested
     /// groups included: all of the node's parts, [`Hierarchy::all_parts`]).
     pub recovered: usize,
+    /// Number of expected groups given.
     pub expected: usize,
     /// Groups the hierarchy expresses: symmetry nodes with copies, plus the instances of groups
     /// nested in their generators.
@@ -882,6 +887,7 @@ pub struct SymmetryRecovery {
 }
 
 impl SymmetryRecovery {
+    /// `recovered / expected`, in 0..=1; 1 when no groups were expected.
     pub fn recall(&self) -> f64 {
         if self.expected == 0 {
             1.0
@@ -890,6 +896,7 @@ impl SymmetryRecovery {
         }
     }
 
+    /// `recovered / found`; 1 when the hierarchy expresses no groups.
     pub fn precision(&self) -> f64 {
         if self.found == 0 {
             1.0

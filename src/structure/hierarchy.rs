@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 /// Index of a node in [`Hierarchy::nodes`].
 pub type NodeId = usize;
 
-/// The node types of GRASS/SCORES. Numbering matches the GRASS op codes.
 /// Most levels a hierarchy may have (real shapes have under 20; walks stay iterative, but
 /// a bound keeps crafted files from costing unbounded time).
 pub const MAX_DEPTH: usize = 2048;
@@ -17,21 +16,34 @@ pub const MAX_SYMMETRY_NESTING: usize = 3;
 /// Most boxes a shape may place, symmetry instances included.
 pub const MAX_PLACED_BOXES: usize = 50_000;
 
+/// The node types of GRASS/SCORES. Numbering matches the GRASS op codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NodeType {
+    /// [`Node::Leaf`]: one part.
     Leaf = 0,
+    /// [`Node::Adj`]: two adjacent substructures.
     Adj = 1,
+    /// [`Node::Sym`]: a generator repeated by a symmetry group.
     Sym = 2,
 }
 
+/// One node of a [`Hierarchy`]; children are ids into [`Hierarchy::nodes`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Node {
     /// One part.
-    Leaf { part: usize },
+    Leaf {
+        /// Index of the part in [`Shape::parts`](super::Shape::parts).
+        part: usize,
+    },
     /// Two adjacent substructures.
-    Adj { left: NodeId, right: NodeId },
+    Adj {
+        /// First child.
+        left: NodeId,
+        /// Second child (a different node from `left`).
+        right: NodeId,
+    },
     /// A generator substructure repeated by a symmetry group. With empty `copies` the instances
     /// are implied, as in GRASS. Otherwise `copies` lists the parts that realise them (each has
     /// its own box and mesh, e.g. the real legs of a scanned chair): with `G =
@@ -40,14 +52,18 @@ pub enum Node {
     /// hold no group with implied instances (those instances would be neither parts nor
     /// implied by anything for the copies).
     Sym {
+        /// The generator substructure.
         child: NodeId,
+        /// The group repeating the generator.
         symmetry: Symmetry,
+        /// Part indices realising instances 1.. of the generator's parts; empty when implied.
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         copies: Vec<usize>,
     },
 }
 
 impl Node {
+    /// Which of the three kinds this node is.
     pub fn node_type(&self) -> NodeType {
         match self {
             Node::Leaf { .. } => NodeType::Leaf,
@@ -71,7 +87,9 @@ impl Node {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Hierarchy {
+    /// Id of the top node in `nodes`.
     pub root: NodeId,
+    /// The arena; a valid hierarchy reaches every node from `root` exactly once.
     pub nodes: Vec<Node>,
 }
 
@@ -103,6 +121,7 @@ impl Hierarchy {
         self.nodes.len() - 1
     }
 
+    /// The node with id `id` (panics when `id` is not a node).
     pub fn node(&self, id: NodeId) -> &Node {
         &self.nodes[id]
     }

@@ -17,20 +17,25 @@ pub struct Provenance {
     pub part: usize,
 }
 
+/// One part of a shape: its box and what else is known about it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Part {
+    /// The part's oriented box, in shape units.
     pub obb: Obb,
+    /// Free-form name (e.g. `leg`, an OBJ group name); `None` when there is none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub label: Option<String>,
     /// Path of the part's mesh file (OBJ), relative to the shape file's folder.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mesh: Option<String>,
+    /// The source part this one was taken from; `None` for original or synthesized parts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<Provenance>,
 }
 
 impl Part {
+    /// A bare part: the box only, with no label, mesh or provenance.
     pub fn from_obb(obb: Obb) -> Self {
         Part {
             obb,
@@ -41,13 +46,19 @@ impl Part {
     }
 }
 
+/// A shape: its parts and, optionally, a binary hierarchy over them. See
+/// [`Shape::validate`] for the invariants.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Shape {
+    /// Name of the shape, used in provenance, captions and error messages.
     pub id: String,
+    /// Object class such as `chair`; `None` when unknown.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub category: Option<String>,
+    /// The parts, at most [`MAX_PARTS`]; indices into this are the part numbers used elsewhere.
     pub parts: Vec<Part>,
+    /// Hierarchy over the parts; `None` means a flat shape with no symmetry instances.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchy: Option<Hierarchy>,
 }
@@ -56,8 +67,11 @@ pub struct Shape {
 /// `instance` which copy of it (0 = the part's own box).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlacedBox {
+    /// The box where this copy sits.
     pub obb: Obb,
+    /// Index of the part in [`Shape::parts`].
     pub part: usize,
+    /// Copy number, 0 for the part's own box; nested groups multiply the numbers.
     pub instance: u32,
 }
 
@@ -89,10 +103,15 @@ pub const MAX_PARTS: usize = 20_000;
 /// with the map taking the part's own geometry to this copy: `x -> linear * x + offset`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Instance {
+    /// Index of the part in [`Shape::parts`].
     pub part: usize,
+    /// Copy number, 0 for the part's own box (as in [`PlacedBox::instance`]).
     pub instance: u32,
+    /// The box of this copy.
     pub obb: Obb,
+    /// Orthogonal linear part of the map; a reflection when its determinant is negative.
     pub linear: Matrix3<f64>,
+    /// Translation part of the map, in shape units.
     pub offset: Vec3,
 }
 
@@ -204,6 +223,7 @@ pub fn make_instances_explicit(h: &Hierarchy, boxes: &mut Vec<Obb>) -> (Hierarch
 }
 
 impl Shape {
+    /// A shape without a category; nothing is checked (see [`Shape::validate`]).
     pub fn new(id: impl Into<String>, parts: Vec<Part>, hierarchy: Option<Hierarchy>) -> Self {
         Shape {
             id: id.into(),
@@ -254,6 +274,7 @@ impl Shape {
         Ok(())
     }
 
+    /// The parts' own boxes, in part order, without symmetry instances.
     pub fn boxes(&self) -> Vec<Obb> {
         self.parts.iter().map(|p| p.obb).collect()
     }

@@ -3,10 +3,12 @@
 use super::{Node, Shape};
 use serde::Serialize;
 
+/// One symmetry node of a shape's hierarchy, as [`Summary`] lists it.
 #[derive(Debug, Clone, Serialize)]
 pub struct SymmetrySummary {
     /// Hierarchy node id of the group.
     pub node: usize,
+    /// `reflect`, `rotate` or `translate` (the group's JSON `type` tag).
     pub kind: &'static str,
     /// Instances including the generator.
     pub count: u32,
@@ -17,27 +19,42 @@ pub struct SymmetrySummary {
     pub copies: Vec<usize>,
 }
 
+/// Counts, hierarchy statistics and bounds of one shape; also serialised as JSON.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// The shape's id.
     pub id: String,
+    /// The shape's category, `None` when unknown.
     pub category: Option<String>,
+    /// Number of parts (symmetry instances not counted).
     pub parts: usize,
     /// Boxes with every symmetry instance placed.
     pub placed_boxes: usize,
+    /// Parts that name a mesh file.
     pub parts_with_mesh: usize,
+    /// Whether the shape has a hierarchy; the hierarchy counts below are 0 when it has none.
     pub has_hierarchy: bool,
+    /// Number of levels of the hierarchy (a single leaf has depth 1).
     pub hierarchy_depth: usize,
+    /// Number of adjacency nodes in the hierarchy.
     pub adjacency_nodes: usize,
+    /// Number of symmetry nodes in the hierarchy.
     pub symmetry_nodes: usize,
+    /// Every symmetry node, children before parents; empty without a hierarchy.
     pub symmetry_groups: Vec<SymmetrySummary>,
+    /// Low corner of the axis-aligned bounds of all placed boxes.
     pub bounds_min: [f64; 3],
+    /// High corner of the axis-aligned bounds of all placed boxes.
     pub bounds_max: [f64; 3],
+    /// Length of the bounds' diagonal: the shape's scale.
     pub diagonal: f64,
     /// GRASS 12-parameter vector of every part, in part order.
     pub boxes: Vec<[f64; 12]>,
 }
 
 impl Summary {
+    /// Counts and measures a shape, placing its symmetry instances; expects a valid shape
+    /// ([`Shape::validate`]).
     pub fn of(shape: &Shape) -> Summary {
         let (lo, hi) = shape.bounds();
         let mut s = Summary {

@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 /// Boxes (part i = box i) and the groups of parts that are symmetric by construction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SyntheticShape {
+    /// The part boxes; part `i` of the shape is `boxes[i]`.
     pub boxes: Vec<Obb>,
     /// Each group lists its parts in hierarchy order (generator parts, then the parts of each
     /// instance). Groups are disjoint or nested: a group of groups lists the inner group's

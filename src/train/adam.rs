@@ -9,20 +9,29 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::model::params::ce;
 
+/// Adam with bias correction and global-norm gradient clipping over named parameters; its
+/// moments can be saved and loaded ([`Adam::save`], [`Adam::load`]).
 pub struct Adam {
     params: Vec<(String, Var)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
+    /// Updates done so far (the `t` of the bias correction).
     pub step: u64,
+    /// Learning rate, the same for every step.
     pub lr: f64,
+    /// Decay of the running mean of the gradients (0.9).
     pub beta1: f64,
+    /// Decay of the running mean of the squared gradients (0.999).
     pub beta2: f64,
+    /// Added to the root of the squared-gradient mean, against division by zero (1e-8).
     pub eps: f64,
     /// Gradients are scaled down to this global norm when larger (0 = no clipping).
     pub clip: f64,
 }
 
 impl Adam {
+    /// An optimiser of `params` (name, variable) at learning rate `lr`: zero moments, the usual
+    /// betas, clipping at norm 5.
     pub fn new(params: Vec<(String, Var)>, lr: f64) -> Result<Self> {
         let zeros = |v: &Var| v.zeros_like().map_err(ce("adam"));
         let m = params.iter().map(|(_, v)| zeros(v)).collect::<Result<Vec<_>>>()?;

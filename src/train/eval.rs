@@ -12,8 +12,10 @@ use crate::error::Result;
 use crate::model::{Model, Snap, TreeRef};
 use crate::structure::NodeId;
 
+/// The numbers of one held-out evaluation ([`evaluate`]); the CLI writes it as `eval.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalReport {
+    /// Test shapes evaluated.
     pub shapes: usize,
     /// Mean squared L2 distance of the 12 box numbers, whole test shapes, outer codes snapped.
     pub box_error_snapped: f64,
@@ -23,7 +25,9 @@ pub struct EvalReport {
     pub center_error_snapped: f64,
     /// Codebook entries used by the test shapes' internal nodes, and their perplexity.
     pub codes_used: usize,
+    /// Entries of the model's codebook.
     pub codebook_size: usize,
+    /// Perplexity of those assignments (exp of their entropy).
     pub perplexity: f64,
     /// Substructures scored, clean and noisy each.
     pub substructures: usize,
@@ -31,28 +35,36 @@ pub struct EvalReport {
     pub auc_root: f64,
     /// ROC AUC of the mean E_VQ over the substructure's internal nodes.
     pub auc_mean: f64,
+    /// Mean root E_VQ of the clean substructures.
     pub mean_vq_clean: f64,
+    /// Mean root E_VQ of the noisy substructures.
     pub mean_vq_noisy: f64,
     /// ROC AUC of the reconstruction residual at the substructure root (mean squared box move
     /// of one adjustment pass): the plausibility score of models without a codebook prior.
     #[serde(default)]
     pub auc_residual: Option<f64>,
+    /// Mean root residual of the clean substructures (`None` in reports of older releases).
     #[serde(default)]
     pub mean_residual_clean: Option<f64>,
+    /// Mean root residual of the noisy substructures (`None` in reports of older releases).
     #[serde(default)]
     pub mean_residual_noisy: Option<f64>,
     /// Box error of the noisy substructures before and after adjustment (snapped).
     pub denoise_error_before: f64,
+    /// Box error of the noisy substructures after adjustment.
     pub denoise_error_after: f64,
     /// Box error of noisy whole test shapes (full noise level) before and after one
     /// adjustment (snapped when the model has a codebook prior): the task a global model is
     /// trained for.
     #[serde(default)]
     pub denoise_whole_before: Option<f64>,
+    /// Box error of the noisy whole shapes after adjustment (`None` in older reports).
     #[serde(default)]
     pub denoise_whole_after: Option<f64>,
     /// Share of corrupted substructures whose re-synthesis has the clean part count.
     pub synth_count_accuracy: f64,
+    /// Corrupted substructures re-synthesised: at most one per test shape, none for the global
+    /// baseline (which has no synthesis decoder).
     pub synth_cases: usize,
 }
 
@@ -103,8 +115,6 @@ fn chunks<T>(v: &[T], n: usize) -> impl Iterator<Item = &[T]> {
     v.chunks(n.max(1))
 }
 
-/// Evaluates `model` on held-out trees. `per_shape` substructures are drawn per shape with
-/// the evaluation seed; noise is `noise` at full level.
 /// The adjustment noise floor of a model (see [`crate::model::ModelConfig::adjust_floor`]):
 /// the `quantile` of the per-shape mean corner move of one adjustment pass (parents snapped)
 /// over `trees`, each shape's moves relative to its diagonal.
@@ -139,6 +149,8 @@ pub fn adjustment_floor(model: &Model, trees: &[Tree], quantile: f64) -> Result<
     Ok(per_shape[((per_shape.len() - 1) as f64 * q).round() as usize])
 }
 
+/// Evaluates `model` on held-out trees. `per_shape` substructures are drawn per shape with
+/// the evaluation seed; noise is `noise_cfg` at full level.
 pub fn evaluate(
     model: &Model,
     tests: &[Tree],

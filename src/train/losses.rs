@@ -14,19 +14,26 @@ use crate::structure::NodeId;
 /// Loss terms of one batch (plain numbers for the log).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Terms {
+    /// Weighted sum of the terms: the loss that is minimised.
     pub total: f64,
+    /// Mean squared error of the box parameters (unweighted, as are the terms below).
     pub boxes: f64,
+    /// Mean squared error of the symmetry parameters (0 when the model predicts none).
     pub syms: f64,
+    /// Cross-entropy of the node types (0 in the corrector stage).
     pub types: f64,
+    /// Commitment error of the clean trees' codes to their codebook entries (stages 1 and 2).
     pub commit: f64,
     /// Clean-vs-noisy hinge (stage 2).
     pub contrast: f64,
     /// Mean E_VQ over the batch's internal nodes.
     pub vq: f64,
+    /// Tree nodes in the batch (summed by [`Terms::add`], kept by [`Terms::scaled`]).
     pub nodes: usize,
 }
 
 impl Terms {
+    /// Adds `o` term by term, to sum over batches.
     pub fn add(&mut self, o: &Terms) {
         self.total += o.total;
         self.boxes += o.boxes;
@@ -38,6 +45,7 @@ impl Terms {
         self.nodes += o.nodes;
     }
 
+    /// Every term times `s`, except `nodes` (e.g. `1 / batches` for the mean of a sum).
     pub fn scaled(&self, s: f64) -> Terms {
         Terms {
             total: self.total * s,
@@ -71,7 +79,9 @@ fn types_target(plan: &Plan, dev: &candle_core::Device) -> Result<Tensor> {
 
 /// The built losses of a batch (tensors, for backprop) with their values.
 pub struct BatchLoss {
+    /// The scalar loss, to backpropagate.
     pub loss: Tensor,
+    /// Its terms as plain numbers.
     pub terms: Terms,
     /// Raw internal outer codes and their assignments (for the codebook's moving averages).
     pub assignments: Option<(Tensor, Tensor)>,

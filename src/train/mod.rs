@@ -28,8 +28,11 @@ use crate::io::dataset::stable_hash;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
+    /// Stage 1: the VQ-VAE (encoder, decoder, codebook) reconstructing clean shapes and subtrees.
     Vqvae,
+    /// Stage 2: encoder and decoder fine-tuned on noisy substructures, codebook frozen.
     Denoise,
+    /// Stage 3: the synthesis decoder, on substructures with a missing or duplicated part.
     Synth,
     /// The corrector ([`crate::model::nets::Corrector`]): everything else frozen, it learns
     /// to leave clean substructures alone and to move noisy, merged and cross-shape ones back.
@@ -37,8 +40,10 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// Every stage in training order, the order of [`TrainConfig`]'s per-stage arrays.
     pub const ALL: [Stage; 4] = [Stage::Vqvae, Stage::Denoise, Stage::Synth, Stage::Fix];
 
+    /// Lower-case name, as in logs, file names (`loss_<name>.png`) and serialised configs.
     pub fn name(self) -> &'static str {
         match self {
             Stage::Vqvae => "vqvae",
@@ -48,6 +53,7 @@ impl Stage {
         }
     }
 
+    /// Position in [`Stage::ALL`]: the index into `TrainConfig::epochs` and `lr`.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -57,6 +63,7 @@ impl Stage {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Seeds the initial weights and every epoch's RNG (see [`epoch_rng`]).
     pub seed: u64,
     /// Epochs of the VQ-VAE, denoising, synthesis and corrector stages.
     pub epochs: [usize; 4],
@@ -64,14 +71,18 @@ pub struct TrainConfig {
     pub batch: usize,
     /// Adam learning rate of each stage.
     pub lr: [f64; 4],
+    /// Weight of the box-parameter mean squared error in every stage's loss.
     pub w_box: f64,
+    /// Weight of the symmetry-parameter mean squared error in every stage's loss.
     pub w_sym: f64,
+    /// Weight of the node-type cross-entropy in stages 1 and 2 (four times this in stage 3).
     pub w_type: f64,
     /// Stage 1: standalone subtrees added per shape and epoch (besides the whole shape).
     pub subtrees_per_shape: usize,
     /// Stage 2: weight of the hinge relu(ratio * E_clean - E_noisy) on the root VQ errors
     /// of each clean/noisy pair of a substructure (the SCORES demo's contrastive term).
     pub contrastive: f64,
+    /// Stage 2: the `ratio` of that hinge, how many times the clean error the noisy one must be.
     pub contrastive_ratio: f64,
     /// Stage 2: also push every noisy root's E_VQ above this value (0 = off).
     pub contrastive_margin: f64,
@@ -87,7 +98,9 @@ pub struct TrainConfig {
     /// Corrector stage: shares of the samples that are clean (to be left alone) and
     /// cross-shape hybrids ([`noise::crossed`]); the rest are noisy or merged as in stage 2.
     pub fix_clean_share: f64,
+    /// Corrector stage: share of the samples that are cross-shape hybrids (see `fix_clean_share`).
     pub fix_cross_share: f64,
+    /// How the noisy samples of stage 2 and the corrector stage are corrupted.
     pub noise: NoiseConfig,
 }
 

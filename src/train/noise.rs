@@ -17,9 +17,13 @@ use crate::structure::{Hierarchy, Node, NodeId};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NoiseConfig {
+    /// Deviation of each box center coordinate, relative to the scale.
     pub center: f64,
+    /// Deviation of each box edge length, relative to the scale.
     pub length: f64,
+    /// Deviation of each coordinate of a box's first axis (a unit vector: not scaled).
     pub axis1: f64,
+    /// Deviation of each coordinate of a box's second axis (not scaled).
     pub axis2: f64,
     /// Deviation of the displacement of one random sub-group of parts.
     pub group: f64,

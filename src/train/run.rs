@@ -22,20 +22,35 @@ pub const CHECKPOINT_DIR: &str = "checkpoint";
 /// One line of the training log (one epoch).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LogRow {
+    /// Stage the epoch belongs to.
     pub stage: Stage,
+    /// Epoch within its stage, counted from 0 (`log.csv` counts from 1).
     pub epoch: usize,
+    /// Optimiser steps of the stage at the end of the epoch.
     pub step: u64,
+    /// Mean total loss over the epoch's batches.
     pub loss: f64,
+    /// Mean box term over the epoch's batches (see [`Terms`]).
     pub boxes: f64,
+    /// Mean symmetry term over the epoch's batches.
     pub syms: f64,
+    /// Mean node-type term over the epoch's batches.
     pub types: f64,
+    /// Mean commitment term over the epoch's batches.
     pub commit: f64,
+    /// Mean clean-vs-noisy hinge over the epoch's batches (stage 2; 0 in older logs).
     #[serde(default)]
     pub contrast: f64,
+    /// Mean E_VQ of internal nodes over the epoch's batches.
     pub vq: f64,
+    /// Codebook entries the epoch's internal nodes were assigned (0 in stage 3 and the corrector
+    /// stage).
     pub codes_used: usize,
+    /// Perplexity of those assignments (1 when there are none).
     pub perplexity: f64,
+    /// Wall time of the epoch, in seconds.
     pub seconds: f64,
+    /// Tree nodes trained on per second over the epoch.
     pub nodes_per_second: f64,
 }
 
@@ -56,9 +71,11 @@ struct State {
 /// How to run training.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
+    /// Folder of the run: model, `checkpoint/`, `log.csv` and `loss_<stage>.png`.
     pub out: PathBuf,
     /// Network settings for a fresh run (the normaliser is fitted to the data).
     pub model: ModelConfig,
+    /// Training settings; a resume must use those the run was started with.
     pub train: TrainConfig,
     /// Stages to run, in order.
     pub stages: Vec<Stage>,
@@ -66,13 +83,17 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Train a finished model further (or start an unfinished run over) instead of refusing.
     pub force: bool,
+    /// Show a progress bar for every epoch.
     pub progress: bool,
     /// Stop after this many epochs (all stages together) of this call: an interruption.
     pub stop_after: Option<usize>,
 }
 
+/// What [`train`] returns.
 pub struct TrainOutcome {
+    /// The model as trained so far (also saved in `out`).
     pub model: Model,
+    /// One row per epoch, earlier calls on the same folder included (stage 1 starts it anew).
     pub log: Vec<LogRow>,
     /// Whether every requested stage is finished.
     pub complete: bool,
@@ -646,11 +667,17 @@ fn run_epoch(
 /// Throughput of the batched networks on `trees`: forward passes and training steps.
 #[derive(Debug, Clone, Copy)]
 pub struct BenchReport {
+    /// Tree nodes per second through a forward pass with hard snapping (planning included).
     pub forward_nodes_per_second: f64,
+    /// Tree nodes per second through a stage-1 training step (loss, backprop, Adam update).
     pub train_nodes_per_second: f64,
+    /// Nodes of the measured batch.
     pub batch_nodes: usize,
 }
 
+/// Times `reps` forward passes and `reps` stage-1 training steps on the first `batch` trees.
+/// The steps change the weights of `model` (and of its clones, which share them): measure a
+/// throwaway model.
 pub fn bench(model: &Model, trees: &[Tree], batch: usize, reps: usize) -> Result<BenchReport> {
     let b: Vec<TreeRef> = trees.iter().take(batch).map(Tree::as_ref).collect();
     let plan = model.plan(&b)?;

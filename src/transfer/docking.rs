@@ -64,9 +64,13 @@ impl Default for DockingOptions {
 /// One adjacent pair and its gap (in % of the shape diagonal) before and after docking.
 #[derive(Debug, Clone, Serialize)]
 pub struct DockedPair {
+    /// Index of the first part in the shape (the smaller index).
     pub a: usize,
+    /// Index of the second part.
     pub b: usize,
+    /// Gap between their geometry before docking (0 when touching).
     pub gap_before_pct: f64,
+    /// Gap between their geometry after docking.
     pub gap_after_pct: f64,
 }
 
@@ -74,10 +78,15 @@ pub struct DockedPair {
 /// else boxes) in % of the shape diagonal, over all adjacent pairs (touching ones count 0).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct DockingReport {
+    /// Every adjacent pair that was docked; none means nothing moved and every number is 0.
     pub pairs: Vec<DockedPair>,
+    /// Largest gap before docking.
     pub gap_before_max_pct: f64,
+    /// Mean gap before docking.
     pub gap_before_mean_pct: f64,
+    /// Largest gap after docking.
     pub gap_after_max_pct: f64,
+    /// Mean gap after docking.
     pub gap_after_mean_pct: f64,
     /// Largest translation of a part, % of the diagonal.
     pub max_translation_pct: f64,
@@ -85,6 +94,7 @@ pub struct DockingReport {
     pub max_scale_pct: f64,
     /// Parts moved or scaled by more than 0.01% of the diagonal.
     pub moved_parts: usize,
+    /// Wall time of the fit in seconds (reading and writing mesh files not included).
     pub seconds: f64,
 }
 

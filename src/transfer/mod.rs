@@ -18,8 +18,11 @@ use std::path::{Path, PathBuf};
 /// A source shape, the folder its mesh paths are relative to, and the rotation the composition
 /// applied to it (its meshes turn with it).
 pub struct SourceGeometry<'a> {
+    /// The source as loaded, before placement; composed parts find it by id (provenance).
     pub shape: &'a Shape,
+    /// Folder its mesh paths are relative to; `None`: the paths are used as they are.
     pub folder: Option<&'a Path>,
+    /// Rotation (local to world) the composition applied to the source; identity when none.
     pub rotation: nalgebra::Matrix3<f64>,
 }
 
@@ -30,6 +33,7 @@ pub struct TransferReport {
     pub transferred: usize,
     /// Parts drawn as boxes: synthesised, or their source had no mesh.
     pub boxes_only: usize,
+    /// Mesh files written, one per transferred part.
     pub files: Vec<PathBuf>,
 }
 

@@ -71,7 +71,9 @@ impl Default for DescriptorWeights {
 /// What describes one part for retrieval.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartDescriptor {
+    /// Box numbers relative to the shape's bounds, laid out as [`GEOMETRY_DIM`] says.
     pub geometry: [f64; GEOMETRY_DIM],
+    /// Part label; the label term counts only when both parts have one.
     pub label: Option<String>,
     /// Unit-length context code.
     pub code: Option<Vec<f32>>,
@@ -280,16 +282,20 @@ pub struct DbPart {
     pub shape: String,
     /// Its index in that shape.
     pub part: usize,
+    /// Category of its shape, when known.
     pub category: Option<String>,
+    /// Its box, in its shape's coordinates.
     pub obb: Obb,
     /// Its mesh file.
     pub mesh: PathBuf,
+    /// Its descriptor, relative to its own shape's bounds.
     pub descriptor: PartDescriptor,
 }
 
 /// How a database is built.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DatabaseOptions {
+    /// Which model code joins the descriptors (only when the database is built with a model).
     pub code: ContextCode,
     /// Diagonal shapes are scaled to before their codes are computed (the query shape's).
     pub code_diagonal: Option<f64>,
@@ -301,7 +307,9 @@ pub struct DatabaseOptions {
 pub struct PartDatabase {
     /// Where the parts come from (a dataset folder or "sources").
     pub source: String,
+    /// Shapes the parts were taken from, with or without meshes.
     pub shapes: usize,
+    /// Parts whose mesh file exists, in shape and part order.
     pub parts: Vec<DbPart>,
     /// Parts that were left out because they have no mesh file.
     pub without_mesh: usize,
@@ -376,10 +384,12 @@ impl PartDatabase {
         Ok(db)
     }
 
+    /// Number of parts with a mesh: those a query can return.
     pub fn len(&self) -> usize {
         self.parts.len()
     }
 
+    /// Whether no part has a mesh (every query then returns nothing).
     pub fn is_empty(&self) -> bool {
         self.parts.is_empty()
     }
@@ -422,42 +432,54 @@ pub struct RetrievedPart {
     pub index: usize,
     /// Database shape and part the mesh comes from.
     pub db_shape: String,
+    /// Index of that part in its database shape.
     pub db_part: usize,
     /// Descriptor distance (0 = same box shape, place and context).
     pub distance: f64,
     /// Explicit symmetry copy that took its generator's pick, so the group looks alike.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub copy_of: Option<usize>,
+    /// The written mesh file, relative to the output folder (`meshes/part_<i>.obj`).
     pub mesh: String,
 }
 
 /// A synthesised part that stays a box, and why.
 #[derive(Debug, Clone, Serialize)]
 pub struct UnfilledPart {
+    /// Index of the part in the composed shape.
     pub index: usize,
+    /// Why it stays a box, in words.
     pub reason: String,
 }
 
 /// What retrieval did.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RetrievalReport {
+    /// Where the database parts come from (a dataset folder or "sources").
     pub database: String,
+    /// Shapes in the database.
     pub database_shapes: usize,
+    /// Parts with a mesh in the database.
     pub database_parts: usize,
     /// Whether context codes took part in the distances (both query and database had them).
     pub codes_used: bool,
+    /// Synthesised parts filled with a database mesh, by index.
     pub retrieved: Vec<RetrievedPart>,
+    /// Synthesised parts left as boxes, by index.
     pub boxes_only: Vec<UnfilledPart>,
-    /// Time to build the database (set by whoever built it) and to retrieve and fit.
+    /// Seconds to build the database (set by whoever built it).
     pub seconds_database: f64,
+    /// Seconds to retrieve and fit the meshes (building the database not included).
     pub seconds: f64,
 }
 
 /// How synthesised parts are filled.
 #[derive(Debug, Clone, Default)]
 pub struct RetrievalOptions {
+    /// Weights of the descriptor distance.
     pub weights: DescriptorWeights,
-    /// Prefer parts of shapes of the composed shape's category.
+    /// Take parts of any category (else only parts of shapes of the composed shape's category,
+    /// when the database has any).
     pub any_category: bool,
 }
 

@@ -1,6 +1,7 @@
 //! `scores bench cross`: cross-shape merges over random source pairs, scored by the
 //! plausibility scorecard before and after composition.
 
+use crate::cli::ModelArg;
 use indicatif::{ProgressBar, ProgressStyle};
 use scores::bench::cross::{
     pick_pairs, picture_grid, run_pairs, sources_csv, summarize, summary_chart, to_csv, CrossOptions,
@@ -44,9 +45,8 @@ pub struct Args {
     /// Dataset folder (with index.json), e.g. one made by `scores import grass`.
     #[arg(long)]
     data: PathBuf,
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// Number of random (A, B) pairs.
     #[arg(long, default_value_t = 100)]
     pairs: usize,
@@ -140,7 +140,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.data.display(),
         shapes.len()
     );
-    let model = Model::load(&args.model)?;
+    let model = Model::load(&args.model.dir)?;
     let opts = CrossOptions {
         pairs: args.pairs,
         seed: args.seed,

@@ -2,6 +2,7 @@
 //! themselves with their lower parts lowered; `--fit` fits the detachment weight on the
 //! training shapes first.
 
+use crate::cli::ModelArg;
 use anyhow::Context;
 use scores::bench::cross::CutRule;
 use scores::bench::energy::{chart, check, fit_detachment_weight, summarize, EnergyCheckOptions};
@@ -17,9 +18,8 @@ pub struct Args {
     /// Dataset folder (with index.json).
     #[arg(long)]
     data: PathBuf,
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// Test shapes to check (the first ones of the split).
     #[arg(long, default_value_t = 200)]
     shapes: usize,
@@ -60,8 +60,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.out.display()
         );
     }
-    let model =
-        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let model = Model::load(&args.model.dir)
+        .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let mut weights = EnergyWeights::default();
     let fit = if args.fit > 0 {

@@ -1,3 +1,4 @@
+use crate::cli::ModelArg;
 use anyhow::{bail, Context};
 use scores::bench::speed::{profile, standard_cases, summarize, CaseTiming, GroupSummary};
 use scores::model::Model;
@@ -6,9 +7,8 @@ use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Trained model folder.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// GRASS chairs: a prepared dataset folder (index.json) or the raw GRASS folder; the shared
     /// data's GRASS folder when omitted, synthetic shapes when none is readable.
     #[arg(long)]
@@ -52,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // candle's matrix products and rayon read the thread count from here.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let model = Model::load(&args.model)?;
+    let model = Model::load(&args.model.dir)?;
     let data = args
         .data
         .clone()

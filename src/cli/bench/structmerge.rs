@@ -1,3 +1,4 @@
+use crate::cli::ModelArg;
 use anyhow::{bail, Context};
 use scores::bench::experiment::{
     markdown_table, plot_against_x, plot_iterations, run as run_trials, summarize, trials, write_tables,
@@ -29,9 +30,8 @@ pub struct Args {
     /// Dataset folder (from `scores import`); its test split is used.
     #[arg(long)]
     data: PathBuf,
-    /// The full model.
-    #[arg(long, default_value = "models/chair")]
-    model: PathBuf,
+    #[command(flatten)]
+    model: ModelArg,
     /// An ablated model to compare in the iteration experiment: NAME=DIR (repeatable).
     #[arg(long = "ablation")]
     ablations: Vec<String>,
@@ -123,8 +123,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     suite.save(args.out.join("suite.json"))?;
 
-    let full =
-        Model::load(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let full = Model::load(&args.model.dir)
+        .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let mut ablated = Vec::new();
     for spec in &args.ablations {
         let Some((name, dir)) = spec.split_once('=') else {
@@ -176,7 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.cases,
         args.iterations,
         args.seed,
-        args.model.display()
+        args.model.dir.display()
     );
     let t0 = std::time::Instant::now();
     let full = &full;

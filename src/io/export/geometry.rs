@@ -55,7 +55,9 @@ pub fn box_mesh(obb: &Obb) -> Mesh {
 /// One part instance with its triangles in shape coordinates.
 #[derive(Debug, Clone)]
 pub struct PlacedPart {
+    /// Which part and which copy of it this is, with its placement.
     pub instance: Instance,
+    /// The triangles, in shape coordinates.
     pub mesh: Mesh,
     /// Whether `mesh` is the part's own mesh (placed) rather than its box.
     pub from_mesh: bool,

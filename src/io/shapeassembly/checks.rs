@@ -21,8 +21,12 @@ pub const EXCESS_LEVELS: [f64; 4] = [1e-4, BBOX_TOL, 1e-2, 5e-2];
 /// sub-program) and how far the copies are from the generator's instances.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SymCheck {
+    /// `"reflect"` or `"translate"`.
     pub kind: &'static str,
+    /// Whether the generator is a leaf cuboid rather than one refined by a sub-program.
     pub leaf: bool,
+    /// Largest corner distance between a copy and its instance of the generator, in world units
+    /// (infinite when the number of copies does not fit the symmetry).
     pub error: f64,
 }
 
@@ -36,6 +40,7 @@ pub struct Checks {
     pub placed_excess: Vec<f64>,
     /// Final distance between the two points of every attachment, by how it was satisfied.
     pub attach_gaps: Vec<(AttachClass, f64)>,
+    /// One entry per `reflect`/`translate` group, in execution order.
     pub symmetry: Vec<SymCheck>,
     /// Cuboids whose scaling turned a dimension negative (kept, with that axis reversed).
     pub negative_dims: usize,
@@ -132,6 +137,7 @@ pub struct CheckSummary {
 }
 
 impl CheckSummary {
+    /// Adds the checks of one more program.
     pub fn add(&mut self, c: &Checks) {
         self.programs += 1;
         for &(e, diag) in &c.bbox_excess {

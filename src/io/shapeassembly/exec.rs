@@ -27,12 +27,16 @@ pub const MAX_TRANSLATE_COPIES: i64 = 1000;
 /// A bounding-box axis (`X`, `Y`, `Z` in the language).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Axis {
+    /// The bbox's x axis (the length direction).
     X,
+    /// The bbox's y axis (the height direction; shapes are y-up).
     Y,
+    /// The bbox's z axis (the width direction).
     Z,
 }
 
 impl Axis {
+    /// The axis named `X`, `Y` or `Z` (upper case only); `None` for anything else.
     pub fn parse(s: &str) -> Option<Axis> {
         match s {
             "X" => Some(Axis::X),
@@ -42,6 +46,7 @@ impl Axis {
         }
     }
 
+    /// 0, 1 or 2 for `X`, `Y` or `Z`.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -63,22 +68,37 @@ impl fmt::Display for Axis {
 /// What made a program unexecutable; the short names group skip reasons in import summaries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum FailKind {
+    /// The file could not be read.
     Unreadable,
+    /// The file is not UTF-8 text, or the program does not parse.
     Parse,
+    /// A statement names a cuboid its block does not define.
     UnknownCuboid,
+    /// A `Program_K` cuboid has no block of that name to refine it.
     UnknownBlock,
+    /// `squeeze` names a face other than `right`, `left`, `top`, `bot`, `front`, `back`.
     BadFace,
+    /// `reflect` or `translate` names an axis other than `X`, `Y`, `Z`.
     BadAxis,
+    /// A statement would move or copy the block's `bbox`.
     MovesBbox,
+    /// A cuboid with a zero dimension is used as the frame of an attachment point.
     SingularCuboid,
+    /// `translate` asks for more than [`MAX_TRANSLATE_COPIES`] copies.
     TooManyCopies,
+    /// A cuboid became NaN or infinite.
     NotFinite,
+    /// A placed cuboid is not a valid box (a zero dimension, or coordinates out of range).
     Degenerate,
+    /// The blocks do not form a usable program (no root `bbox`, a cuboid refined by a block that
+    /// contains it, too many blocks, parts or levels, no cuboids...).
     Structure,
+    /// The part hierarchy could not be built from the executed blocks.
     Hierarchy,
 }
 
 impl FailKind {
+    /// Short lower-case description (`parse error`, `bad axis`...) that groups skip reasons.
     pub fn name(self) -> &'static str {
         match self {
             FailKind::Unreadable => "unreadable file",
@@ -101,10 +121,15 @@ impl FailKind {
 /// Why a program cannot be executed: the block, the statement (with its line) and the problem.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExecError {
+    /// What kind of problem it is.
     pub kind: FailKind,
+    /// Name of the block being executed (`Program_K`).
     pub block: String,
+    /// Line of the statement in the file (1-based; 0 when no single statement is to blame).
     pub line: usize,
+    /// The statement as ShapeAssembly text; empty when no single statement is to blame.
     pub stmt: String,
+    /// What went wrong.
     pub message: String,
 }
 
@@ -135,13 +160,16 @@ pub enum AttachClass {
 /// reference; the box is then the same set of points with that axis reversed).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CubeGeom {
+    /// Lengths along the local x, y and z axes (the language's length, height and width).
     pub dims: Vec3,
+    /// The center.
     pub pos: Vec3,
     /// Right, top and front face normals (local x, y, z).
     pub axes: [Vec3; 3],
 }
 
 impl CubeGeom {
+    /// The unit cube at the origin with identity axes: a block's bbox before it is placed.
     pub fn unit() -> Self {
         CubeGeom {
             dims: Vec3::repeat(1.0),
@@ -150,6 +178,7 @@ impl CubeGeom {
         }
     }
 
+    /// Rotation from the cuboid's local axes: the matrix whose columns are `axes`.
     pub fn rotation(&self) -> Matrix3<f64> {
         Matrix3::from_columns(&self.axes)
     }
@@ -185,6 +214,7 @@ impl CubeGeom {
         })
     }
 
+    /// Whether every dimension, position and axis component is finite.
     pub fn is_finite(&self) -> bool {
         self.dims
             .iter()
@@ -203,6 +233,7 @@ impl CubeGeom {
 /// Marks a cuboid made by `reflect` or `translate`, so the group survives macro expansion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CopyOf {
+    /// Name of the cuboid it copies.
     pub generator: String,
     /// The group in the block frame.
     pub symmetry: Symmetry,
@@ -214,16 +245,26 @@ pub struct CopyOf {
 /// `flipRefSubProg` produces).
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlatOp {
+    /// `name = Cuboid(dims, aligned)`.
     Cuboid {
+        /// The cuboid's variable name.
         name: String,
+        /// Lengths (l, h, w) along the cuboid's own x, y and z axes.
         dims: Vec3,
+        /// Whether it keeps the bbox's axes: later attachments grow it instead of rotating it.
         aligned: bool,
+        /// Set when the cuboid is a copy made by `reflect` or `translate`.
         copy_of: Option<CopyOf>,
     },
+    /// `attach(a, b, pa, pb)`: point `pa` of `a` meets point `pb` of `b`.
     Attach {
+        /// The cuboid that is moved.
         a: String,
+        /// The cuboid it is attached to.
         b: String,
+        /// The point of `a`, in its unit-cube coordinates (0..=1 per axis).
         pa: Vec3,
+        /// The point of `b`, in its unit-cube coordinates (0..=1 per axis).
         pb: Vec3,
     },
 }
@@ -285,7 +326,9 @@ impl fmt::Display for FlatOp {
 /// A flat statement with the line of the source statement it was expanded from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlatStmt {
+    /// Line of the source statement (1-based).
     pub line: usize,
+    /// The expanded statement.
     pub op: FlatOp,
 }
 
@@ -307,13 +350,17 @@ struct Att {
 /// A cuboid during execution.
 #[derive(Debug, Clone)]
 pub struct Cube {
+    /// The cuboid's variable name (`bbox` for the bounding box, `cubeN` for made copies).
     pub name: String,
     /// Line of the statement that made it.
     pub line: usize,
+    /// Current place, size and orientation, in the block frame.
     pub geom: CubeGeom,
+    /// Whether it keeps the bbox's axes: later attachments grow it instead of rotating it.
     pub aligned: bool,
     /// The cuboid it was copied from by `reflect`/`translate` (index), and the reflect axis.
     pub parent: Option<usize>,
+    /// Axis of the `reflect` that made it; `None` for translate copies and originals.
     pub parent_axis: Option<Axis>,
     /// Every attachment touching it (moves and being attached to).
     attachments: Vec<Att>,
@@ -326,14 +373,18 @@ pub struct Cube {
 pub struct AttachLog {
     a: AttPt,
     b: AttPt,
+    /// How the attachment was satisfied.
     pub class: AttachClass,
 }
 
 /// Copies made by one `reflect`/`translate` (cuboid indices into [`LocalRun::cubes`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalGroup {
+    /// Line of the `reflect`/`translate` statement (1-based).
     pub line: usize,
+    /// Index of the generator in [`LocalRun::cubes`].
     pub generator: usize,
+    /// Indices of the copies, in instance order.
     pub copies: Vec<usize>,
     /// The group in the block frame; instance k maps the generator onto `copies[k - 1]`.
     pub symmetry: Symmetry,
@@ -344,7 +395,9 @@ pub struct LocalGroup {
 pub struct LocalRun {
     /// `cubes[0]` is the bbox; the rest in creation order.
     pub cubes: Vec<Cube>,
+    /// Every executed attachment, in execution order.
     pub attaches: Vec<AttachLog>,
+    /// The `reflect`/`translate` groups, in statement order.
     pub groups: Vec<LocalGroup>,
     /// The block as cuboid and attach statements only, in execution order (when recorded).
     pub expanded: Vec<FlatStmt>,

@@ -18,6 +18,7 @@ use crate::structure::{Hierarchy, Node, NodeId, Part, Provenance, Shape};
 pub struct HierarchyStats {
     /// Groups that became symmetry nodes, by kind.
     pub reflect_nodes: usize,
+    /// Translate groups that became symmetry nodes.
     pub translate_nodes: usize,
     /// Groups over a sub-program cuboid whose copies' parts are not the instances of the
     /// generator's parts one to one: generator and copies stay separate subtrees.
@@ -31,6 +32,7 @@ pub struct HierarchyStats {
 }
 
 impl HierarchyStats {
+    /// Adds the counts of another program.
     pub fn add(&mut self, o: &HierarchyStats) {
         self.reflect_nodes += o.reflect_nodes;
         self.translate_nodes += o.translate_nodes;

@@ -34,8 +34,11 @@ pub const SPLITS_DIR: &str = "splits";
 /// A program turned into a shape, with what was measured on the way.
 #[derive(Debug, Clone)]
 pub struct Converted {
+    /// The shape: one part per leaf-level cuboid, with its hierarchy.
     pub shape: Shape,
+    /// The program's own facts measured on the executed result.
     pub checks: Checks,
+    /// How the `reflect`/`translate` groups ended up in the hierarchy.
     pub stats: HierarchyStats,
 }
 
@@ -43,7 +46,9 @@ pub struct Converted {
 /// names the file, the line and the statement.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Failure {
+    /// What kind of problem it was.
     pub kind: FailKind,
+    /// The full error, naming the file, the line and the statement.
     pub message: String,
 }
 

@@ -12,22 +12,28 @@ use std::path::Path;
 /// A whole program: `blocks[0]` is the root (the first block in the file).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Program {
+    /// The blocks in file order; block names are unique.
     pub blocks: Vec<Block>,
 }
 
 /// One `Assembly <name> { ... }` block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Block {
+    /// The name in the header; a cuboid whose name contains `Program_` is refined by the block of
+    /// that name.
     pub name: String,
     /// Line of the `Assembly` header (1-based).
     pub line: usize,
+    /// The statements in file order.
     pub stmts: Vec<Stmt>,
 }
 
 /// A statement and the line it came from (1-based).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stmt {
+    /// Line of the statement in the file (1-based).
     pub line: usize,
+    /// The parsed statement.
     pub op: Op,
 }
 
@@ -36,34 +42,62 @@ pub struct Stmt {
 pub enum Op {
     /// `name = Cuboid(l, h, w, aligned)`: a cuboid of lengths (x, y, z) = (l, h, w).
     Cuboid {
+        /// The cuboid's variable name; `bbox` is the block's bounding box.
         name: String,
+        /// Lengths (l, h, w) along the cuboid's own x, y and z axes.
         dims: [f64; 3],
+        /// Whether it keeps the bbox's axes: later attachments grow it instead of rotating it.
         aligned: bool,
     },
     /// `attach(a, b, x1, y1, z1, x2, y2, z2)`: point `pa` of `a` (in its unit cube) meets point
     /// `pb` of `b`.
     Attach {
+        /// The cuboid that is moved; `bbox` is refused when executed.
         a: String,
+        /// The cuboid it is attached to.
         b: String,
+        /// The point of `a`, in its unit-cube coordinates (0..=1 per axis).
         pa: [f64; 3],
+        /// The point of `b`, in its unit-cube coordinates (0..=1 per axis).
         pb: [f64; 3],
     },
     /// `squeeze(a, b, c, face, u, v)`: `a` between `b` and `c`, at (u, v) on `face`.
     Squeeze {
+        /// The cuboid that is squeezed.
         a: String,
+        /// The cuboid that `face` of `a` meets.
         b: String,
+        /// The cuboid that the opposite face of `a` meets.
         c: String,
+        /// A face of `a`: `right`, `left`, `top`, `bot`, `front` or `back` (checked when executed).
         face: String,
+        /// Unit-cube coordinate on `b` and `c` along the first axis that is not `face`'s normal.
         u: f64,
+        /// Unit-cube coordinate on `b` and `c` along the second axis that is not `face`'s normal.
         v: f64,
     },
     /// `reflect(a, axis)`: a mirrored copy of `a` across the block's mid-plane.
-    Reflect { a: String, axis: String },
+    Reflect {
+        /// The cuboid to copy; `bbox` is refused when executed.
+        a: String,
+        /// `X`, `Y` or `Z`: the bbox axis normal to the mirror plane (checked when executed).
+        axis: String,
+    },
     /// `translate(a, axis, n, d)`: `n` copies of `a` spread over `d` times the block's extent.
-    Translate { a: String, axis: String, n: i64, d: f64 },
+    Translate {
+        /// The cuboid to copy; `bbox` is refused when executed.
+        a: String,
+        /// `X`, `Y` or `Z`: the bbox axis to copy along (checked when executed).
+        axis: String,
+        /// Number of copies; none are made when it is below 1.
+        n: i64,
+        /// Distance of the last copy from `a`, as a share of the bbox's extent along `axis`.
+        d: f64,
+    },
 }
 
 impl Program {
+    /// Index in [`Program::blocks`] of the block called `name`.
     pub fn block(&self, name: &str) -> Option<usize> {
         self.blocks.iter().position(|b| b.name == name)
     }

@@ -58,10 +58,13 @@ impl ExecBlock {
 /// A cuboid of a block in world space.
 #[derive(Debug, Clone)]
 pub struct Item {
+    /// The cuboid's name in the program (`cubeN` for copies made by `reflect`/`translate`).
     pub name: String,
     /// Line of the statement that made it.
     pub line: usize,
+    /// The cuboid's box in world space.
     pub obb: Obb,
+    /// Whether it is a part or is refined by another block.
     pub content: Content,
 }
 
@@ -78,9 +81,13 @@ pub enum Content {
 /// `symmetry` is meant to map the generator onto `copies[k - 1]`.
 #[derive(Debug, Clone)]
 pub struct Group {
+    /// Line of the `reflect`/`translate` statement (1-based).
     pub line: usize,
+    /// Item index of the generator.
     pub generator: usize,
+    /// Item indices of the copies, in instance order.
     pub copies: Vec<usize>,
+    /// The group in world space.
     pub symmetry: Symmetry,
     /// Largest corner distance between a copy and its instance of the generator.
     pub error: f64,

@@ -30,7 +30,7 @@ fn fit(out: &Shape, p: &Prepared) -> (f64, f64) {
     (s, spread)
 }
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let args = common::args(2, "scale_probe -- <dataset> <model> [noise] [distance] [flex]")?;
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let noise: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0.05);

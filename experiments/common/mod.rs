@@ -1,3 +1,4 @@
+#![allow(dead_code)] // each experiment uses part of this module
 //! What the StructMerge probes share: the trials they look at.
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -43,4 +44,15 @@ pub fn env_number(name: &str, default: f64) -> f64 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
+}
+
+/// The command line (program name first) when it has at least `required` arguments after the
+/// program name; otherwise an error saying how to call the experiment.
+pub fn args(required: usize, usage: &str) -> anyhow::Result<Vec<String>> {
+    let args: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(
+        args.len() > required,
+        "usage: cargo run --release --example {usage}"
+    );
+    Ok(args)
 }

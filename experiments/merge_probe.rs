@@ -2,6 +2,8 @@
 //! to the merge error and the energy, with and without snapping, before any acceptance test.
 //! `cargo run --release --example merge_probe -- <dataset> <noise> <distance> [shapes]`
 
+mod common;
+
 use scores::bench::merge::{prepare, score, Flex, Setting};
 use scores::bench::structmerge::partitions;
 use scores::compose::optimize::{apply_adjustment, CompositionModel};
@@ -10,7 +12,7 @@ use scores::io::dataset::{DatasetIndex, Split};
 use scores::model::Model;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let args = common::args(3, "merge_probe -- <dataset> <noise> <distance> [shapes]")?;
     let data = std::path::PathBuf::from(&args[1]);
     let noise: f64 = args[2].parse()?;
     let distance: f64 = args[3].parse()?;

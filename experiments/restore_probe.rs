@@ -9,7 +9,7 @@ use scores::compose::optimize::{compose, ComposeOptions};
 use scores::model::Model;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let args = common::args(2, "restore_probe -- <dataset> <model> [noise] [distance]")?;
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let noise: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0.05);

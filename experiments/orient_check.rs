@@ -2,17 +2,15 @@
 //! the up axis the model finds most plausible (0 = as stored).
 //! `cargo run --release --example orient_check -- <dataset> <model> [shapes] [diagonal]`
 
+mod common;
+
 use scores::io::dataset::DatasetIndex;
 use scores::jobs::compose::orient_by_prior;
 use scores::model::Model;
 use std::collections::BTreeMap;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    anyhow::ensure!(
-        args.len() >= 3,
-        "usage: orient_check <dataset> <model> [shapes] [diagonal]"
-    );
+    let args = common::args(2, "orient_check -- <dataset> <model> [shapes] [diagonal]")?;
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let n: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(100);

@@ -10,7 +10,7 @@ use scores::model::Model;
 use scores::render::{render_items, RenderItem, RenderOptions, View};
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let args = common::args(3, "added_view -- <dataset> <model> <out.png>")?;
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let setting = Setting {

@@ -11,11 +11,7 @@ use scores::structure::Node;
 use std::collections::BTreeMap;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    anyhow::ensure!(
-        args.len() >= 3,
-        "usage: restore_by_kind <dataset> <model> [noise]"
-    );
+    let args = common::args(2, "restore_by_kind -- <dataset> <model> [noise]")?;
     let data = std::path::PathBuf::from(&args[1]);
     let model = Model::load(&args[2])?;
     let noise: f64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0.0);

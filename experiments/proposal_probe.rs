@@ -8,7 +8,7 @@ use scores::bench::merge::{Flex, Pick, Setting};
 use scores::compose::edits::{propose_completions, propose_within_groups, EditKind};
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let args = common::args(1, "proposal_probe -- <dataset>")?;
     let data = std::path::PathBuf::from(&args[1]);
     let noise = common::env_number("NOISE", 0.05);
     let distance = common::env_number("DIST", 0.2);
