@@ -196,7 +196,7 @@ fn foreign_sources_need_any_category() {
     };
     let err = run(&job).unwrap_err().to_string();
     assert!(
-        err.contains("trained on chair shapes") && err.contains("--any-category"),
+        err.contains("trained on chair shapes") && err.contains("any_category"),
         "{err}"
     );
     assert!(!tmp.path().join("out").join("composed.json").exists());

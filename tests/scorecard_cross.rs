@@ -5,13 +5,12 @@ use scores::bench::cross::{
     pick_pairs, picture_grid, run_pairs, summarize, summary_chart, to_csv, CrossOptions, PairOutcome,
 };
 use scores::bench::scorecard::Scorecard;
-use scores::compose::optimize::{Adjustment, ComposeOptions, CompositionModel, Substructure};
-use scores::compose::resample::NodeScorer;
-use scores::geom::Obb;
+use scores::compose::optimize::ComposeOptions;
+use scores::compose::standin::Uniform;
 use scores::model::Model;
 use scores::structure::builder::{build_hierarchy, BuildOptions};
 use scores::structure::synthetic::random_chair;
-use scores::structure::{Hierarchy, Node, NodeId, Part, Shape};
+use scores::structure::{Part, Shape};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn chairs(n: u64) -> Vec<Shape> {
@@ -28,32 +27,7 @@ fn chairs(n: u64) -> Vec<Shape> {
 }
 
 /// A model that finds every structure perfect and changes nothing.
-struct Still;
-
-impl NodeScorer for Still {
-    fn node_errors(&self, _boxes: &[Obb], hierarchies: &[Hierarchy]) -> scores::Result<Vec<Vec<f64>>> {
-        Ok(hierarchies.iter().map(|h| vec![0.0; h.nodes.len()]).collect())
-    }
-}
-
-impl CompositionModel for Still {
-    fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> scores::Result<Adjustment> {
-        let mut out = vec![None; boxes.len()];
-        for n in &h.nodes {
-            if let Node::Leaf { part } = n {
-                out[*part] = Some(boxes[*part]);
-            }
-        }
-        Ok(Adjustment {
-            boxes: out,
-            symmetries: vec![None; h.nodes.len()],
-        })
-    }
-
-    fn synthesize(&self, _: &[Obb], _: &Hierarchy, _: NodeId) -> scores::Result<Substructure> {
-        Err(scores::Error::invalid("test model", "does not synthesise"))
-    }
-}
+const STILL: Uniform = Uniform::STILL;
 
 #[test]
 fn a_model_that_changes_nothing_leaves_every_score_unchanged() {
@@ -72,7 +46,7 @@ fn a_model_that_changes_nothing_leaves_every_score_unchanged() {
     let pairs = pick_pairs(&shapes, &opts);
     assert_eq!(pairs.len(), 6);
     let count = AtomicUsize::new(0);
-    let out = run_pairs(&Still, &shapes, &pairs, &opts, &|| {
+    let out = run_pairs(&STILL, &shapes, &pairs, &opts, &|| {
         count.fetch_add(1, Ordering::Relaxed);
     });
     assert_eq!(count.load(Ordering::Relaxed), 6);
@@ -109,7 +83,7 @@ fn attaching_the_sources_alone_closes_their_seams() {
         ..Default::default()
     };
     let pairs = pick_pairs(&shapes, &opts);
-    let out: Vec<PairOutcome> = run_pairs(&Still, &shapes, &pairs, &opts, &|| {})
+    let out: Vec<PairOutcome> = run_pairs(&STILL, &shapes, &pairs, &opts, &|| {})
         .into_iter()
         .map(|r| r.unwrap())
         .collect();

@@ -501,32 +501,13 @@ pub fn attempts_csv(attempts: &[Attempt]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::compose::optimize::{Adjustment, Substructure};
-    use crate::compose::resample::NodeScorer;
+    use crate::compose::standin::Uniform;
     use crate::structure::builder::{build_hierarchy, BuildOptions};
     use crate::structure::synthetic::{chair, random_chair};
-    use crate::structure::{Hierarchy, Part};
+    use crate::structure::Part;
 
     /// Every substructure is plausible and nothing moves: composition keeps the assembled boxes.
-    struct Still;
-
-    impl NodeScorer for Still {
-        fn node_errors(&self, _boxes: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
-            Ok(hs.iter().map(|h| vec![0.0; h.nodes.len()]).collect())
-        }
-    }
-
-    impl CompositionModel for Still {
-        fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
-            Ok(Adjustment {
-                boxes: boxes.iter().map(|b| Some(*b)).collect(),
-                symmetries: vec![None; h.nodes.len()],
-            })
-        }
-        fn synthesize(&self, _b: &[Obb], _h: &Hierarchy, _n: NodeId) -> Result<Substructure> {
-            Err(Error::invalid("still", "no synthesis"))
-        }
-    }
+    const STILL: Uniform = Uniform::STILL;
 
     fn shape(id: &str, boxes: &[Obb]) -> Shape {
         let h = build_hierarchy(boxes, &BuildOptions::default());
@@ -613,15 +594,15 @@ mod tests {
     #[test]
     fn bad_founders_are_refused() {
         let opts = EvolveOptions::default();
-        assert!(Population::found(&Still, founders(1), &opts).is_err());
+        assert!(Population::found(&STILL, founders(1), &opts).is_err());
         let tiny = shape("tiny", &chair(false).boxes[..2]);
-        let err = Population::found(&Still, vec![founders(1).remove(0), tiny], &opts).unwrap_err();
+        let err = Population::found(&STILL, vec![founders(1).remove(0), tiny], &opts).unwrap_err();
         assert!(err.to_string().contains("three parts"), "{err}");
         let bad_q = EvolveOptions {
             plausibility_quantile: 1.5,
             ..Default::default()
         };
-        assert!(Population::found(&Still, founders(3), &bad_q).is_err());
+        assert!(Population::found(&STILL, founders(3), &bad_q).is_err());
     }
 
     #[test]
@@ -639,8 +620,8 @@ mod tests {
             ..Default::default()
         };
         let run = || {
-            let mut p = Population::found(&Still, founders(5), &opts).unwrap();
-            let a = p.evolve(&Still, &opts).unwrap();
+            let mut p = Population::found(&STILL, founders(5), &opts).unwrap();
+            let a = p.evolve(&STILL, &opts).unwrap();
             (p, a)
         };
         let (p1, a1) = run();
@@ -671,7 +652,7 @@ mod tests {
         }
         // A second generation continues the numbering and may breed children.
         let mut p = p1;
-        let a3 = p.evolve(&Still, &opts).unwrap();
+        let a3 = p.evolve(&STILL, &opts).unwrap();
         assert!(a3.iter().all(|a| a.generation == 2 && a.child.starts_with("g2-")));
         // Both children of a swap are tried: the second has the roles of its parents swapped.
         let pairs: Vec<(&Attempt, &Attempt)> = a1

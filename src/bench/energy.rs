@@ -289,25 +289,7 @@ mod tests {
     use crate::structure::{Hierarchy, Node, NodeId, Part};
 
     /// Every node errs 1: only the physical terms tell configurations apart.
-    struct Flat;
-    impl NodeScorer for Flat {
-        fn node_errors(&self, _b: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
-            Ok(hs
-                .iter()
-                .map(|h| {
-                    (0..h.nodes.len())
-                        .map(|id: NodeId| {
-                            if matches!(h.nodes[id], Node::Leaf { .. }) {
-                                0.0
-                            } else {
-                                1.0
-                            }
-                        })
-                        .collect()
-                })
-                .collect())
-        }
-    }
+    const FLAT: crate::compose::standin::Uniform = crate::compose::standin::Uniform::FLAT;
 
     fn stool() -> Shape {
         let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
@@ -322,7 +304,7 @@ mod tests {
     fn lowered_legs_score_worse_with_the_physical_terms_only() {
         let shapes = vec![stool()];
         let opts = EnergyCheckOptions::default();
-        let r = check(&Flat, &shapes, &opts).unwrap();
+        let r = check(&FLAT, &shapes, &opts).unwrap();
         assert_eq!(r.len(), 1);
         let s = summarize(&r, &opts.drops);
         assert_eq!(s.len(), 2);
@@ -362,7 +344,7 @@ mod tests {
     fn the_fitted_weight_makes_detached_shapes_score_worse() {
         let shapes: Vec<Shape> = (0..40).map(|_| stool()).collect();
         // A prior blind to contact needs no weight beyond zero to be ordered...
-        let flat = fit_detachment_weight(&Flat, &shapes, 0.99, 0.01, 3).unwrap();
+        let flat = fit_detachment_weight(&FLAT, &shapes, 0.99, 0.01, 3).unwrap();
         assert!(flat.corruptions > 0);
         assert_eq!((flat.prior_worse, flat.weight), (0.0, 0.0));
         // ... one that prefers low legs needs a positive one, and with it they score worse.

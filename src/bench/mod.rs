@@ -8,3 +8,4 @@ pub mod plausibility;
 pub mod scorecard;
 pub mod speed;
 pub mod structmerge;
+pub mod suite;

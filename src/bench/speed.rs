@@ -461,35 +461,6 @@ pub fn standard_cases(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::compose::optimize::Adjustment;
-    use crate::structure::Node;
-
-    /// Scores every internal node 1, moves nothing.
-    struct Flat;
-    impl NodeScorer for Flat {
-        fn node_errors(&self, _b: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
-            Ok(hs
-                .iter()
-                .map(|h| {
-                    h.nodes
-                        .iter()
-                        .map(|n| if matches!(n, Node::Leaf { .. }) { 0.0 } else { 1.0 })
-                        .collect()
-                })
-                .collect())
-        }
-    }
-    impl CompositionModel for Flat {
-        fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
-            Ok(Adjustment {
-                boxes: boxes.iter().map(|b| Some(*b)).collect(),
-                symmetries: vec![None; h.nodes.len()],
-            })
-        }
-        fn synthesize(&self, _b: &[Obb], _h: &Hierarchy, _n: NodeId) -> Result<Substructure> {
-            Err(Error::invalid("flat", "no synthesis"))
-        }
-    }
 
     #[test]
     fn synthetic_cases_have_the_promised_sizes_and_profiles_add_up() {
@@ -500,7 +471,7 @@ mod tests {
         let m = merges_synthetic(3, 2).unwrap();
         assert_eq!(m.len(), 3);
         assert!(m.iter().all(|c| (5..=8).contains(&c.input.parts.len())));
-        let t = profile(&Flat, &[c]);
+        let t = profile(&crate::compose::standin::Uniform::FLAT, &[c]);
         let t = &t[0];
         assert_eq!(t.error, None);
         // The early stop is off: every iteration runs, each with one adjustment.

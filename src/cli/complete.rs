@@ -152,7 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             std::fs::read(&fitted).with_context(|| format!("reading {}", fitted.display()))?,
         )],
     };
-    let (_, report) = run_job(&job)?;
+    let (_, report) = run_job(&job).map_err(crate::cli::job_error)?;
     println!(
         "completed {} boxes into {} parts ({} added, {} removed) in {} iterations; results in {}",
         report.input_parts,

@@ -130,7 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pictures: !args.no_pictures,
         extra_files: vec![],
     };
-    let (_, report) = run_job(&job)?;
+    let (_, report) = run_job(&job).map_err(crate::cli::job_error)?;
     println!(
         "composed {} parts from {} into {} parts in {} iterations ({:.2} s; energy {:.4} -> {:.4})",
         report.input_parts,

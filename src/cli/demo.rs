@@ -82,7 +82,7 @@ fn compose_pair(
         pictures: true,
         extra_files: vec![],
     };
-    let (_, r) = compose_job(&job)?;
+    let (_, r) = compose_job(&job).map_err(crate::cli::job_error)?;
     println!(
         "{name}: upper parts of {} + lower parts of {}: {} -> {} parts, {} iterations, energy {:.3} -> {:.3}, {:.2} s",
         sa.id, sb.id, r.input_parts, r.output_parts, r.iterations, r.initial_energy, r.final_energy, r.seconds

@@ -19,6 +19,26 @@ use std::path::PathBuf;
 /// The shipped chair model, the default of every `--model`.
 pub const DEFAULT_MODEL: &str = "models/chair";
 
+/// A compose job's error with the job's field names as this command line's flags (the library
+/// names `ComposeJob` fields; a user of `scores` knows the flags).
+pub fn job_error(e: scores::Error) -> anyhow::Error {
+    let text = e.to_string();
+    let mapped = [
+        ("offset of source", "--offset of source"),
+        ("scale_to", "--scale-to"),
+        ("parts_db", "--parts-db"),
+        ("allow any_category", "pass --any-category"),
+        ("needs at least one source", "needs at least one --source"),
+    ]
+    .iter()
+    .fold(text.clone(), |t, (from, to)| t.replace(from, to));
+    if mapped == text {
+        e.into()
+    } else {
+        anyhow::anyhow!(mapped)
+    }
+}
+
 /// `--model DIR`: a trained model folder (from `scores train`), shared by every command that
 /// composes or scores shapes.
 #[derive(clap::Args, Debug, Clone)]

@@ -13,7 +13,7 @@
 //! The stages: [`init`] (assembly), [`attach`] (the sources meet at their seams),
 //! [`resample`] (hierarchy inference), [`optimize`] (adjustment and structural changes),
 //! [`edits`] (structural edits), [`energy`] (prior plus physical terms), [`network`] (the
-//! trained model as the prior), [`baseline`] (the global-autoencoder baseline).
+//! trained model as the prior), [`baseline`] (the global-autoencoder baseline), [`standin`] (geometry-only stand-in models).
 
 pub mod attach;
 pub mod baseline;
@@ -23,6 +23,7 @@ pub mod init;
 pub mod network;
 pub mod optimize;
 pub mod resample;
+pub mod standin;
 
 use crate::error::Result;
 pub use init::{assemble, Assembly, Source};

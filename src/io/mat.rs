@@ -810,13 +810,12 @@ mod tests {
     }
 
     fn real_file() -> Option<Vec<u8>> {
-        std::fs::read(crate::shared_data_dir().join("grass-chairs/op_data.mat")).ok()
+        crate::shared_data_for_test("grass-chairs/op_data.mat").map(|p| std::fs::read(p).unwrap())
     }
 
     #[test]
     fn reads_the_grass_op_file() {
         let Some(bytes) = real_file() else {
-            eprintln!("skipped: shared data not found");
             return;
         };
         let f = MatFile::parse(&bytes, Path::new("op_data.mat")).unwrap();

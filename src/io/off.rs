@@ -274,11 +274,9 @@ mod tests {
 
     #[test]
     fn reads_a_real_psb_mesh() {
-        let path = crate::shared_data_dir().join("psb/off/101.off");
-        if !path.exists() {
-            eprintln!("skipping: {} not found", path.display());
+        let Some(path) = crate::shared_data_for_test("psb/off/101.off") else {
             return;
-        }
+        };
         let m = read_off(&path).unwrap();
         assert_eq!((m.mesh.positions.len(), m.faces), (8499, 16998));
         assert_eq!(m.mesh.triangles.len(), 16998);

@@ -94,11 +94,9 @@ mod tests {
 
     #[test]
     fn reads_a_real_segmentation() {
-        let path = crate::shared_data_dir().join("psb/seg/101/101_0.seg");
-        if !path.exists() {
-            eprintln!("skipping: {} not found", path.display());
+        let Some(path) = crate::shared_data_for_test("psb/seg/101/101_0.seg") else {
             return;
-        }
+        };
         let ids = read_seg(&path, 16998).unwrap();
         assert_eq!(ids.iter().filter(|&&s| s == 5).count(), 4499);
         assert_eq!(*ids.iter().max().unwrap(), 7);

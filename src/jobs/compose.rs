@@ -126,12 +126,12 @@ fn protected_inputs(job: &ComposeJob) -> Vec<PathBuf> {
 
 fn check_job(job: &ComposeJob) -> Result<()> {
     if job.sources.is_empty() {
-        return Err(Error::invalid("composition", "give at least one --source"));
+        return Err(Error::invalid("composition", "needs at least one source"));
     }
     for (i, v) in &job.offsets {
         if !v.iter().all(|x| x.is_finite() && x.abs() <= MAX_COORDINATE) {
             return Err(Error::invalid(
-                format!("--offset of source {}", source_name(*i)),
+                format!("offset of source {}", source_name(*i)),
                 format!("coordinates must be finite and at most {MAX_COORDINATE:e} in size"),
             ));
         }
@@ -139,7 +139,7 @@ fn check_job(job: &ComposeJob) -> Result<()> {
     if let Some(d) = job.scale_to {
         if !(d.is_finite() && d > 0.0 && d <= MAX_COORDINATE) {
             return Err(Error::invalid(
-                "--scale-to",
+                "scale_to",
                 format!("must be a positive number of at most {MAX_COORDINATE:e}, got {d}"),
             ));
         }
@@ -147,7 +147,7 @@ fn check_job(job: &ComposeJob) -> Result<()> {
     job.options.validate()
 }
 
-/// `a`, `b`, ... as sources are named on the command line.
+/// `a`, `b`, ... as sources are named in messages (and on the command line).
 fn source_name(i: usize) -> String {
     if i < 26 {
         ((b'a' + i as u8) as char).to_string()
@@ -265,7 +265,7 @@ pub fn run_with_model(job: &ComposeJob, model: &Model) -> Result<(Composition, C
         crate::io::dataset::DatasetIndex::load(db).map_err(|e| {
             Error::invalid(
                 db.display().to_string(),
-                format!("--parts-db needs a dataset folder with index.json: {e}"),
+                format!("parts_db needs a dataset folder with index.json: {e}"),
             )
         })?;
     }
@@ -292,7 +292,7 @@ pub fn run_with_model(job: &ComposeJob, model: &Model) -> Result<(Composition, C
                 job.model_dir.display().to_string(),
                 format!(
                     "the model was trained on {cat} shapes but the sources are {}; \
-                     use a {} model or pass --any-category",
+                     use a {} model or allow any_category",
                     cats.join(", "),
                     cats[0]
                 ),

@@ -524,9 +524,9 @@ mod tests {
     use crate::structure::synthetic::random_chair;
     use crate::structure::Part;
 
-    fn state() -> Option<State> {
+    fn state() -> State {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
-        let model = Model::load(&dir).ok()?;
+        let model = Model::load(&dir).unwrap();
         let shapes = (0..3)
             .map(|i| {
                 let boxes = random_chair(i).boxes;
@@ -538,7 +538,7 @@ mod tests {
                 )
             })
             .collect();
-        Some(State::new(model, shapes).unwrap())
+        State::new(model, shapes).unwrap()
     }
 
     fn json(r: &Reply) -> serde_json::Value {
@@ -547,10 +547,7 @@ mod tests {
 
     #[test]
     fn the_page_the_shape_list_and_shape_pictures() {
-        let Some(s) = state() else {
-            eprintln!("skipping: no model");
-            return;
-        };
+        let s = state();
         let page = respond(&s, "GET", "/", b"");
         assert_eq!(page.status, 200);
         assert!(String::from_utf8(page.body).unwrap().contains("/api/compose"));
@@ -569,10 +566,7 @@ mod tests {
 
     #[test]
     fn compose_requests_run_and_their_results_download() {
-        let Some(s) = state() else {
-            eprintln!("skipping: no model");
-            return;
-        };
+        let s = state();
         let req = br#"{"a": "c0", "a_parts": [0, 1], "b": "c1", "b_parts": [2, 3, 4, 5], "eta": 1.0, "iterations": 3}"#;
         let r = respond(&s, "POST", "/api/compose", req);
         assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
