@@ -97,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("fitting boxes to {}", args.scan.display()))?;
     let category = match args.category {
         Some(c) => Some(c),
-        None => Model::load(&args.common.model.dir)
+        None => Model::open(&args.common.model.dir)
             .with_context(|| format!("loading the model {}", args.common.model.dir.display()))?
             .config
             .category

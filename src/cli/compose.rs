@@ -141,6 +141,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report.initial_energy,
         report.final_energy
     );
+    for n in &report.notes {
+        println!("  note: {n}");
+    }
     for a in &report.added {
         println!("  added part {} (synthesized)", a.index);
     }

@@ -67,7 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         !(args.resume && args.force),
         "--resume and --force exclude each other"
     );
-    let model = Model::load(&args.model.dir)
+    let model = Model::open(&args.model.dir)
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let opts = EvolveOptions {
         offspring: args.offspring,

@@ -8,6 +8,7 @@ mod evolve;
 mod export;
 mod import;
 mod info;
+mod models;
 mod render;
 mod serve;
 mod spec;
@@ -16,8 +17,8 @@ mod train;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
-/// The shipped chair model, the default of every `--model`.
-pub const DEFAULT_MODEL: &str = "models/chair";
+/// The shipped chair model (inside the binary), the default of every `--model`.
+pub const DEFAULT_MODEL: &str = "chair";
 
 /// A compose job's error with the job's field names as this command line's flags (the library
 /// names `ComposeJob` fields; a user of `scores` knows the flags).
@@ -43,7 +44,8 @@ pub fn job_error(e: scores::Error) -> anyhow::Error {
 /// composes or scores shapes.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArg {
-    /// Trained model folder (from `scores train`).
+    /// Trained model folder (from `scores train`), or the name of a shipped model (`scores
+    /// models` lists them: chair, partnet-chair, partnet-table, partnet-storage).
     #[arg(long = "model", value_name = "DIR", default_value = DEFAULT_MODEL)]
     pub dir: PathBuf,
 }
@@ -68,6 +70,8 @@ enum Command {
     Import(import::Args),
     /// Summarise a shape file: parts, hierarchy depth, symmetry groups, size.
     Info(info::Args),
+    /// List the models shipped inside the binary (usable as `--model NAME` from any folder).
+    Models(models::Args),
     /// Draw a shape's boxes (and part meshes) to a PNG picture.
     Render(render::Args),
     /// Export a shape's geometry to OBJ, PLY or binary glTF (.glb).
@@ -121,6 +125,7 @@ pub fn run() -> i32 {
     let result = match cli.command {
         Command::Import(a) => import::run(a),
         Command::Info(a) => info::run(a),
+        Command::Models(a) => models::run(a),
         Command::Render(a) => render::run(a),
         Command::Export(a) => export::run(a),
         Command::Train(a) => train::run(a),

@@ -26,7 +26,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = Model::load(&args.model.dir)
+    let model = Model::open(&args.model.dir)
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let split = super::split_arg(&args.split)?;

@@ -147,6 +147,40 @@ fn check_job(job: &ComposeJob) -> Result<()> {
     job.options.validate()
 }
 
+/// Whether the sources suit the model's category: a source without a category (none, or
+/// `unknown`, as OBJ imports have) composes with any model, and so does a set of sources one
+/// of which is of the model's category; otherwise (every known category differs) the job is
+/// refused unless [`ComposeJob::any_category`]. Returns notes for the report.
+fn check_categories(job: &ComposeJob, model: &Model, shapes: &[Shape]) -> Result<Vec<String>> {
+    let Some(cat) = &model.config.category else {
+        return Ok(Vec::new());
+    };
+    fn known(s: &Shape) -> Option<&str> {
+        s.category.as_deref().filter(|c| !c.is_empty() && *c != "unknown")
+    }
+    let matching = shapes.iter().any(|s| known(s) == Some(cat.as_str()));
+    let unknown: Vec<&str> = shapes.iter().filter(|s| known(s).is_none()).map(|s| s.id.as_str()).collect();
+    let others: Vec<&str> = shapes.iter().filter_map(known).filter(|c| c != cat).collect();
+    if !matching && !others.is_empty() && !job.any_category {
+        let mut others = others;
+        others.sort_unstable();
+        others.dedup();
+        return Err(Error::invalid(
+            job.model_dir.display().to_string(),
+            format!(
+                "the model was trained on {cat} shapes but the sources are {} shapes; \
+                 use a {} model or allow any_category",
+                others.join(" and "),
+                others[0]
+            ),
+        ));
+    }
+    Ok(unknown
+        .iter()
+        .map(|id| format!("source {id} has no category: composed with the {cat} model as it is"))
+        .collect())
+}
+
 /// `a`, `b`, ... as sources are named in messages (and on the command line).
 fn source_name(i: usize) -> String {
     if i < 26 {
@@ -184,6 +218,8 @@ pub struct ComposeReport {
     pub changes: Vec<String>,
     /// The same changes as data, with their evidence.
     pub structural_changes: Vec<Change>,
+    /// Remarks on the inputs (e.g. a source without a category composed with the model).
+    pub notes: Vec<String>,
     /// Degrees each source was turned about the up axis by `auto_orient` (0 for the others).
     pub orientation_degrees: Vec<f64>,
     /// Prior energy of the assembled input (lower is more plausible).
@@ -239,7 +275,7 @@ pub fn orient_by_prior(model: &Model, shape: &Shape, scale: f64) -> Result<(Matr
 /// Loads the model named by the job, then [`run_with_model`].
 pub fn run(job: &ComposeJob) -> Result<(Composition, ComposeReport)> {
     check_job(job)?;
-    let model = Model::load(&job.model_dir)?;
+    let model = Model::open(&job.model_dir)?;
     run_with_model(job, &model)
 }
 
@@ -281,24 +317,7 @@ pub fn run_with_model(job: &ComposeJob, model: &Model) -> Result<(Composition, C
             shapes[i].id = format!("{}#{}", shapes[i].id, i + 1);
         }
     }
-    if let Some(cat) = &model.config.category {
-        let matching = shapes.iter().any(|s| s.category.as_deref() == Some(cat.as_str()));
-        if !matching && !job.any_category {
-            let cats: Vec<String> = shapes
-                .iter()
-                .map(|s| s.category.clone().unwrap_or_else(|| "unknown".into()))
-                .collect();
-            return Err(Error::invalid(
-                job.model_dir.display().to_string(),
-                format!(
-                    "the model was trained on {cat} shapes but the sources are {}; \
-                     use a {} model or allow any_category",
-                    cats.join(", "),
-                    cats[0]
-                ),
-            ));
-        }
-    }
+    let notes = check_categories(job, model, &shapes)?;
     let scale_of = |shape: &Shape| job.scale_to.map_or(1.0, |d| d / shape.diagonal().max(1e-12));
     let mut rotations: Vec<Matrix3<f64>> = Vec::with_capacity(shapes.len());
     let mut orientation_degrees = Vec::with_capacity(shapes.len());
@@ -433,6 +452,7 @@ pub fn run_with_model(job: &ComposeJob, model: &Model) -> Result<(Composition, C
             .collect(),
         changes: composition.changes.iter().map(ToString::to_string).collect(),
         structural_changes: composition.changes.clone(),
+        notes,
         orientation_degrees,
         initial_energy: composition.initial_energy,
         final_energy: composition

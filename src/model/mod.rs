@@ -18,6 +18,7 @@ pub mod nn;
 pub mod params;
 pub mod plan;
 pub mod residual;
+pub mod shipped;
 pub mod symparams;
 mod synth;
 pub mod synthetic;
@@ -217,8 +218,22 @@ impl Model {
 
     fn load_checked(dir: &Path, device: Device, unfinished_ok: bool) -> Result<Self> {
         crate::io::staged::check_not_staging(dir)?;
+        let config = read_text(dir.join(CONFIG_FILE))?;
+        let weights = crate::error::read_file(dir.join(WEIGHTS_FILE))?;
+        Self::from_contents(dir, &config, &weights, device, unfinished_ok)
+    }
+
+    /// A model from the contents of its two files (`dir` names them in errors): what
+    /// [`Model::load`] and the shipped models ([`shipped`]) share.
+    fn from_contents(
+        dir: &Path,
+        config: &str,
+        weights_bytes: &[u8],
+        device: Device,
+        unfinished_ok: bool,
+    ) -> Result<Self> {
         let path = dir.join(CONFIG_FILE);
-        let cf = Self::read_config(&path)?;
+        let cf = Self::parse_config(config, &path)?;
         cf.config.validate().map_err(|e| e.in_file(&path))?;
         let weights = dir.join(WEIGHTS_FILE);
         if let Some(rec) = &cf.integrity {
@@ -229,8 +244,7 @@ impl Model {
                      `scores train --resume` (same options) or use a finished model",
                 ));
             }
-            let bytes = crate::error::read_file(&weights)?;
-            if sha256_hex(&bytes) != rec.weights_sha256 {
+            if sha256_hex(weights_bytes) != rec.weights_sha256 {
                 return Err(Error::parse(
                     &weights,
                     "integrity",
@@ -242,13 +256,49 @@ impl Model {
             }
         }
         let model = Self::new_on(cf.config, 0, device, DType::F32)?;
-        model.ps.load(&weights)?;
+        model.ps.load_bytes(weights_bytes, &weights)?;
         Ok(model)
     }
 
+    /// A shipped model by name ([`shipped::SHIPPED`]), from the copy inside the library.
+    pub fn load_shipped(name: &str) -> Result<Self> {
+        let s = shipped::find(name).ok_or_else(|| shipped::unknown(name))?;
+        Self::from_contents(Path::new(s.name), s.config, s.weights, Device::Cpu, false)
+    }
+
+    /// A model given as a folder or as the name of a shipped model: an existing folder is
+    /// loaded ([`Model::load`]); otherwise a shipped model's name (`chair`), or a path whose
+    /// last component is one (`models/chair`, so the checkout's paths work from any folder),
+    /// gives the copy inside the library.
+    pub fn open(spec: impl AsRef<Path>) -> Result<Self> {
+        let spec = spec.as_ref();
+        if spec.is_dir() {
+            return Self::load(spec);
+        }
+        let name = spec.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        match shipped::find(name) {
+            Some(_) if spec.components().count() == 1 || !spec.exists() => {
+                if spec.components().count() > 1 {
+                    tracing::info!("{} is not a folder: using the shipped model {name}", spec.display());
+                }
+                Self::load_shipped(name)
+            }
+            _ => Self::load(spec).map_err(|e| match e {
+                Error::Io { .. } => Error::invalid(
+                    spec.display().to_string(),
+                    format!("is neither a model folder nor {}", shipped::names_for_message()),
+                ),
+                other => other,
+            }),
+        }
+    }
+
     fn read_config(path: &Path) -> Result<ConfigFile> {
-        let text = read_text(path)?;
-        let cf: ConfigFile = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
+        Self::parse_config(&read_text(path)?, path)
+    }
+
+    fn parse_config(text: &str, path: &Path) -> Result<ConfigFile> {
+        let cf: ConfigFile = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(text))
             .map_err(|e| Error::parse(path, e.path().to_string(), e.into_inner().to_string()))?;
         if cf.format != FORMAT || cf.version != VERSION {
             return Err(Error::parse(

@@ -107,7 +107,13 @@ impl ParamStore {
     /// Replaces every tensor by the one of the same name in a safetensors file. The file must
     /// hold exactly the same names and shapes; anything else is reported by name.
     pub fn load(&self, path: &Path) -> Result<()> {
-        let loaded = candle_core::safetensors::load(path, &self.device)
+        self.load_bytes(&crate::error::read_file(path)?, path)
+    }
+
+    /// [`ParamStore::load`] from the bytes of a safetensors file; `origin` names it in errors.
+    pub fn load_bytes(&self, bytes: &[u8], origin: &Path) -> Result<()> {
+        let path = origin;
+        let loaded = candle_core::safetensors::load_buffer(bytes, &self.device)
             .map_err(|e| Error::parse(path, "safetensors", e.to_string()))?;
         let bad = |m: String| Err(Error::parse(path, "weights", m));
         for name in loaded.keys() {

@@ -140,7 +140,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.data.display(),
         shapes.len()
     );
-    let model = Model::load(&args.model.dir)?;
+    let model = Model::open(&args.model.dir)?;
     let opts = CrossOptions {
         pairs: args.pairs,
         seed: args.seed,

@@ -60,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.out.display()
         );
     }
-    let model = Model::load(&args.model.dir)
+    let model = Model::open(&args.model.dir)
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let mut weights = EnergyWeights::default();

@@ -47,7 +47,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.out.display()
         );
     }
-    let model = Model::load(&args.common.model.dir)
+    let model = Model::open(&args.common.model.dir)
         .with_context(|| format!("loading the model {}", args.common.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let mut shapes = index.load_shapes(&args.data, Some(Split::Test))?;

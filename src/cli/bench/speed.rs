@@ -52,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // candle's matrix products and rayon read the thread count from here.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let model = Model::load(&args.model.dir)?;
+    let model = Model::open(&args.model.dir)?;
     let data = args
         .data
         .clone()

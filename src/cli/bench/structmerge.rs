@@ -115,14 +115,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .build_global()
             .context("setting up the worker threads")?;
     }
-    let full = Model::load(&args.model.dir)
+    let full = Model::open(&args.model.dir)
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let mut ablations = Vec::new();
     for spec in &args.ablations {
         let Some((name, dir)) = spec.split_once('=') else {
             bail!("--ablation wants NAME=DIR, got {spec:?}");
         };
-        let model = Model::load(dir).with_context(|| format!("loading the ablation model {dir}"))?;
+        let model = Model::open(dir).with_context(|| format!("loading the ablation model {dir}"))?;
         ablations.push((name.to_string(), model));
     }
     let global = match &args.global_baseline {
