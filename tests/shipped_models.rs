@@ -77,12 +77,22 @@ fn compose_runs_from_any_folder_and_takes_sources_without_a_category() {
     let o = run(&["t.json:0,1", "t.json:2,3,4,5"], "out3", &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("trained on chair shapes") && err.contains("table shapes"), "{err}");
-    assert!(err.contains("--any-category") && err.contains("use a table model"), "{err}");
+    assert!(
+        err.contains("trained on chair shapes") && err.contains("table shapes"),
+        "{err}"
+    );
+    assert!(
+        err.contains("--any-category") && err.contains("use a table model"),
+        "{err}"
+    );
     assert!(!tmp.path().join("out3").exists());
     let o = run(&["t.json:0,1", "t.json:2,3,4,5"], "out4", &["--any-category"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = run(&["t.json:0,1", "t.json:2,3,4,5"], "out5", &["--model", "partnet-table"]);
+    let o = run(
+        &["t.json:0,1", "t.json:2,3,4,5"],
+        "out5",
+        &["--model", "partnet-table"],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -91,8 +101,16 @@ fn scores_models_lists_the_shipped_models() {
     let o = scores().arg("models").arg("--json").output().unwrap();
     assert!(o.status.success());
     let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let names: Vec<&str> = rows.as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["chair", "partnet-chair", "partnet-table", "partnet-storage"]);
+    let names: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["chair", "partnet-chair", "partnet-table", "partnet-storage"]
+    );
     assert!(rows[0]["auc_root"].as_f64().unwrap() > 0.9);
     assert!(rows[1]["trained_on"].as_str().unwrap().contains("PartNet"));
 }

@@ -39,7 +39,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             num("box_error"),
             num("denoise_error_after"),
         );
-        println!("  {:<16} trained on {}", "", r["trained_on"].as_str().unwrap_or_default());
+        println!(
+            "  {:<16} trained on {}",
+            "",
+            r["trained_on"].as_str().unwrap_or_default()
+        );
     }
     Ok(())
 }

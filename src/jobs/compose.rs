@@ -159,7 +159,11 @@ fn check_categories(job: &ComposeJob, model: &Model, shapes: &[Shape]) -> Result
         s.category.as_deref().filter(|c| !c.is_empty() && *c != "unknown")
     }
     let matching = shapes.iter().any(|s| known(s) == Some(cat.as_str()));
-    let unknown: Vec<&str> = shapes.iter().filter(|s| known(s).is_none()).map(|s| s.id.as_str()).collect();
+    let unknown: Vec<&str> = shapes
+        .iter()
+        .filter(|s| known(s).is_none())
+        .map(|s| s.id.as_str())
+        .collect();
     let others: Vec<&str> = shapes.iter().filter_map(known).filter(|c| c != cat).collect();
     if !matching && !others.is_empty() && !job.any_category {
         let mut others = others;

@@ -279,14 +279,20 @@ impl Model {
         match shipped::find(name) {
             Some(_) if spec.components().count() == 1 || !spec.exists() => {
                 if spec.components().count() > 1 {
-                    tracing::info!("{} is not a folder: using the shipped model {name}", spec.display());
+                    tracing::info!(
+                        "{} is not a folder: using the shipped model {name}",
+                        spec.display()
+                    );
                 }
                 Self::load_shipped(name)
             }
             _ => Self::load(spec).map_err(|e| match e {
                 Error::Io { .. } => Error::invalid(
                     spec.display().to_string(),
-                    format!("is neither a model folder nor {}", shipped::names_for_message()),
+                    format!(
+                        "is neither a model folder ({e}) nor {}",
+                        shipped::names_for_message()
+                    ),
                 ),
                 other => other,
             }),

@@ -27,9 +27,24 @@ macro_rules! shipped {
             name: $name,
             category: $category,
             trained_on: $trained_on,
-            config: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/", $name, "/config.json")),
-            weights: include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/", $name, "/model.safetensors")),
-            eval: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/", $name, "/eval.json")),
+            config: include_str!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/models/",
+                $name,
+                "/config.json"
+            )),
+            weights: include_bytes!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/models/",
+                $name,
+                "/model.safetensors"
+            )),
+            eval: include_str!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/models/",
+                $name,
+                "/eval.json"
+            )),
         }
     };
 }
@@ -71,5 +86,8 @@ pub fn names_for_message() -> String {
 
 /// The error for a name that is no shipped model.
 pub fn unknown(name: &str) -> Error {
-    Error::invalid(format!("model {name:?}"), format!("is not {}", names_for_message()))
+    Error::invalid(
+        format!("model {name:?}"),
+        format!("is not {}", names_for_message()),
+    )
 }
