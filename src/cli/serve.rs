@@ -30,11 +30,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
     let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
     let split = super::split_arg(&args.split)?;
-    let mut shapes = index.load_shapes(&args.data, split)?;
-    shapes.retain(|s| s.parts.len() >= 2 && s.hierarchy.is_some());
-    shapes.truncate(args.shapes);
+    // Each shape with its file's folder, so that pictures show the part meshes it has.
+    let (mut shapes, mut folders) = (Vec::new(), Vec::new());
+    for entry in index.entries(split) {
+        if shapes.len() >= args.shapes {
+            break;
+        }
+        let path = args.data.join(&entry.file);
+        let shape = scores::io::load_shape(&path)?;
+        if shape.parts.len() >= 2 && shape.hierarchy.is_some() {
+            shapes.push(shape);
+            folders.push(path.parent().map(std::path::PathBuf::from));
+        }
+    }
     let n = shapes.len();
-    let state = State::new(model, shapes)?;
+    let state = State::with_folders(model, shapes, folders)?;
     println!("serving {n} shapes on http://{} (Ctrl-C to stop)", args.addr);
     serve(state, &args.addr)?;
     Ok(())

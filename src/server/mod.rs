@@ -36,6 +36,8 @@ struct Results {
 pub struct State {
     model: Model,
     shapes: Vec<Shape>,
+    /// The folder each shape's mesh paths are relative to (`None`: boxes only).
+    folders: Vec<Option<std::path::PathBuf>>,
     by_id: HashMap<String, usize>,
     results: Mutex<Results>,
 }
@@ -44,6 +46,23 @@ impl State {
     /// Serves `shapes` (looked up by id; of equal ids the last wins) with `model`. Errors when
     /// there are no shapes.
     pub fn new(model: Model, shapes: Vec<Shape>) -> Result<State> {
+        let folders = vec![None; shapes.len()];
+        State::with_folders(model, shapes, folders)
+    }
+
+    /// [`State::new`] for shapes whose part meshes live in `folders` (one per shape, the
+    /// shape file's folder): their pictures show the meshes.
+    pub fn with_folders(
+        model: Model,
+        shapes: Vec<Shape>,
+        folders: Vec<Option<std::path::PathBuf>>,
+    ) -> Result<State> {
+        if folders.len() != shapes.len() {
+            return Err(Error::invalid(
+                "server",
+                format!("{} mesh folders for {} shapes", folders.len(), shapes.len()),
+            ));
+        }
         if shapes.is_empty() {
             return Err(Error::invalid("server", "no shapes to offer"));
         }
@@ -55,15 +74,16 @@ impl State {
         Ok(State {
             model,
             shapes,
+            folders,
             by_id,
             results: Mutex::new(Results::default()),
         })
     }
 
-    fn shape(&self, id: &str) -> std::result::Result<&Shape, Reply> {
+    fn shape(&self, id: &str) -> std::result::Result<(&Shape, Option<&std::path::Path>), Reply> {
         self.by_id
             .get(id)
-            .map(|&i| &self.shapes[i])
+            .map(|&i| (&self.shapes[i], self.folders[i].as_deref()))
             .ok_or_else(|| Reply::error(404, &format!("no shape {id:?}")))
     }
 }
@@ -172,7 +192,7 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                 Some(x) => x,
                 None => return Reply::error(404, "expected .png or .json"),
             };
-            let shape = match state.shape(id) {
+            let (shape, folder) = match state.shape(id) {
                 Ok(s) => s,
                 Err(r) => return r,
             };
@@ -184,10 +204,11 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                         "color": hex(palette_color(i)),
                         "label": p.label,
                         "size": [p.obb.lengths.x, p.obb.lengths.y, p.obb.lengths.z],
+                        "center": [p.obb.center.x, p.obb.center.y, p.obb.center.z],
                     })).collect::<Vec<_>>(),
                 })),
                 "png" => {
-                    let mut item = RenderItem::new(shape, None);
+                    let mut item = RenderItem::new(shape, folder);
                     item.colors = Some(part_colors(shape, &ColorBy::Part));
                     item.caption = Some(shape.id.clone());
                     match picture(&[item], vec![View::ThreeQuarter], 320, 280) {
@@ -226,9 +247,38 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
     }
 }
 
+/// The shape with its parts as boxes only: a composed shape's meshes are relative to several
+/// sources' folders, so its pictures and downloads show boxes.
+fn boxes_only(shape: &Shape) -> Shape {
+    let mut s = shape.clone();
+    for p in &mut s.parts {
+        p.mesh = None;
+    }
+    s
+}
+
 fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
-    let req: ComposeRequest = serde_json::from_slice(body)
-        .map_err(|e| Error::invalid("compose request", format!("not a valid request: {e}")))?;
+    let req: ComposeRequest =
+        serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_slice(body)).map_err(|e| {
+            let field = e.path().to_string();
+            let inner = e.into_inner().to_string();
+            // serde's "at line 1 column 95" means nothing to the page's user.
+            let inner = inner.split(" at line ").next().unwrap_or(&inner).to_string();
+            let message = if field == "." || field == "?" {
+                format!("not a valid request: {inner}")
+            } else {
+                format!("not a valid request: {field}: {inner}")
+            };
+            Error::invalid("compose request", message)
+        })?;
+    for (name, parts) in [("A", &req.a_parts), ("B", &req.b_parts)] {
+        if parts.is_empty() {
+            return Err(Error::invalid(
+                "compose request",
+                format!("pick at least one part of source {name}"),
+            ));
+        }
+    }
     if !(req.eta.is_finite() && req.eta >= 0.0) {
         return Err(Error::invalid("compose request", "eta must be a number >= 0"));
     }
@@ -284,15 +334,16 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     let by = ColorBy::Provenance {
         sources: vec![a.id.clone(), b.id.clone()],
     };
-    let mut before = RenderItem::new(&input, None);
+    let (input_boxes, result_boxes) = (boxes_only(&input), boxes_only(&c.shape));
+    let mut before = RenderItem::new(&input_boxes, None);
     before.colors = Some(part_colors(&input, &by));
     before.caption = Some("input".into());
-    let mut after = RenderItem::new(&c.shape, None);
+    let mut after = RenderItem::new(&result_boxes, None);
     after.colors = Some(part_colors(&c.shape, &by));
     after.caption = Some("composed".into());
     let png = picture(&[before, after], vec![View::ThreeQuarter, View::Front], 420, 340)?;
-    let shape_json = serde_json::to_string_pretty(&c.shape)
-        .map_err(|e| Error::invalid("composed shape", e.to_string()))?;
+    // With the format header, so that `scores info` and `scores export` read the download.
+    let shape_json = crate::io::json::shape_to_string(&result_boxes);
     let mut results = state.results.lock().expect("results lock");
     results.last += 1;
     let n = results.last;
@@ -311,6 +362,11 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         "output_parts": c.shape.parts.len(),
         "added": c.added,
         "removed": c.removed.len(),
+        // Removed parts by the source and part index the user picked them as.
+        "removed_parts": c.removed.iter().map(|p| match &p.provenance {
+            Some(q) => serde_json::json!({"source": q.shape, "part": q.part}),
+            None => serde_json::json!({"source": null, "part": null}),
+        }).collect::<Vec<_>>(),
         "changes": c.changes.iter().map(ToString::to_string).collect::<Vec<_>>(),
         "initial_energy": c.initial_energy,
         "final_energy": c.log.last().map(|l| l.energy).unwrap_or(c.initial_energy),
@@ -479,11 +535,13 @@ async function fill(box, id, half) {
   box.querySelector('img').src = '/api/shape/' + encodeURIComponent(id) + '.png';
   const s = await getJson('/api/shape/' + encodeURIComponent(id) + '.json');
   const parts = box.querySelector('.parts'); parts.innerHTML = '';
-  const ys = s.parts.map(p => p.index);
+  // Upper parts of A and lower parts of B by default: split at the median part-centre height.
+  const ys = s.parts.map(p => p.center[1]).sort((x, y) => x - y);
+  const cut = ys[Math.floor(ys.length / 2)];
   s.parts.forEach(p => {
     const l = document.createElement('label');
     const c = document.createElement('input'); c.type = 'checkbox'; c.value = p.index;
-    c.checked = half === 'upper' ? p.index < Math.ceil(s.parts.length / 2) : p.index >= Math.ceil(s.parts.length / 2);
+    c.checked = half === 'upper' ? p.center[1] >= cut : p.center[1] < cut;
     const sw = document.createElement('span'); sw.className = 'sw'; sw.style.background = p.color;
     l.append(c, sw, ' ' + p.index + (p.label ? ' ' + p.label : '')); parts.append(l);
   });
@@ -500,7 +558,11 @@ function chosen(box) { return [...box.querySelectorAll('.parts input:checked')].
   }
 })();
 document.getElementById('go').onclick = async () => {
+  const go = document.getElementById('go');
+  if (go.disabled) return; // one composition at a time from this page
+  go.disabled = true;
   const st = document.getElementById('status'); st.textContent = 'composing...';
+  document.getElementById('result').innerHTML = '';
   const A = document.getElementById('srcA'), B = document.getElementById('srcB');
   const body = { a: A.querySelector('select').value, a_parts: chosen(A), b: B.querySelector('select').value, b_parts: chosen(B),
     eta: +document.getElementById('eta').value, offset_b: document.getElementById('off').value.split(',').map(Number) };
@@ -512,6 +574,7 @@ document.getElementById('go').onclick = async () => {
       ', ' + r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s\n' + r.changes.join('\n') +
       '</pre><a href="' + r.shape + '" download="composed.json">composed.json</a>';
   } catch (e) { st.textContent = 'error: ' + e.message; }
+  finally { go.disabled = false; }
 };
 </script>
 </body></html>
@@ -564,6 +627,73 @@ mod tests {
         assert_eq!(respond(&s, "DELETE", "/", b"").status, 405);
     }
 
+    /// A shape whose parts have mesh files (as a PSB dataset's do) in `dir`.
+    fn meshed_chair(dir: &std::path::Path, id: &str, seed: u64) -> Shape {
+        let boxes = random_chair(seed).boxes;
+        let h = build_hierarchy(&boxes, &BuildOptions::default());
+        let parts = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let name = format!("{id}_part{i}.obj");
+                let mesh = crate::io::export::box_mesh(b);
+                crate::io::obj::write_obj(dir.join(&name), &mesh).unwrap();
+                Part {
+                    mesh: Some(name),
+                    ..Part::from_obb(*b)
+                }
+            })
+            .collect();
+        Shape::new(id, parts, Some(h))
+    }
+
+    #[test]
+    fn shapes_with_meshes_draw_and_compose_and_downloads_read_back() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/chair");
+        let model = Model::load(&dir).unwrap();
+        let shapes = vec![
+            meshed_chair(tmp.path(), "m0", 1),
+            meshed_chair(tmp.path(), "m1", 2),
+        ];
+        let folders = vec![Some(tmp.path().to_path_buf()); 2];
+        let s = State::with_folders(model, shapes, folders).unwrap();
+        let png = respond(&s, "GET", "/api/shape/m0.png", b"");
+        assert_eq!(png.status, 200, "{}", String::from_utf8_lossy(&png.body));
+        let parts = json(&respond(&s, "GET", "/api/shape/m0.json", b""));
+        assert_eq!(parts["parts"][0]["center"].as_array().unwrap().len(), 3);
+        let req = br#"{"a": "m0", "a_parts": [0, 1], "b": "m1", "b_parts": [2, 3, 4, 5], "iterations": 3}"#;
+        let r = respond(&s, "POST", "/api/compose", req);
+        assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+        let v = json(&r);
+        assert!(v["removed_parts"].is_array());
+        let shape = respond(&s, "GET", v["shape"].as_str().unwrap(), b"");
+        let text = String::from_utf8(shape.body).unwrap();
+        // The download carries the format header: every command reads it.
+        let back = crate::io::json::shape_from_str(&text, std::path::Path::new("composed.json")).unwrap();
+        assert_eq!(back.parts.len(), v["output_parts"].as_u64().unwrap() as usize);
+        assert!(back.parts.iter().all(|p| p.mesh.is_none()));
+    }
+
+    #[test]
+    fn bad_compose_requests_get_plain_messages() {
+        let s = state();
+        let err = |body: &[u8]| {
+            let r = respond(&s, "POST", "/api/compose", body);
+            assert_eq!(r.status, 400);
+            json(&r)["error"].as_str().unwrap().to_string()
+        };
+        let e = err(br#"{"a": "c0", "a_parts": [0], "b": "c1", "b_parts": [1], "eta": null}"#);
+        assert!(
+            e.contains("eta: invalid type: null") && !e.contains("line 1"),
+            "{e}"
+        );
+        let e = err(br#"{"a": "c0", "a_parts": [], "b": "c1", "b_parts": [1]}"#);
+        assert!(e.contains("pick at least one part of source A"), "{e}");
+        let e = err(br#"{"a": "c0", "a_parts": [0], "b": "c1", "b_parts": [1], "colour": 1}"#);
+        assert!(e.contains("colour"), "{e}");
+    }
+
     #[test]
     fn compose_requests_run_and_their_results_download() {
         let s = state();
@@ -575,8 +705,12 @@ mod tests {
         assert_eq!(v["output_parts"], 6);
         let pic = respond(&s, "GET", v["picture"].as_str().unwrap(), b"");
         assert_eq!(&pic.body[..4], b"\x89PNG");
-        let shape: Shape =
-            serde_json::from_slice(&respond(&s, "GET", v["shape"].as_str().unwrap(), b"").body).unwrap();
+        let body = respond(&s, "GET", v["shape"].as_str().unwrap(), b"").body;
+        let shape = crate::io::json::shape_from_str(
+            std::str::from_utf8(&body).unwrap(),
+            std::path::Path::new("c.json"),
+        )
+        .unwrap();
         assert_eq!(shape.parts.len(), 6);
         // Provenance names both sources.
         assert!(shape
