@@ -23,6 +23,53 @@ struct Kept {
     n: u64,
     png: Vec<u8>,
     json: String,
+    /// The composed shape's triangles for the page's 3D view ([`mesh_json`]).
+    mesh: String,
+}
+
+/// three.js (r170, MIT, see assets/THREE-LICENSE), shipped inside the binary: the page needs
+/// no network.
+const ASSETS: &[(&str, &str, &[u8])] = &[
+    (
+        "/assets/three.module.min.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("assets/three.module.min.js"),
+    ),
+    (
+        "/assets/jsm/controls/OrbitControls.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("assets/jsm/controls/OrbitControls.js"),
+    ),
+    (
+        "/assets/THREE-LICENSE",
+        "text/plain; charset=utf-8",
+        include_bytes!("assets/THREE-LICENSE"),
+    ),
+];
+
+/// Every part instance's triangles (part meshes where `folder` has them, boxes otherwise) with
+/// its part index and colour: what the page's 3D views draw and pick from.
+fn mesh_json(
+    shape: &Shape,
+    folder: Option<&std::path::Path>,
+    colors: &[crate::io::export::Rgb],
+) -> Result<String> {
+    let parts = crate::io::export::placed_parts(shape, folder, folder.is_some())?;
+    let round = |x: f64| (x * 1e5).round() / 1e5;
+    let items: Vec<serde_json::Value> = parts
+        .iter()
+        .map(|p| {
+            let color = colors.get(p.instance.part).copied().unwrap_or([160, 160, 160]);
+            serde_json::json!({
+                "part": p.instance.part,
+                "instance": p.instance.instance,
+                "color": hex(color),
+                "positions": p.mesh.positions.iter().flat_map(|v| [round(v.x), round(v.y), round(v.z)]).collect::<Vec<_>>(),
+                "triangles": p.mesh.triangles.iter().flatten().collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    Ok(serde_json::json!({ "id": shape.id, "parts": items }).to_string())
 }
 
 /// The latest results and the last number given out.
@@ -179,6 +226,30 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
             content_type: "text/html; charset=utf-8",
             body: PAGE.as_bytes().to_vec(),
         },
+        ("GET", p) if ASSETS.iter().any(|(name, _, _)| *name == p) => {
+            let (_, content_type, body) = ASSETS.iter().find(|(name, _, _)| *name == p).expect("found");
+            Reply {
+                status: 200,
+                content_type,
+                body: body.to_vec(),
+            }
+        }
+        ("GET", p) if p.starts_with("/api/mesh/") && p.ends_with(".json") => {
+            let id = &p["/api/mesh/".len()..p.len() - ".json".len()];
+            let (shape, folder) = match state.shape(id) {
+                Ok(s) => s,
+                Err(r) => return r,
+            };
+            let colors: Vec<_> = (0..shape.parts.len()).map(palette_color).collect();
+            match mesh_json(shape, folder, &colors) {
+                Ok(body) => Reply {
+                    status: 200,
+                    content_type: "application/json",
+                    body: body.into_bytes(),
+                },
+                Err(e) => Reply::error(500, &e.to_string()),
+            }
+        }
         ("GET", "/api/shapes") => Reply::json(&serde_json::Value::Array(
             state
                 .shapes
@@ -225,6 +296,25 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
         },
         ("GET", p) if p.starts_with("/api/result/") => {
             let name = &p["/api/result/".len()..];
+            let (name, mesh) = match name.strip_suffix(".mesh.json") {
+                Some(n) => (n, true),
+                None => (name, false),
+            };
+            if mesh {
+                let results = state.results.lock().expect("results lock");
+                return match name
+                    .parse::<u64>()
+                    .ok()
+                    .and_then(|n| results.kept.iter().find(|r| r.n == n))
+                {
+                    Some(k) => Reply {
+                        status: 200,
+                        content_type: "application/json",
+                        body: k.mesh.clone().into_bytes(),
+                    },
+                    None => Reply::error(404, "no such result (only the latest are kept)"),
+                };
+            }
             let Some((n, ext)) = name.rsplit_once('.') else {
                 return Reply::error(404, "expected .png or .json");
             };
@@ -344,6 +434,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     let png = picture(&[before, after], vec![View::ThreeQuarter, View::Front], 420, 340)?;
     // With the format header, so that `scores info` and `scores export` read the download.
     let shape_json = crate::io::json::shape_to_string(&result_boxes);
+    let mesh = mesh_json(&result_boxes, None, &part_colors(&c.shape, &by))?;
     let mut results = state.results.lock().expect("results lock");
     results.last += 1;
     let n = results.last;
@@ -351,12 +442,14 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         n,
         png,
         json: shape_json,
+        mesh,
     });
     while results.kept.len() > KEPT_RESULTS {
         results.kept.pop_front();
     }
     Ok(serde_json::json!({
         "picture": format!("/api/result/{n}.png"),
+        "mesh": format!("/api/result/{n}.mesh.json"),
         "shape": format!("/api/result/{n}.json"),
         "input_parts": input.parts.len(),
         "output_parts": c.shape.parts.len(),
@@ -509,73 +602,243 @@ const PAGE: &str = r##"<!doctype html>
 <html><head><meta charset="utf-8"><title>scores: compose parts of two shapes</title>
 <style>
 body { font-family: sans-serif; margin: 1em 2em; color: #222; }
-.row { display: flex; gap: 2em; flex-wrap: wrap; }
-.src { border: 1px solid #ccc; padding: 0.8em; border-radius: 6px; }
+.row { display: flex; gap: 1.5em; flex-wrap: wrap; align-items: flex-start; }
+.src { border: 1px solid #ccc; padding: 0.8em; border-radius: 6px; width: 380px; }
 .src h2 { margin: 0 0 0.4em 0; font-size: 1.1em; }
+.view { width: 380px; height: 320px; display: block; margin: 0.4em 0; border: 1px solid #eee; cursor: pointer; }
 .parts label { display: inline-block; margin: 2px 6px 2px 0; }
 .sw { display: inline-block; width: 0.9em; height: 0.9em; vertical-align: middle; border: 1px solid #555; }
+.filter { width: 8em; }
 #result img { max-width: 100%; }
-pre { background: #f5f5f5; padding: 0.6em; }
-</style></head>
+pre { background: #f5f5f5; padding: 0.6em; white-space: pre-wrap; }
+</style>
+<script type="importmap">{"imports": {"three": "/assets/three.module.min.js", "three/addons/": "/assets/jsm/"}}</script>
+</head>
 <body>
 <h1>Compose parts of two shapes</h1>
-<p>Pick a shape for each source, tick the parts to take (colours match the picture), and compose.
-Source A is drawn red in the result, B green, synthesised parts blue.</p>
+<p>Pick a shape for each source, click parts in the 3D views to take or leave them (or tick them
+below), and compose. Drag to orbit, wheel to zoom, right-drag to pan. Taken parts keep their
+colour, the rest turn grey. In the result source A is red, B green, added parts blue.</p>
 <div class="row">
-  <div class="src" id="srcA"><h2>Source A</h2><select></select><div><img width="320" height="280"></div><div class="parts"></div></div>
-  <div class="src" id="srcB"><h2>Source B</h2><select></select><div><img width="320" height="280"></div><div class="parts"></div></div>
+  <div class="src" id="srcA"><h2>Source A</h2><input class="filter" placeholder="search"> <select></select>
+    <canvas class="view"></canvas><div class="parts"></div></div>
+  <div class="src" id="srcB"><h2>Source B</h2><input class="filter" placeholder="search"> <select></select>
+    <canvas class="view"></canvas><div class="parts"></div></div>
+  <div class="src" id="res"><h2>Result</h2><canvas class="view"></canvas><div id="summary">Compose to see the result here.</div></div>
 </div>
 <p>eta_T <input id="eta" type="number" value="0.7" min="0" max="1" step="0.05">
- (1 = exact composition) &nbsp; offset of B: <input id="off" value="0,0,0" size="10">
+ (1 = exact composition) &nbsp; iterations <input id="iters" type="number" value="20" min="1" max="100" size="4">
+ &nbsp; offset of B: <input id="off" value="0,0,0" size="10">
  <button id="go">Compose</button> <span id="status"></span></p>
 <div id="result"></div>
-<script>
-async function getJson(url, opts) { const r = await fetch(url, opts); const j = await r.json(); if (!r.ok) throw new Error(j.error || r.status); return j; }
-async function fill(box, id, half) {
-  box.querySelector('img').src = '/api/shape/' + encodeURIComponent(id) + '.png';
-  const s = await getJson('/api/shape/' + encodeURIComponent(id) + '.json');
-  const parts = box.querySelector('.parts'); parts.innerHTML = '';
+<script type="module">
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+async function getJson(url, opts) {
+  const r = await fetch(url, opts);
+  const j = await r.json();
+  if (!r.ok) throw new Error(j.error || r.status);
+  return j;
+}
+
+// One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
+class Viewer {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    this.renderer.setSize(canvas.clientWidth, canvas.clientHeight, false);
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color(0xffffff);
+    this.camera = new THREE.PerspectiveCamera(35, canvas.clientWidth / canvas.clientHeight, 0.01, 100);
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x777777, 2.2));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+    sun.position.set(2, 3, 2.5);
+    this.scene.add(sun);
+    this.controls = new OrbitControls(this.camera, canvas);
+    this.controls.addEventListener('change', () => this.draw());
+    this.group = new THREE.Group();
+    this.scene.add(this.group);
+    this.meshes = [];
+    this.hover = null;
+    this.onPick = null;
+    this.styleOf = null;
+    let down = null;
+    canvas.addEventListener('pointerdown', e => { down = [e.clientX, e.clientY]; });
+    canvas.addEventListener('pointerup', e => {
+      if (!down || Math.hypot(e.clientX - down[0], e.clientY - down[1]) > 4) return;
+      const p = this.partAt(e);
+      if (p !== null && this.onPick) this.onPick(p);
+    });
+    canvas.addEventListener('pointermove', e => {
+      const p = this.partAt(e);
+      if (p !== this.hover) { this.hover = p; this.restyle(); }
+    });
+  }
+  partAt(e) {
+    const r = this.canvas.getBoundingClientRect();
+    const v = new THREE.Vector2(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(v, this.camera);
+    const hit = ray.intersectObjects(this.meshes, false)[0];
+    return hit ? hit.object.userData.part : null;
+  }
+  show(data) {
+    for (const m of this.meshes) { m.geometry.dispose(); m.material.dispose(); }
+    this.group.clear();
+    this.meshes = [];
+    for (const p of data.parts) {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(p.positions), 3));
+      g.setIndex(p.triangles);
+      g.computeVertexNormals();
+      const material = new THREE.MeshStandardMaterial({ color: p.color, side: THREE.DoubleSide, flatShading: true, roughness: 0.8 });
+      const mesh = new THREE.Mesh(g, material);
+      mesh.userData = { part: p.part, color: p.color };
+      this.group.add(mesh);
+      this.meshes.push(mesh);
+    }
+    this.fit();
+    this.restyle();
+  }
+  fit() {
+    const box = new THREE.Box3().setFromObject(this.group);
+    if (box.isEmpty()) return;
+    const c = box.getCenter(new THREE.Vector3());
+    const size = box.getSize(new THREE.Vector3()).length();
+    this.controls.target.copy(c);
+    this.camera.position.copy(c).add(new THREE.Vector3(1.0, 0.7, 1.4).normalize().multiplyScalar(size * 1.5));
+    this.camera.near = size / 100;
+    this.camera.far = size * 20;
+    this.camera.updateProjectionMatrix();
+    this.controls.update();
+    this.draw();
+  }
+  restyle() {
+    for (const m of this.meshes) {
+      const s = this.styleOf ? this.styleOf(m.userData.part, m.userData.color) : { color: m.userData.color };
+      m.material.color.set(s.color);
+      const opacity = s.opacity ?? 1;
+      m.material.opacity = opacity;
+      m.material.transparent = opacity < 1;
+      m.material.depthWrite = opacity >= 1;
+      m.material.emissive.set(m.userData.part === this.hover ? 0x404040 : 0x000000);
+    }
+    this.draw();
+  }
+  draw() { this.renderer.render(this.scene, this.camera); }
+}
+
+const sources = {};
+for (const [name, half] of [['srcA', 'upper'], ['srcB', 'lower']]) {
+  const box = document.getElementById(name);
+  sources[name] = { box, half, picked: new Set(), viewer: new Viewer(box.querySelector('canvas')) };
+}
+const result = new Viewer(document.querySelector('#res canvas'));
+
+function syncTicks(src) {
+  for (const c of src.box.querySelectorAll('.parts input')) c.checked = src.picked.has(+c.value);
+  src.viewer.restyle();
+}
+
+async function fill(src, id, picks) {
+  const [s, mesh] = await Promise.all([
+    getJson('/api/shape/' + encodeURIComponent(id) + '.json'),
+    getJson('/api/mesh/' + encodeURIComponent(id) + '.json'),
+  ]);
   // Upper parts of A and lower parts of B by default: split at the median part-centre height.
   const ys = s.parts.map(p => p.center[1]).sort((x, y) => x - y);
   const cut = ys[Math.floor(ys.length / 2)];
-  s.parts.forEach(p => {
+  src.picked = new Set(picks ?? s.parts.filter(p => src.half === 'upper' ? p.center[1] >= cut : p.center[1] < cut).map(p => p.index));
+  const parts = src.box.querySelector('.parts');
+  parts.innerHTML = '';
+  for (const p of s.parts) {
     const l = document.createElement('label');
-    const c = document.createElement('input'); c.type = 'checkbox'; c.value = p.index;
-    c.checked = half === 'upper' ? p.center[1] >= cut : p.center[1] < cut;
+    const c = document.createElement('input');
+    c.type = 'checkbox'; c.value = p.index;
+    c.onchange = () => { if (c.checked) src.picked.add(p.index); else src.picked.delete(p.index); syncTicks(src); };
     const sw = document.createElement('span'); sw.className = 'sw'; sw.style.background = p.color;
-    l.append(c, sw, ' ' + p.index + (p.label ? ' ' + p.label : '')); parts.append(l);
-  });
-}
-function chosen(box) { return [...box.querySelectorAll('.parts input:checked')].map(c => +c.value); }
-(async () => {
-  const shapes = await getJson('/api/shapes');
-  for (const [name, pick, half] of [['srcA', 0, 'upper'], ['srcB', 1, 'lower']]) {
-    const box = document.getElementById(name); const sel = box.querySelector('select');
-    shapes.forEach(s => { const o = document.createElement('option'); o.value = s.id; o.text = s.id + ' (' + s.parts + ' parts)'; sel.append(o); });
-    sel.value = shapes[Math.min(pick, shapes.length - 1)].id;
-    sel.onchange = () => fill(box, sel.value, half);
-    await fill(box, sel.value, half);
+    l.append(c, sw, ' ' + p.index + (p.label ? ' ' + p.label : ''));
+    parts.append(l);
   }
-})();
-document.getElementById('go').onclick = async () => {
+  src.viewer.styleOf = (part, color) => src.picked.has(part) ? { color } : { color: '#cccccc', opacity: 0.3 };
+  src.viewer.onPick = part => { if (src.picked.has(part)) src.picked.delete(part); else src.picked.add(part); syncTicks(src); };
+  src.viewer.show(mesh);
+  syncTicks(src);
+}
+
+function request() {
+  const A = sources.srcA, B = sources.srcB;
+  return {
+    a: A.box.querySelector('select').value, a_parts: [...A.picked].sort((x, y) => x - y),
+    b: B.box.querySelector('select').value, b_parts: [...B.picked].sort((x, y) => x - y),
+    eta: +document.getElementById('eta').value, iterations: +document.getElementById('iters').value,
+    offset_b: document.getElementById('off').value.split(',').map(Number),
+  };
+}
+
+async function compose() {
   const go = document.getElementById('go');
   if (go.disabled) return; // one composition at a time from this page
   go.disabled = true;
-  const st = document.getElementById('status'); st.textContent = 'composing...';
+  const st = document.getElementById('status');
+  st.textContent = 'composing...';
   document.getElementById('result').innerHTML = '';
-  const A = document.getElementById('srcA'), B = document.getElementById('srcB');
-  const body = { a: A.querySelector('select').value, a_parts: chosen(A), b: B.querySelector('select').value, b_parts: chosen(B),
-    eta: +document.getElementById('eta').value, offset_b: document.getElementById('off').value.split(',').map(Number) };
+  const body = request();
+  // The state is in the URL: a composition can be shared and reloaded.
+  history.replaceState(null, '', '#' + encodeURIComponent(JSON.stringify(body)));
   try {
     const r = await getJson('/api/compose', { method: 'POST', body: JSON.stringify(body) });
+    result.show(await getJson(r.mesh));
     st.textContent = '';
-    document.getElementById('result').innerHTML = '<img src="' + r.picture + '"><pre>' +
-      r.input_parts + ' parts -> ' + r.output_parts + ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) +
-      ', ' + r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s\n' + r.changes.join('\n') +
-      '</pre><a href="' + r.shape + '" download="composed.json">composed.json</a>';
-  } catch (e) { st.textContent = 'error: ' + e.message; }
-  finally { go.disabled = false; }
-};
+    const removed = r.removed_parts.map(p => 'removed part ' + p.part + ' of ' + p.source);
+    document.getElementById('summary').textContent = r.input_parts + ' parts -> ' + r.output_parts +
+      ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) + ', ' +
+      r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s';
+    document.getElementById('result').innerHTML = '<pre>' + [...r.changes, ...removed].join('\n') +
+      '</pre><img src="' + r.picture + '"><p><a href="' + r.shape + '" download="composed.json">composed.json</a></p>';
+    window.scoresLastResult = r;
+  } catch (e) {
+    st.textContent = 'error: ' + e.message;
+  } finally {
+    go.disabled = false;
+  }
+}
+document.getElementById('go').onclick = compose;
+
+(async () => {
+  const shapes = await getJson('/api/shapes');
+  let saved = null;
+  try { saved = location.hash.length > 1 ? JSON.parse(decodeURIComponent(location.hash.slice(1))) : null; } catch (e) { saved = null; }
+  for (const [name, pick] of [['srcA', 0], ['srcB', 1]]) {
+    const src = sources[name];
+    const sel = src.box.querySelector('select');
+    const filter = src.box.querySelector('.filter');
+    const list = q => {
+      const keep = sel.value;
+      sel.innerHTML = '';
+      for (const s of shapes.filter(s => s.id.includes(q))) {
+        const o = document.createElement('option');
+        o.value = s.id; o.text = s.id + ' (' + s.parts + ' parts)';
+        sel.append(o);
+      }
+      if ([...sel.options].some(o => o.value === keep)) sel.value = keep;
+    };
+    list('');
+    filter.oninput = () => { list(filter.value); if (sel.value) fill(src, sel.value); };
+    const id = saved ? (name === 'srcA' ? saved.a : saved.b) : shapes[Math.min(pick, shapes.length - 1)].id;
+    sel.value = id;
+    sel.onchange = () => fill(src, sel.value);
+    await fill(src, sel.value, saved ? (name === 'srcA' ? saved.a_parts : saved.b_parts) : null);
+  }
+  if (saved) {
+    document.getElementById('eta').value = saved.eta;
+    document.getElementById('iters').value = saved.iterations;
+    document.getElementById('off').value = saved.offset_b.join(',');
+  }
+  window.scoresReady = true;
+})();
 </script>
 </body></html>
 "##;
@@ -673,6 +936,36 @@ mod tests {
         let back = crate::io::json::shape_from_str(&text, std::path::Path::new("composed.json")).unwrap();
         assert_eq!(back.parts.len(), v["output_parts"].as_u64().unwrap() as usize);
         assert!(back.parts.iter().all(|p| p.mesh.is_none()));
+    }
+
+    #[test]
+    fn three_js_ships_inside_and_meshes_come_per_part() {
+        let s = state();
+        let js = respond(&s, "GET", "/assets/three.module.min.js", b"");
+        assert_eq!(
+            (js.status, js.content_type),
+            (200, "text/javascript; charset=utf-8")
+        );
+        assert!(js.body.len() > 500_000 && String::from_utf8_lossy(&js.body[..400]).contains("Three.js"));
+        let controls = respond(&s, "GET", "/assets/jsm/controls/OrbitControls.js", b"");
+        assert!(String::from_utf8_lossy(&controls.body).contains("class OrbitControls"));
+        assert!(
+            String::from_utf8_lossy(&respond(&s, "GET", "/assets/THREE-LICENSE", b"").body).contains("MIT")
+        );
+        let page = String::from_utf8(respond(&s, "GET", "/", b"").body).unwrap();
+        assert!(page.contains("/assets/three.module.min.js") && !page.contains("https://"));
+        let mesh = json(&respond(&s, "GET", "/api/mesh/c0.json", b""));
+        let parts = mesh["parts"].as_array().unwrap();
+        assert_eq!(parts.len(), s.shapes[0].placed_boxes().len());
+        // A box: 8 corners, 12 triangles.
+        assert_eq!(parts[0]["positions"].as_array().unwrap().len(), 24);
+        assert_eq!(parts[0]["triangles"].as_array().unwrap().len(), 36);
+        assert_eq!(respond(&s, "GET", "/api/mesh/nope.json", b"").status, 404);
+        let req = br#"{"a": "c0", "a_parts": [0, 1], "b": "c1", "b_parts": [2, 3, 4, 5], "iterations": 2}"#;
+        let v = json(&respond(&s, "POST", "/api/compose", req));
+        let result = json(&respond(&s, "GET", v["mesh"].as_str().unwrap(), b""));
+        assert!(!result["parts"].as_array().unwrap().is_empty());
+        assert_eq!(respond(&s, "GET", "/api/result/999.mesh.json", b"").status, 404);
     }
 
     #[test]
