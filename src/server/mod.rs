@@ -736,6 +736,8 @@ for (const [name, half] of [['srcA', 'upper'], ['srcB', 'lower']]) {
   sources[name] = { box, half, picked: new Set(), viewer: new Viewer(box.querySelector('canvas')) };
 }
 const result = new Viewer(document.querySelector('#res canvas'));
+// For scripts and tests driving the page.
+window.scoresViewers = { A: sources.srcA.viewer, B: sources.srcB.viewer, result };
 
 function syncTicks(src) {
   for (const c of src.box.querySelectorAll('.parts input')) c.checked = src.picked.has(+c.value);

@@ -1,0 +1,129 @@
+// End to end in real headless Chromium: `scores serve` on the shared PSB chairs (real part
+// meshes), parts picked by clicking in the 3D view, a composition, the result checked in the
+// canvas and its download read by `scores info`. Screenshots of each step and the timings go to
+// tests/e2e/out/. Needs: target/release/scores (cargo build --release), the shared data, and
+// Chromium (`apt-get install chromium`; $CHROMIUM names another binary).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn, execFileSync } from 'node:child_process';
+import { mkdtempSync, mkdirSync, writeFileSync, existsSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, dirname, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import puppeteer from 'puppeteer-core';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const repo = resolve(here, '../..');
+const bin = join(repo, 'target/release/scores');
+const shared = process.env.SCORES_DATA ?? resolve(repo, '../shared/data');
+const out = join(here, 'out');
+const port = 18000 + (process.pid % 1000);
+const url = `http://127.0.0.1:${port}/`;
+let server;
+let browser;
+const timings = {};
+
+before(async () => {
+  assert.ok(existsSync(bin), `${bin} is missing: run cargo build --release first`);
+  assert.ok(existsSync(join(shared, 'psb')), `${shared}/psb is missing: the test needs the shared data`);
+  mkdirSync(out, { recursive: true });
+  const data = join(mkdtempSync(join(tmpdir(), 'scores-e2e-')), 'psb');
+  execFileSync(bin, ['import', 'psb', join(shared, 'psb'), '-o', data]);
+  server = spawn(bin, ['serve', '--data', data, '--split', 'all', '--addr', `127.0.0.1:${port}`], { stdio: 'inherit' });
+  for (let i = 0; i < 100; i++) {
+    try { if ((await fetch(url + 'api/shapes')).ok) break; } catch { /* not up yet */ }
+    await new Promise(r => setTimeout(r, 100));
+  }
+  browser = await puppeteer.launch({
+    executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium',
+    headless: true,
+    args: ['--no-sandbox', '--enable-unsafe-swiftshader', '--use-angle=swiftshader', '--window-size=1300,1000'],
+  });
+});
+
+after(async () => {
+  await browser?.close();
+  server?.kill();
+  writeFileSync(join(out, 'timings.json'), JSON.stringify(timings, null, 2) + '\n');
+});
+
+/// Share of a canvas's pixels that are not the white background.
+async function drawn(page, selector) {
+  return page.$eval(selector, c => {
+    const img = new Image();
+    return new Promise(done => {
+      img.onload = () => {
+        const t = document.createElement('canvas');
+        t.width = c.width; t.height = c.height;
+        const g = t.getContext('2d');
+        g.drawImage(img, 0, 0);
+        const d = g.getImageData(0, 0, t.width, t.height).data;
+        let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] < 240 || d[i + 1] < 240 || d[i + 2] < 240) n++;
+        done(n / (d.length / 4));
+      };
+      img.src = c.toDataURL('image/png');
+    });
+  });
+}
+
+test('pick parts in 3D, compose, and read the download back', async () => {
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1300, height: 1000 });
+  const t0 = Date.now();
+  await page.goto(url);
+  await page.waitForFunction('window.scoresReady === true', { timeout: 20000 });
+  timings.page_ready_ms = Date.now() - t0;
+  await page.screenshot({ path: join(out, '1-loaded.png') });
+  assert.ok((await drawn(page, '#srcA canvas')) > 0.05, 'source A shows its mesh');
+  assert.ok((await drawn(page, '#srcB canvas')) > 0.05, 'source B shows its mesh');
+
+  // Click the middle of A's view: the part under the cursor toggles, and its tick with it.
+  const ticked = () => page.$$eval('#srcA .parts input', cs => cs.map(c => c.checked));
+  const before = await ticked();
+  const box = await (await page.$('#srcA canvas')).boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.up();
+  const afterClick = await ticked();
+  assert.equal(afterClick.filter((c, i) => c !== before[i]).length, 1, 'one part toggled by the click');
+  // Click it again: back as it was (so A keeps its default upper parts).
+  await page.mouse.down();
+  await page.mouse.up();
+  assert.deepEqual(await ticked(), before);
+  // Orbit by dragging: the view changes.
+  const still = await page.$eval('#srcA canvas', c => c.toDataURL());
+  await page.mouse.move(box.x + 60, box.y + 60);
+  await page.mouse.down();
+  await page.mouse.move(box.x + 160, box.y + 90, { steps: 8 });
+  await page.mouse.up();
+  assert.notEqual(await page.$eval('#srcA canvas', c => c.toDataURL()), still, 'dragging orbits the view');
+  await page.screenshot({ path: join(out, '2-picked.png') });
+
+  const t1 = Date.now();
+  await page.click('#go');
+  await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
+  timings.compose_round_trip_ms = Date.now() - t1;
+  const r = await page.evaluate(() => window.scoresLastResult);
+  assert.ok(r.output_parts >= 2);
+  assert.ok((await drawn(page, '#res canvas')) > 0.03, 'the result shows');
+  await page.screenshot({ path: join(out, '3-composed.png'), fullPage: true });
+
+  // The download is a shape file every command reads.
+  const json = await (await fetch(new URL(r.shape, url))).text();
+  const file = join(out, 'composed.json');
+  writeFileSync(file, json);
+  const info = execFileSync(bin, ['info', file]).toString();
+  assert.match(info, /parts\s+\d+/);
+
+  // Orbiting speed on the meshed source view (software GL).
+  timings.orbit_fps = await page.evaluate(() => {
+    const v = window.scoresViewers.A;
+    const t = performance.now();
+    for (let i = 0; i < 60; i++) { v.controls.rotateLeft?.(0.05); v.camera.position.applyAxisAngle({ x: 0, y: 1, z: 0, isVector3: true }, 0.05); v.controls.update(); v.draw(); }
+    v.renderer.getContext().finish();
+    return 60000 / (performance.now() - t);
+  });
+  timings.triangles_source_a = await page.evaluate(() => window.scoresViewers.A.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0));
+  await page.close();
+});
