@@ -25,6 +25,9 @@ struct Kept {
     json: String,
     /// The composed shape's triangles for the page's 3D view ([`mesh_json`]).
     mesh: String,
+    /// The shape after each iteration (the input first), with the energies: the page replays
+    /// the composition from it.
+    history: String,
 }
 
 /// three.js (r170, MIT, see assets/THREE-LICENSE), shipped inside the binary: the page needs
@@ -296,11 +299,10 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
         },
         ("GET", p) if p.starts_with("/api/result/") => {
             let name = &p["/api/result/".len()..];
-            let (name, mesh) = match name.strip_suffix(".mesh.json") {
-                Some(n) => (n, true),
-                None => (name, false),
-            };
-            if mesh {
+            let data = [(".mesh.json", false), (".history.json", true)]
+                .into_iter()
+                .find_map(|(suffix, history)| name.strip_suffix(suffix).map(|n| (n, history)));
+            if let Some((name, history)) = data {
                 let results = state.results.lock().expect("results lock");
                 return match name
                     .parse::<u64>()
@@ -310,7 +312,12 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                     Some(k) => Reply {
                         status: 200,
                         content_type: "application/json",
-                        body: k.mesh.clone().into_bytes(),
+                        body: if history {
+                            k.history.clone()
+                        } else {
+                            k.mesh.clone()
+                        }
+                        .into_bytes(),
                     },
                     None => Reply::error(404, "no such result (only the latest are kept)"),
                 };
@@ -416,6 +423,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     let options = ComposeOptions {
         eta_threshold: req.eta,
         iterations: req.iterations,
+        keep_history: true,
         ..Default::default()
     };
     let (assembly, c) = compose_sources(&state.model, &sources, &options)?;
@@ -435,6 +443,23 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     // With the format header, so that `scores info` and `scores export` read the download.
     let shape_json = crate::io::json::shape_to_string(&result_boxes);
     let mesh = mesh_json(&result_boxes, None, &part_colors(&c.shape, &by))?;
+    let mut frames = vec![serde_json::json!({
+        "iteration": null,
+        "energy": c.initial_energy,
+        "mesh": serde_json::from_str::<serde_json::Value>(&mesh_json(&input_boxes, None, &part_colors(&input, &by))?)
+            .expect("mesh JSON parses"),
+    })];
+    for (log, shape) in c.log.iter().zip(&c.history) {
+        let boxes = boxes_only(shape);
+        frames.push(serde_json::json!({
+            "iteration": log.iteration,
+            "energy": log.energy,
+            "energy_after_hierarchy": log.energy_hierarchy,
+            "mesh": serde_json::from_str::<serde_json::Value>(&mesh_json(&boxes, None, &part_colors(shape, &by))?)
+                .expect("mesh JSON parses"),
+        }));
+    }
+    let history = serde_json::Value::Array(frames).to_string();
     let mut results = state.results.lock().expect("results lock");
     results.last += 1;
     let n = results.last;
@@ -443,6 +468,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         png,
         json: shape_json,
         mesh,
+        history,
     });
     while results.kept.len() > KEPT_RESULTS {
         results.kept.pop_front();
@@ -450,6 +476,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     Ok(serde_json::json!({
         "picture": format!("/api/result/{n}.png"),
         "mesh": format!("/api/result/{n}.mesh.json"),
+        "history": format!("/api/result/{n}.history.json"),
         "shape": format!("/api/result/{n}.json"),
         "input_parts": input.parts.len(),
         "output_parts": c.shape.parts.len(),
@@ -624,7 +651,10 @@ colour, the rest turn grey. In the result source A is red, B green, added parts 
     <canvas class="view"></canvas><div class="parts"></div></div>
   <div class="src" id="srcB"><h2>Source B</h2><input class="filter" placeholder="search"> <select></select>
     <canvas class="view"></canvas><div class="parts"></div></div>
-  <div class="src" id="res"><h2>Result</h2><canvas class="view"></canvas><div id="summary">Compose to see the result here.</div></div>
+  <div class="src" id="res"><h2>Result</h2><canvas class="view"></canvas>
+    <div>iteration <input id="frame" type="range" min="0" max="0" value="0" style="width: 14em"> <span id="frameLabel"></span></div>
+    <canvas id="energy" width="380" height="120"></canvas>
+    <div id="summary">Compose to see the result here, replayed iteration by iteration.</div></div>
 </div>
 <p>eta_T <input id="eta" type="number" value="0.7" min="0" max="1" step="0.05">
  (1 = exact composition) &nbsp; iterations <input id="iters" type="number" value="20" min="1" max="100" size="4">
@@ -684,7 +714,7 @@ class Viewer {
     const hit = ray.intersectObjects(this.meshes, false)[0];
     return hit ? hit.object.userData.part : null;
   }
-  show(data) {
+  show(data, fit = true) {
     for (const m of this.meshes) { m.geometry.dispose(); m.material.dispose(); }
     this.group.clear();
     this.meshes = [];
@@ -699,7 +729,7 @@ class Viewer {
       this.group.add(mesh);
       this.meshes.push(mesh);
     }
-    this.fit();
+    if (fit) this.fit();
     this.restyle();
   }
   fit() {
@@ -780,6 +810,34 @@ function request() {
   };
 }
 
+// The energy per iteration as a line, the current frame marked.
+function drawEnergy(frames, current) {
+  const c = document.getElementById('energy');
+  const g = c.getContext('2d');
+  g.clearRect(0, 0, c.width, c.height);
+  if (frames.length < 2) return;
+  const es = frames.map(f => f.energy);
+  const lo = Math.min(...es), hi = Math.max(...es);
+  const x = i => 30 + (i / (frames.length - 1)) * (c.width - 40);
+  const y = e => 10 + (hi > lo ? (hi - e) / (hi - lo) : 0.5) * (c.height - 30);
+  g.strokeStyle = '#999'; g.beginPath(); g.moveTo(30, 10); g.lineTo(30, c.height - 20); g.lineTo(c.width - 10, c.height - 20); g.stroke();
+  g.strokeStyle = '#0072b2'; g.lineWidth = 2; g.beginPath();
+  es.forEach((e, i) => (i ? g.lineTo(x(i), y(e)) : g.moveTo(x(i), y(e))));
+  g.stroke();
+  g.fillStyle = '#d55e00'; g.beginPath(); g.arc(x(current), y(es[current]), 4, 0, 7); g.fill();
+  g.fillStyle = '#222'; g.font = '11px sans-serif';
+  g.fillText('energy ' + hi.toFixed(2), 34, 20); g.fillText(lo.toFixed(2), 34, c.height - 24);
+  g.fillText('input', 24, c.height - 6); g.fillText('iteration ' + (frames.length - 1), c.width - 70, c.height - 6);
+}
+
+// Shows frame `i` of a composition's history in the result view.
+function showFrame(frames, i) {
+  result.show(frames[i].mesh, false);
+  document.getElementById('frame').value = i;
+  document.getElementById('frameLabel').textContent = i === 0 ? 'input' : i + ' of ' + (frames.length - 1);
+  drawEnergy(frames, i);
+}
+
 async function compose() {
   const go = document.getElementById('go');
   if (go.disabled) return; // one composition at a time from this page
@@ -792,7 +850,17 @@ async function compose() {
   history.replaceState(null, '', '#' + encodeURIComponent(JSON.stringify(body)));
   try {
     const r = await getJson('/api/compose', { method: 'POST', body: JSON.stringify(body) });
-    result.show(await getJson(r.mesh));
+    window.scoresComposed = r;
+    const frames = await getJson(r.history);
+    // Replay: the input, then the shape after each iteration; the slider scrubs.
+    const slider = document.getElementById('frame');
+    slider.max = frames.length - 1;
+    slider.oninput = () => showFrame(frames, +slider.value);
+    result.show(frames[frames.length - 1].mesh);
+    for (let i = 0; i < frames.length; i++) {
+      showFrame(frames, i);
+      await new Promise(done => setTimeout(done, 250));
+    }
     st.textContent = '';
     const removed = r.removed_parts.map(p => 'removed part ' + p.part + ' of ' + p.source);
     document.getElementById('summary').textContent = r.input_parts + ' parts -> ' + r.output_parts +
@@ -968,6 +1036,15 @@ mod tests {
         let result = json(&respond(&s, "GET", v["mesh"].as_str().unwrap(), b""));
         assert!(!result["parts"].as_array().unwrap().is_empty());
         assert_eq!(respond(&s, "GET", "/api/result/999.mesh.json", b"").status, 404);
+        // The history: the input, then one frame per iteration, with the log's energies.
+        let frames = json(&respond(&s, "GET", v["history"].as_str().unwrap(), b""));
+        let frames = frames.as_array().unwrap();
+        assert_eq!(frames.len(), v["iterations"].as_u64().unwrap() as usize + 1);
+        assert_eq!(frames[0]["energy"], v["initial_energy"]);
+        assert_eq!(frames.last().unwrap()["energy"], v["final_energy"]);
+        assert!(frames
+            .iter()
+            .all(|f| !f["mesh"]["parts"].as_array().unwrap().is_empty()));
     }
 
     #[test]

@@ -59,7 +59,7 @@ async function drawn(page, selector) {
         g.drawImage(img, 0, 0);
         const d = g.getImageData(0, 0, t.width, t.height).data;
         let n = 0;
-        for (let i = 0; i < d.length; i += 4) if (d[i] < 240 || d[i + 1] < 240 || d[i + 2] < 240) n++;
+        for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 0 && (d[i] < 240 || d[i + 1] < 240 || d[i + 2] < 240)) n++;
         done(n / (d.length / 4));
       };
       img.src = c.toDataURL('image/png');
@@ -102,8 +102,13 @@ test('pick parts in 3D, compose, and read the download back', async () => {
 
   const t1 = Date.now();
   await page.click('#go');
-  await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
+  await page.waitForFunction('window.scoresComposed !== undefined', { timeout: 30000 });
   timings.compose_round_trip_ms = Date.now() - t1;
+  // The page replays the iterations (the slider follows), then reports the result.
+  await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
+  const frames = await page.$eval('#frame', s => +s.max);
+  assert.equal(frames, (await page.evaluate(() => window.scoresLastResult.iterations)), 'one frame per iteration');
+  assert.ok((await drawn(page, '#energy')) > 0.01, 'the energy curve is drawn');
   const r = await page.evaluate(() => window.scoresLastResult);
   assert.ok(r.output_parts >= 2);
   assert.ok((await drawn(page, '#res canvas')) > 0.03, 'the result shows');
