@@ -16,7 +16,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::Mutex;
 
 /// Results kept for download (oldest dropped first).
-const KEPT_RESULTS: usize = 32;
+const KEPT_RESULTS: usize = 16;
 
 /// A kept result: its number, the before/after picture (PNG bytes) and the composed shape (JSON).
 struct Kept {
@@ -28,6 +28,8 @@ struct Kept {
     /// The shape after each iteration (the input first), with the energies: the page replays
     /// the composition from it.
     history: String,
+    /// The composed shape as binary glTF with the sources' part meshes moved onto its boxes.
+    glb: Vec<u8>,
 }
 
 /// three.js (r170, MIT, see assets/THREE-LICENSE), shipped inside the binary: the page needs
@@ -322,6 +324,21 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                     None => Reply::error(404, "no such result (only the latest are kept)"),
                 };
             }
+            if let Some(n) = name.strip_suffix(".glb") {
+                let results = state.results.lock().expect("results lock");
+                return match n
+                    .parse::<u64>()
+                    .ok()
+                    .and_then(|n| results.kept.iter().find(|r| r.n == n))
+                {
+                    Some(k) => Reply {
+                        status: 200,
+                        content_type: "model/gltf-binary",
+                        body: k.glb.clone(),
+                    },
+                    None => Reply::error(404, "no such result (only the latest are kept)"),
+                };
+            }
             let Some((n, ext)) = name.rsplit_once('.') else {
                 return Reply::error(404, "expected .png or .json");
             };
@@ -342,6 +359,42 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
         ("GET", _) => Reply::error(404, &format!("no page {path}")),
         _ => Reply::error(405, &format!("{method} is not supported here")),
     }
+}
+
+/// The composed shape as binary glTF with the sources' part meshes (where they have them)
+/// moved onto its boxes, as `scores compose` writes composed.glb. The meshes pass through a
+/// private temporary folder, removed before returning.
+fn result_glb(
+    result: &Shape,
+    sources: &[(&Shape, Option<&std::path::Path>)],
+    colors: &[crate::io::export::Rgb],
+) -> Result<Vec<u8>> {
+    use crate::transfer::{transfer_meshes, SourceGeometry};
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("scores-serve-{}-{n}", std::process::id()));
+    let made = (|| {
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let geometry: Vec<SourceGeometry> = sources
+            .iter()
+            .map(|(shape, folder)| SourceGeometry {
+                shape,
+                folder: *folder,
+                rotation: nalgebra::Matrix3::identity(),
+            })
+            .collect();
+        let mut shape = result.clone();
+        transfer_meshes(&mut shape, &geometry, &dir)?;
+        let file = dir.join("composed.glb");
+        let opts = crate::io::export::ExportOptions {
+            colors: colors.to_vec(),
+            ..Default::default()
+        };
+        crate::io::export::export_shape(&shape, Some(&dir), &file, &opts)?;
+        crate::error::read_file(&file)
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    made
 }
 
 /// The shape with its parts as boxes only: a composed shape's meshes are relative to several
@@ -393,10 +446,10 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         state
             .by_id
             .get(id)
-            .map(|&i| &state.shapes[i])
+            .map(|&i| (&state.shapes[i], state.folders[i].as_deref()))
             .ok_or_else(|| Error::invalid("compose request", format!("no shape {id:?}")))
     };
-    let (a, b) = (get(&req.a)?, get(&req.b)?);
+    let ((a, folder_a), (b, folder_b)) = (get(&req.a)?, get(&req.b)?);
     // The same shape twice: give the second its own id so provenance stays apart.
     let b_own;
     let b = if a.id == b.id {
@@ -443,6 +496,11 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     // With the format header, so that `scores info` and `scores export` read the download.
     let shape_json = crate::io::json::shape_to_string(&result_boxes);
     let mesh = mesh_json(&result_boxes, None, &part_colors(&c.shape, &by))?;
+    let glb = result_glb(
+        &c.shape,
+        &[(a, folder_a), (b, folder_b)],
+        &part_colors(&c.shape, &by),
+    )?;
     let mut frames = vec![serde_json::json!({
         "iteration": null,
         "energy": c.initial_energy,
@@ -469,6 +527,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         json: shape_json,
         mesh,
         history,
+        glb,
     });
     while results.kept.len() > KEPT_RESULTS {
         results.kept.pop_front();
@@ -477,6 +536,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         "picture": format!("/api/result/{n}.png"),
         "mesh": format!("/api/result/{n}.mesh.json"),
         "history": format!("/api/result/{n}.history.json"),
+        "glb": format!("/api/result/{n}.glb"),
         "shape": format!("/api/result/{n}.json"),
         "input_parts": input.parts.len(),
         "output_parts": c.shape.parts.len(),
@@ -867,7 +927,8 @@ async function compose() {
       ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) + ', ' +
       r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s';
     document.getElementById('result').innerHTML = '<pre>' + [...r.changes, ...removed].join('\n') +
-      '</pre><img src="' + r.picture + '"><p><a href="' + r.shape + '" download="composed.json">composed.json</a></p>';
+      '</pre><img src="' + r.picture + '"><p>Download: <a href="' + r.glb + '" download="composed.glb">composed.glb</a> (with the part meshes) ' +
+      '&middot; <a href="' + r.shape + '" download="composed.json">composed.json</a> (boxes, for every scores command)</p>';
     window.scoresLastResult = r;
   } catch (e) {
     st.textContent = 'error: ' + e.message;
@@ -1006,6 +1067,10 @@ mod tests {
         let back = crate::io::json::shape_from_str(&text, std::path::Path::new("composed.json")).unwrap();
         assert_eq!(back.parts.len(), v["output_parts"].as_u64().unwrap() as usize);
         assert!(back.parts.iter().all(|p| p.mesh.is_none()));
+        // The GLB download carries the meshes: as many mesh nodes as placed part instances.
+        let glb = respond(&s, "GET", v["glb"].as_str().unwrap(), b"");
+        assert_eq!((glb.status, glb.content_type), (200, "model/gltf-binary"));
+        assert_eq!(&glb.body[..4], b"glTF");
     }
 
     #[test]

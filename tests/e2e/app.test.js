@@ -121,6 +121,21 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   const info = execFileSync(bin, ['info', file]).toString();
   assert.match(info, /parts\s+\d+/);
 
+  // The GLB download is a valid binary glTF carrying the sources' part meshes (far more
+  // triangles than the result's boxes would have).
+  const glb = Buffer.from(await (await fetch(new URL(r.glb, url))).arrayBuffer());
+  writeFileSync(join(out, 'composed.glb'), glb);
+  assert.equal(glb.toString('latin1', 0, 4), 'glTF');
+  assert.equal(glb.readUInt32LE(4), 2, 'glTF version 2');
+  assert.equal(glb.readUInt32LE(8), glb.length, 'the header gives the file length');
+  const jsonLength = glb.readUInt32LE(12);
+  assert.equal(glb.toString('latin1', 16, 20), 'JSON');
+  const gltf = JSON.parse(glb.toString('utf8', 20, 20 + jsonLength));
+  const triangles = gltf.meshes.flatMap(m => m.primitives).reduce((n, p) => n + gltf.accessors[p.indices].count / 3, 0);
+  timings.result_glb_triangles = triangles;
+  assert.ok(gltf.meshes.length >= r.output_parts, 'a mesh per part');
+  assert.ok(triangles > 12 * gltf.meshes.length * 10, `part meshes, not boxes (${triangles} triangles)`);
+
   // Orbiting speed on the meshed source view (software GL).
   timings.orbit_fps = await page.evaluate(() => {
     const v = window.scoresViewers.A;
