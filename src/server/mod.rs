@@ -275,6 +275,9 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
             match ext {
                 "json" => Reply::json(&serde_json::json!({
                     "id": shape.id,
+                    // Assembly moves this point (the centre of the bounds) to the origin.
+                    "centre": bounds_centre(shape),
+                    "diagonal": shape.diagonal(),
                     "parts": shape.parts.iter().enumerate().map(|(i, p)| serde_json::json!({
                         "index": i,
                         "color": hex(palette_color(i)),
@@ -395,6 +398,13 @@ fn result_glb(
     })();
     let _ = std::fs::remove_dir_all(&dir);
     made
+}
+
+/// The centre of a shape's bounds, the point assembly moves to the origin.
+fn bounds_centre(shape: &Shape) -> [f64; 3] {
+    let (lo, hi) = shape.bounds();
+    let c = (lo + hi) * 0.5;
+    [c.x, c.y, c.z]
 }
 
 /// The shape with its parts as boxes only: a composed shape's meshes are relative to several
@@ -705,7 +715,9 @@ pre { background: #f5f5f5; padding: 0.6em; white-space: pre-wrap; }
 <h1>Compose parts of two shapes</h1>
 <p>Pick a shape for each source, click parts in the 3D views to take or leave them (or tick them
 below), and compose. Drag to orbit, wheel to zoom, right-drag to pan. Taken parts keep their
-colour, the rest turn grey. In the result source A is red, B green, added parts blue.</p>
+colour, the rest turn grey. Until you compose, the result view shows the assembly (the taken
+parts placed as composition starts them); drag source B's parts there to place B roughly.
+In the result source A is red, B green, added parts blue.</p>
 <div class="row">
   <div class="src" id="srcA"><h2>Source A</h2><input class="filter" placeholder="search"> <select></select>
     <canvas class="view"></canvas><div class="parts"></div></div>
@@ -755,23 +767,54 @@ class Viewer {
     this.onPick = null;
     this.styleOf = null;
     let down = null;
-    canvas.addEventListener('pointerdown', e => { down = [e.clientX, e.clientY]; });
+    // A drag that starts on a draggable part moves it in the view plane (see `draggable`).
+    this.draggable = null;
+    this.onDragEnd = null;
+    let drag = null;
+    canvas.addEventListener('pointerdown', e => {
+      down = [e.clientX, e.clientY];
+      const hit = this.hitAt(e);
+      if (hit && this.draggable && this.draggable(hit.object.userData.part)) {
+        const normal = this.camera.getWorldDirection(new THREE.Vector3());
+        drag = { plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, hit.point), from: hit.point.clone(), by: new THREE.Vector3() };
+        this.controls.enabled = false;
+      }
+    });
     canvas.addEventListener('pointerup', e => {
+      if (drag) {
+        this.controls.enabled = true;
+        const by = drag.by;
+        drag = null;
+        if (by.length() > 0 && this.onDragEnd) { this.onDragEnd(by); return; }
+      }
       if (!down || Math.hypot(e.clientX - down[0], e.clientY - down[1]) > 4) return;
       const p = this.partAt(e);
       if (p !== null && this.onPick) this.onPick(p);
     });
     canvas.addEventListener('pointermove', e => {
+      if (drag) {
+        const at = new THREE.Vector3();
+        if (this.rayAt(e).ray.intersectPlane(drag.plane, at)) {
+          drag.by.copy(at).sub(drag.from);
+          for (const m of this.meshes) if (this.draggable(m.userData.part)) m.position.copy(drag.by);
+          this.draw();
+        }
+        return;
+      }
       const p = this.partAt(e);
       if (p !== this.hover) { this.hover = p; this.restyle(); }
     });
   }
-  partAt(e) {
+  rayAt(e) {
     const r = this.canvas.getBoundingClientRect();
     const v = new THREE.Vector2(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
     const ray = new THREE.Raycaster();
     ray.setFromCamera(v, this.camera);
-    const hit = ray.intersectObjects(this.meshes, false)[0];
+    return ray;
+  }
+  hitAt(e) { return this.rayAt(e).intersectObjects(this.meshes, false)[0] ?? null; }
+  partAt(e) {
+    const hit = this.hitAt(e);
     return hit ? hit.object.userData.part : null;
   }
   show(data, fit = true) {
@@ -832,6 +875,7 @@ window.scoresViewers = { A: sources.srcA.viewer, B: sources.srcB.viewer, result 
 function syncTicks(src) {
   for (const c of src.box.querySelectorAll('.parts input')) c.checked = src.picked.has(+c.value);
   src.viewer.restyle();
+  showAssembly(!previewing);
 }
 
 async function fill(src, id, picks) {
@@ -857,8 +901,40 @@ async function fill(src, id, picks) {
   src.viewer.styleOf = (part, color) => src.picked.has(part) ? { color } : { color: '#cccccc', opacity: 0.3 };
   src.viewer.onPick = part => { if (src.picked.has(part)) src.picked.delete(part); else src.picked.add(part); syncTicks(src); };
   src.viewer.show(mesh);
+  src.mesh = mesh;
+  src.info = s;
   syncTicks(src);
 }
+
+// The assembly as composition starts it: each source's taken parts with the centre of its
+// bounds at the origin, B moved by the offset. Parts of B are numbered from 10000 here.
+const B_PARTS = 10000;
+let previewing = true;
+function offsetB() {
+  const v = document.getElementById('off').value.split(',').map(Number);
+  return v.length === 3 && v.every(Number.isFinite) ? v : [0, 0, 0];
+}
+function showAssembly(fit) {
+  if (!sources.srcA.mesh || !sources.srcB.mesh) return;
+  previewing = true;
+  const parts = [];
+  for (const [src, base, color, off] of [[sources.srcA, 0, '#d63a3a', [0, 0, 0]], [sources.srcB, B_PARTS, '#4ca64c', offsetB()]]) {
+    const c = src.info.centre;
+    for (const p of src.mesh.parts) {
+      if (!src.picked.has(p.part)) continue;
+      const positions = p.positions.map((x, i) => x - c[i % 3] + off[i % 3]);
+      parts.push({ part: base + p.part, color, positions, triangles: p.triangles });
+    }
+  }
+  result.show({ parts }, fit);
+  document.getElementById('frameLabel').textContent = 'assembly (drag B to place it)';
+}
+result.draggable = part => previewing && part >= B_PARTS;
+result.onDragEnd = by => {
+  const o = offsetB();
+  document.getElementById('off').value = [o[0] + by.x, o[1] + by.y, o[2] + by.z].map(v => +v.toFixed(3)).join(',');
+  showAssembly(false);
+};
 
 function request() {
   const A = sources.srcA, B = sources.srcB;
@@ -911,6 +987,7 @@ async function compose() {
   try {
     const r = await getJson('/api/compose', { method: 'POST', body: JSON.stringify(body) });
     window.scoresComposed = r;
+    previewing = false;
     const frames = await getJson(r.history);
     // Replay: the input, then the shape after each iteration; the slider scrubs.
     const slider = document.getElementById('frame');
@@ -968,6 +1045,8 @@ document.getElementById('go').onclick = compose;
     document.getElementById('iters').value = saved.iterations;
     document.getElementById('off').value = saved.offset_b.join(',');
   }
+  document.getElementById('off').onchange = () => showAssembly(false);
+  showAssembly(true);
   window.scoresReady = true;
 })();
 </script>

@@ -100,6 +100,31 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   assert.notEqual(await page.$eval('#srcA canvas', c => c.toDataURL()), still, 'dragging orbits the view');
   await page.screenshot({ path: join(out, '2-picked.png') });
 
+  // The result view shows the assembly; drag one of B's parts to place B roughly.
+  assert.ok((await drawn(page, '#res canvas')) > 0.03, 'the assembly shows');
+  const at = await page.evaluate(() => {
+    const v = window.scoresViewers.result;
+    const r = v.canvas.getBoundingClientRect();
+    // Probe a grid for a pixel whose part is one of B's (numbered from 10000 in the preview).
+    for (let y = 0.1; y < 0.95; y += 0.02) for (let x = 0.1; x < 0.95; x += 0.02) {
+      const e = { clientX: r.left + x * r.width, clientY: r.top + y * r.height };
+      const p = v.partAt(e);
+      if (p !== null && p >= 10000) return [e.clientX, e.clientY];
+    }
+    return null;
+  });
+  assert.ok(at, 'a part of B is visible in the assembly');
+  assert.equal(await page.$eval('#off', i => i.value), '0,0,0');
+  await page.mouse.move(at[0], at[1]);
+  await page.mouse.down();
+  await page.mouse.move(at[0] + 40, at[1] - 10, { steps: 6 });
+  await page.mouse.up();
+  const offset = (await page.$eval('#off', i => i.value)).split(',').map(Number);
+  assert.equal(offset.length, 3);
+  assert.ok(Math.hypot(...offset) > 0.01, `dragging B sets its offset (${offset})`);
+  timings.dragged_offset = offset;
+  await page.screenshot({ path: join(out, '2b-placed.png') });
+
   const t1 = Date.now();
   await page.click('#go');
   await page.waitForFunction('window.scoresComposed !== undefined', { timeout: 30000 });
