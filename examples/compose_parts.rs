@@ -22,7 +22,7 @@ fn main() -> anyhow::Result<()> {
         _ => anyhow::bail!("usage: compose_parts [A.json B.json] (two shape files, or none)"),
     };
     // Load once; compose as often as needed.
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/chair"))?;
+    let model = Model::open("chair")?; // the shipped model (inside the library); a folder works too
     let (upper, _) = split_at_seat(&a);
     let (_, lower) = split_at_seat(&b);
     let sources = [
