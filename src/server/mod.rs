@@ -9,7 +9,7 @@ use crate::model::Model;
 use crate::render::{
     encode_png, palette_color, part_colors, render_items, ColorBy, RenderItem, RenderOptions, View,
 };
-use crate::structure::Shape;
+use crate::structure::{Part, Shape};
 use axum::response::IntoResponse;
 use serde::Deserialize;
 use std::collections::{HashMap, VecDeque};
@@ -527,6 +527,29 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
                 .expect("mesh JSON parses"),
         }));
     }
+    // Parts composition removed stay in the last frame as ghosts (where they were in the input).
+    if !c.removed.is_empty() {
+        let removed = Shape::new(
+            "removed",
+            c.removed
+                .iter()
+                .map(|p| Part {
+                    mesh: None,
+                    ..p.clone()
+                })
+                .collect(),
+            None,
+        );
+        let ghosts: serde_json::Value = serde_json::from_str(&mesh_json(
+            &removed,
+            None,
+            &vec![[150, 150, 150]; removed.parts.len()],
+        )?)
+        .expect("mesh JSON parses");
+        if let Some(last) = frames.last_mut() {
+            last["ghosts"] = ghosts["parts"].clone();
+        }
+    }
     let history = serde_json::Value::Array(frames).to_string();
     let mut results = state.results.lock().expect("results lock");
     results.last += 1;
@@ -828,7 +851,7 @@ class Viewer {
       g.computeVertexNormals();
       const material = new THREE.MeshStandardMaterial({ color: p.color, side: THREE.DoubleSide, flatShading: true, roughness: 0.8 });
       const mesh = new THREE.Mesh(g, material);
-      mesh.userData = { part: p.part, color: p.color };
+      mesh.userData = { part: p.part, color: p.color, ghost: !!p.ghost };
       this.group.add(mesh);
       this.meshes.push(mesh);
     }
@@ -850,7 +873,8 @@ class Viewer {
   }
   restyle() {
     for (const m of this.meshes) {
-      const s = this.styleOf ? this.styleOf(m.userData.part, m.userData.color) : { color: m.userData.color };
+      const s = m.userData.ghost ? { color: m.userData.color, opacity: 0.25 }
+        : this.styleOf ? this.styleOf(m.userData.part, m.userData.color) : { color: m.userData.color };
       m.material.color.set(s.color);
       const opacity = s.opacity ?? 1;
       m.material.opacity = opacity;
@@ -968,7 +992,9 @@ function drawEnergy(frames, current) {
 
 // Shows frame `i` of a composition's history in the result view.
 function showFrame(frames, i) {
-  result.show(frames[i].mesh, false);
+  // Removed parts (on the last frame) are drawn as grey ghosts, not pickable.
+  const ghosts = (frames[i].ghosts ?? []).map(p => ({ ...p, part: -1 - p.part, ghost: true }));
+  result.show({ parts: [...frames[i].mesh.parts, ...ghosts] }, false);
   document.getElementById('frame').value = i;
   document.getElementById('frameLabel').textContent = i === 0 ? 'input' : i + ' of ' + (frames.length - 1);
   drawEnergy(frames, i);

@@ -134,6 +134,10 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   const frames = await page.$eval('#frame', s => +s.max);
   assert.equal(frames, (await page.evaluate(() => window.scoresLastResult.iterations)), 'one frame per iteration');
   assert.ok((await drawn(page, '#energy')) > 0.01, 'the energy curve is drawn');
+  // Removed parts stay in the last frame as ghosts.
+  const last = await page.evaluate(async () => { const f = await (await fetch(window.scoresLastResult.history)).json(); return f[f.length - 1]; });
+  assert.ok((last.ghosts ?? []).length >= (await page.evaluate(() => window.scoresLastResult.removed)), 'removed parts are ghosted');
+  timings.removed_parts = await page.evaluate(() => window.scoresLastResult.removed);
   const r = await page.evaluate(() => window.scoresLastResult);
   assert.ok(r.output_parts >= 2);
   assert.ok((await drawn(page, '#res canvas')) > 0.03, 'the result shows');
