@@ -447,7 +447,6 @@ fn compose(
             compose_sources(&model.inner, &srcs, &options)
         })
         .map_err(err)?;
-    let to_json = |v: &dyn erased::Json| v.json();
     Ok(PyComposition {
         changes: c.changes.iter().map(ToString::to_string).collect(),
         changes_json: to_json(&c.changes),
@@ -468,16 +467,9 @@ fn compose(
     })
 }
 
-/// Serialising the composition's lists without naming their types twice.
-mod erased {
-    pub trait Json {
-        fn json(&self) -> String;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn json(&self) -> String {
-            serde_json::to_string(self).expect("composition records serialise")
-        }
-    }
+/// The composition's records as JSON (they serialise by construction).
+fn to_json<T: serde::Serialize>(value: &T) -> String {
+    serde_json::to_string(value).expect("composition records serialise")
 }
 
 /// The whole `scores compose` job: composes shape files (`sources`: (path, part indices or

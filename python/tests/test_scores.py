@@ -3,6 +3,7 @@ they are missing, unless SCORES_SKIP_DATA_TESTS is set), synthetic boxes, errors
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +60,7 @@ def test_boxes_round_trip_through_shapes_and_json(tmp_path):
     assert back.labels[0] == "seat"
     again = scores.Shape.from_json(back.to_json())
     assert again.id == "c" and len(again) == 6
-    assert "6 parts" in s.summary() or "parts" in s.summary()
+    assert re.search(r"^parts\s+6 ", s.summary(), re.M), s.summary()
 
 
 def test_bad_input_raises_scores_error(tmp_path):

@@ -28,8 +28,12 @@ struct Kept {
     /// The shape after each iteration (the input first), with the energies: the page replays
     /// the composition from it.
     history: String,
-    /// The composed shape as binary glTF with the sources' part meshes moved onto its boxes.
-    glb: Vec<u8>,
+    /// The composed shape (with provenance) and its sources with their mesh folders: the GLB
+    /// download is built from them when asked for ([`result_glb`]), not on every composition.
+    composed: Shape,
+    sources: Vec<(Shape, Option<std::path::PathBuf>)>,
+    /// Colour of each composed part (by source).
+    colors: Vec<crate::io::export::Rgb>,
 }
 
 /// three.js (r170, MIT, see assets/THREE-LICENSE), shipped inside the binary: the page needs
@@ -58,7 +62,7 @@ fn mesh_json(
     shape: &Shape,
     folder: Option<&std::path::Path>,
     colors: &[crate::io::export::Rgb],
-) -> Result<String> {
+) -> Result<serde_json::Value> {
     let parts = crate::io::export::placed_parts(shape, folder, folder.is_some())?;
     let round = |x: f64| (x * 1e5).round() / 1e5;
     let items: Vec<serde_json::Value> = parts
@@ -74,7 +78,7 @@ fn mesh_json(
             })
         })
         .collect();
-    Ok(serde_json::json!({ "id": shape.id, "parts": items }).to_string())
+    Ok(serde_json::json!({ "id": shape.id, "parts": items }))
 }
 
 /// The latest results and the last number given out.
@@ -247,11 +251,7 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
             };
             let colors: Vec<_> = (0..shape.parts.len()).map(palette_color).collect();
             match mesh_json(shape, folder, &colors) {
-                Ok(body) => Reply {
-                    status: 200,
-                    content_type: "application/json",
-                    body: body.into_bytes(),
-                },
+                Ok(v) => Reply::json(&v),
                 Err(e) => Reply::error(500, &e.to_string()),
             }
         }
@@ -304,59 +304,41 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
         },
         ("GET", p) if p.starts_with("/api/result/") => {
             let name = &p["/api/result/".len()..];
-            let data = [(".mesh.json", false), (".history.json", true)]
+            let Some((n, kind)) = [".mesh.json", ".history.json", ".glb", ".png", ".json"]
                 .into_iter()
-                .find_map(|(suffix, history)| name.strip_suffix(suffix).map(|n| (n, history)));
-            if let Some((name, history)) = data {
-                let results = state.results.lock().expect("results lock");
-                return match name
-                    .parse::<u64>()
-                    .ok()
-                    .and_then(|n| results.kept.iter().find(|r| r.n == n))
-                {
-                    Some(k) => Reply {
-                        status: 200,
-                        content_type: "application/json",
-                        body: if history {
-                            k.history.clone()
-                        } else {
-                            k.mesh.clone()
-                        }
-                        .into_bytes(),
-                    },
-                    None => Reply::error(404, "no such result (only the latest are kept)"),
-                };
-            }
-            if let Some(n) = name.strip_suffix(".glb") {
-                let results = state.results.lock().expect("results lock");
-                return match n
-                    .parse::<u64>()
-                    .ok()
-                    .and_then(|n| results.kept.iter().find(|r| r.n == n))
-                {
-                    Some(k) => Reply {
-                        status: 200,
-                        content_type: "model/gltf-binary",
-                        body: k.glb.clone(),
-                    },
-                    None => Reply::error(404, "no such result (only the latest are kept)"),
-                };
-            }
-            let Some((n, ext)) = name.rsplit_once('.') else {
-                return Reply::error(404, "expected .png or .json");
-            };
-            let Ok(n) = n.parse::<u64>() else {
-                return Reply::error(404, "no such result");
+                .find_map(|suffix| name.strip_suffix(suffix).map(|n| (n, suffix)))
+            else {
+                return Reply::error(404, "expected .png, .json, .glb, .mesh.json or .history.json");
             };
             let results = state.results.lock().expect("results lock");
-            match results.kept.iter().find(|r| r.n == n) {
-                Some(k) if ext == "png" => Reply::png(k.png.clone()),
-                Some(k) if ext == "json" => Reply {
-                    status: 200,
-                    content_type: "application/json",
-                    body: k.json.clone().into_bytes(),
-                },
-                _ => Reply::error(404, "no such result (only the latest are kept)"),
+            let Some(k) = n
+                .parse::<u64>()
+                .ok()
+                .and_then(|n| results.kept.iter().find(|r| r.n == n))
+            else {
+                return Reply::error(404, "no such result (only the latest are kept)");
+            };
+            let json = |body: &str| Reply {
+                status: 200,
+                content_type: "application/json",
+                body: body.as_bytes().to_vec(),
+            };
+            match kind {
+                ".png" => Reply::png(k.png.clone()),
+                ".json" => json(&k.json),
+                ".mesh.json" => json(&k.mesh),
+                ".history.json" => json(&k.history),
+                _ => {
+                    let sources: Vec<_> = k.sources.iter().map(|(s, f)| (s, f.as_deref())).collect();
+                    match result_glb(&k.composed, &sources, &k.colors) {
+                        Ok(body) => Reply {
+                            status: 200,
+                            content_type: "model/gltf-binary",
+                            body,
+                        },
+                        Err(e) => Reply::error(500, &e.to_string()),
+                    }
+                }
             }
         }
         ("GET", _) => Reply::error(404, &format!("no page {path}")),
@@ -505,17 +487,12 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     let png = picture(&[before, after], vec![View::ThreeQuarter, View::Front], 420, 340)?;
     // With the format header, so that `scores info` and `scores export` read the download.
     let shape_json = crate::io::json::shape_to_string(&result_boxes);
-    let mesh = mesh_json(&result_boxes, None, &part_colors(&c.shape, &by))?;
-    let glb = result_glb(
-        &c.shape,
-        &[(a, folder_a), (b, folder_b)],
-        &part_colors(&c.shape, &by),
-    )?;
+    let colors = part_colors(&c.shape, &by);
+    let mesh = mesh_json(&result_boxes, None, &colors)?.to_string();
     let mut frames = vec![serde_json::json!({
         "iteration": null,
         "energy": c.initial_energy,
-        "mesh": serde_json::from_str::<serde_json::Value>(&mesh_json(&input_boxes, None, &part_colors(&input, &by))?)
-            .expect("mesh JSON parses"),
+        "mesh": mesh_json(&input_boxes, None, &part_colors(&input, &by))?,
     })];
     for (log, shape) in c.log.iter().zip(&c.history) {
         let boxes = boxes_only(shape);
@@ -523,8 +500,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
             "iteration": log.iteration,
             "energy": log.energy,
             "energy_after_hierarchy": log.energy_hierarchy,
-            "mesh": serde_json::from_str::<serde_json::Value>(&mesh_json(&boxes, None, &part_colors(shape, &by))?)
-                .expect("mesh JSON parses"),
+            "mesh": mesh_json(&boxes, None, &part_colors(shape, &by))?,
         }));
     }
     // Parts composition removed stay in the last frame as ghosts (where they were in the input).
@@ -540,12 +516,7 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
                 .collect(),
             None,
         );
-        let ghosts: serde_json::Value = serde_json::from_str(&mesh_json(
-            &removed,
-            None,
-            &vec![[150, 150, 150]; removed.parts.len()],
-        )?)
-        .expect("mesh JSON parses");
+        let ghosts = mesh_json(&removed, None, &vec![[150, 150, 150]; removed.parts.len()])?;
         if let Some(last) = frames.last_mut() {
             last["ghosts"] = ghosts["parts"].clone();
         }
@@ -560,7 +531,12 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         json: shape_json,
         mesh,
         history,
-        glb,
+        composed: c.shape.clone(),
+        sources: vec![
+            (a.clone(), folder_a.map(std::path::Path::to_path_buf)),
+            (b.clone(), folder_b.map(std::path::Path::to_path_buf)),
+        ],
+        colors,
     });
     while results.kept.len() > KEPT_RESULTS {
         results.kept.pop_front();

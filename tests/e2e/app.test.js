@@ -169,7 +169,15 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   timings.orbit_fps = await page.evaluate(() => {
     const v = window.scoresViewers.A;
     const t = performance.now();
-    for (let i = 0; i < 60; i++) { v.controls.rotateLeft?.(0.05); v.camera.position.applyAxisAngle({ x: 0, y: 1, z: 0, isVector3: true }, 0.05); v.controls.update(); v.draw(); }
+    // Turn the camera about the vertical axis through the target, one draw per step.
+    const c = v.controls.target, p = v.camera.position;
+    for (let i = 0; i < 60; i++) {
+      const [dx, dz] = [p.x - c.x, p.z - c.z], a = 0.05;
+      p.x = c.x + dx * Math.cos(a) - dz * Math.sin(a);
+      p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
+      v.controls.update();
+      v.draw();
+    }
     v.renderer.getContext().finish();
     return 60000 / (performance.now() - t);
   });
