@@ -8,6 +8,7 @@
 //! upper parts, B its lower parts; [`assemble`] centres each source's whole-shape bounds at
 //! the origin, so B's base lands roughly where A's was.
 
+use super::assembly::{box_assembly_scores, AssemblyOptions, AssemblyScores};
 use super::scorecard::{Scorecard, ScorecardOptions};
 use crate::compose::compose_assembly;
 use crate::compose::init::{assemble, Source};
@@ -203,6 +204,10 @@ pub struct PairResult {
     pub attached: bool,
     /// Wall-clock time of the pair (assembly, composition, docking, scoring), in seconds.
     pub seconds: f64,
+    /// How much composition changed the assembly: the output scored against its own input
+    /// with the assembly metrics ([`crate::bench::assembly`]; parts matched by provenance).
+    /// SCD 0 and PA 1 would mean nothing moved; CA below 1 means contacts of the input opened.
+    pub change: AssemblyScores,
 }
 
 /// A merge with its shapes, for pictures and files.
@@ -288,13 +293,44 @@ pub fn run_pair(
         seam_gap_before: comp.attachment.as_ref().map_or(0.0, |a| a.residual_before),
         seam_gap_after: comp.attachment.as_ref().map_or(0.0, |a| a.residual_after),
         attached: comp.attachment.as_ref().is_some_and(|a| a.applied),
+        seconds: 0.0,
+        change: change_scores(&input, &output).map_err(context)?,
+    };
+    let result = PairResult {
         seconds: start.elapsed().as_secs_f64(),
+        ..result
     };
     Ok(PairOutcome {
         result,
         input,
         output,
     })
+}
+
+/// The output scored against its input by the assembly metrics, parts matched by provenance
+/// (both carry their source's provenance; the input is made the truth of its own parts).
+pub fn change_scores(input: &Shape, output: &Shape) -> Result<AssemblyScores> {
+    let key = |p: &crate::structure::Part| p.provenance.as_ref().map(|v| (v.shape.clone(), v.part));
+    let index: std::collections::HashMap<_, usize> = input
+        .parts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| key(p).map(|k| (k, i)))
+        .collect();
+    let own = |shape: &Shape, map: &dyn Fn(usize, &crate::structure::Part) -> Option<usize>| {
+        let mut s = shape.clone();
+        s.id = "input".into();
+        for (i, part) in s.parts.iter_mut().enumerate() {
+            part.provenance = map(i, part).map(|k| crate::structure::Provenance {
+                shape: "input".into(),
+                part: k,
+            });
+        }
+        s
+    };
+    let truth = own(input, &|i, _| Some(i));
+    let out = own(output, &|_, p| key(p).and_then(|k| index.get(&k).copied()));
+    box_assembly_scores(&out, &truth, &AssemblyOptions::default())
 }
 
 /// Mean corner distance between output parts and the input parts they came from (matched by
@@ -399,6 +435,12 @@ pub struct CrossSummary {
     pub mean_part_shift: f64,
     /// Fraction of pairs whose attached placement composition kept.
     pub attached: f64,
+    /// Mean SCD of the output against its input ([`PairResult::change`]).
+    pub mean_change_scd: f64,
+    /// Mean part accuracy of the output against its input.
+    pub mean_change_part_accuracy: f64,
+    /// Mean connectivity accuracy of the output against its input (pairs with contacts).
+    pub mean_change_connectivity: f64,
     /// One summary per measure of [`measures`], in that order.
     pub measures: Vec<MeasureSummary>,
 }
@@ -499,6 +541,18 @@ pub fn summarize(
         resynthesized: results.iter().filter(|r| r.added + r.removed > 0).count() as f64 / n,
         mean_part_shift: mean_sem(&results.iter().map(|r| r.part_shift).collect::<Vec<_>>()).0,
         attached: results.iter().filter(|r| r.attached).count() as f64 / n,
+        mean_change_scd: mean_sem(&results.iter().map(|r| r.change.scd).collect::<Vec<_>>()).0,
+        mean_change_part_accuracy: mean_sem(
+            &results.iter().map(|r| r.change.part_accuracy).collect::<Vec<_>>(),
+        )
+        .0,
+        mean_change_connectivity: mean_sem(
+            &results
+                .iter()
+                .filter_map(|r| r.change.connectivity_accuracy)
+                .collect::<Vec<_>>(),
+        )
+        .0,
         measures,
     }
 }
@@ -507,7 +561,7 @@ pub fn summarize(
 /// (`in_*`) and the output (`out_*`).
 pub fn to_csv(results: &[PairResult]) -> String {
     let mut out = String::from(
-        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seam_gap_before,seam_gap_after,attached,seconds",
+        "pair,shape_a,shape_b,upper_parts,lower_parts,initial_energy,final_energy,iterations,added,removed,part_shift,seam_gap_before,seam_gap_after,attached,seconds,change_scd,change_part_accuracy,change_connectivity",
     );
     for side in ["in", "out"] {
         for f in Scorecard::CSV_FIELDS {
@@ -517,7 +571,7 @@ pub fn to_csv(results: &[PairResult]) -> String {
     out.push('\n');
     for r in results {
         out.push_str(&format!(
-            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.6},{:.6},{},{:.3},{},{}\n",
+            "{},{},{},{},{},{:.6},{:.6},{},{},{},{:.6},{:.6},{:.6},{},{:.3},{:.6},{:.4},{},{},{}\n",
             r.pair,
             r.shape_a,
             r.shape_b,
@@ -533,6 +587,11 @@ pub fn to_csv(results: &[PairResult]) -> String {
             r.seam_gap_after,
             u8::from(r.attached),
             r.seconds,
+            r.change.scd,
+            r.change.part_accuracy,
+            r.change
+                .connectivity_accuracy
+                .map_or(String::new(), |c| format!("{c:.4}")),
             r.input.csv_row(),
             r.output.csv_row()
         ));

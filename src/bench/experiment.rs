@@ -85,6 +85,14 @@ pub struct Summary {
     pub restored: f64,
     /// Mean seconds per trial.
     pub seconds: f64,
+    /// Mean shape Chamfer distance of the output ([`crate::bench::assembly`]).
+    pub scd: f64,
+    /// Mean box Chamfer distance of the output.
+    pub box_chamfer: f64,
+    /// Mean part accuracy of the output.
+    pub part_accuracy: f64,
+    /// Mean connectivity accuracy of the output, over trials whose truth has contacts.
+    pub connectivity_accuracy: f64,
     /// Mean merge error after each iteration (index 0 = the input); a trial that stopped early
     /// counts with its last value.
     pub per_iteration: Vec<f64>,
@@ -246,6 +254,13 @@ pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f6
                 count_restored: mean(&|r| r.count_restored as u8 as f64),
                 restored: mean(&|r| r.outcome.restored as u8 as f64),
                 seconds: mean(&|r| r.outcome.seconds),
+                scd: mean(&|r| r.outcome.output_assembly.scd),
+                box_chamfer: mean(&|r| r.outcome.output_assembly.box_chamfer),
+                part_accuracy: mean(&|r| r.outcome.output_assembly.part_accuracy),
+                connectivity_accuracy: mean_of(
+                    rs.iter()
+                        .filter_map(|r| r.outcome.output_assembly.connectivity_accuracy),
+                ),
                 per_iteration,
             });
         }
@@ -253,15 +268,25 @@ pub fn summarize(methods: &[String], records: &[Record], failures: &[(String, f6
     out
 }
 
+/// Mean of the values (NaN when there are none).
+fn mean_of(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    if n == 0 {
+        f64::NAN
+    } else {
+        sum / n as f64
+    }
+}
+
 /// Writes `<name>.csv` (summary), `<name>_trials.csv` (every record) and `<name>.json`.
 pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Record]) -> Result<()> {
     let mut s = String::from(
-        "method,x,trials,failed,input_error,output_error,output_error_se,ratio,count_restored,restored,seconds\n",
+        "method,x,trials,failed,input_error,output_error,output_error_se,ratio,count_restored,restored,seconds,scd,box_chamfer,part_accuracy,connectivity_accuracy\n",
     );
     for r in summary {
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4}",
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{:.4},{:.4}",
             r.method,
             r.x,
             r.trials,
@@ -272,18 +297,23 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
             r.ratio,
             r.count_restored,
             r.restored,
-            r.seconds
+            r.seconds,
+            r.scd,
+            r.box_chamfer,
+            r.part_accuracy,
+            r.connectivity_accuracy
         );
     }
     write_file(dir.join(format!("{name}.csv")), s.as_bytes())?;
     let mut t = String::from(
-        "method,x,shape,trial,noise,distance,flex,input_error,output_error,truth_boxes,input_boxes,output_boxes,missing,extra,added,removed,restored,seconds\n",
+        "method,x,shape,trial,noise,distance,flex,input_error,output_error,truth_boxes,input_boxes,output_boxes,missing,extra,added,removed,restored,seconds,scd,box_chamfer,part_accuracy,connectivity_accuracy\n",
     );
     for r in records {
         let o = &r.outcome;
+        let a = &o.output_assembly;
         let _ = writeln!(
             t,
-            "{},{},{},{},{},{},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4}",
+            "{},{},{},{},{},{},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{:.6},{:.6},{:.4},{}",
             r.method,
             r.x,
             r.shape,
@@ -301,7 +331,12 @@ pub fn write_tables(dir: &Path, name: &str, summary: &[Summary], records: &[Reco
             o.parts_added,
             o.parts_removed,
             o.restored,
-            o.seconds
+            o.seconds,
+            a.scd,
+            a.box_chamfer,
+            a.part_accuracy,
+            a.connectivity_accuracy
+                .map_or(String::new(), |c| format!("{c:.4}"))
         );
     }
     write_file(dir.join(format!("{name}_trials.csv")), t.as_bytes())?;

@@ -2,6 +2,7 @@
 //! optionally missing a part or carrying a redundant one), merged by a method, and scored
 //! against the ground truth.
 
+use super::assembly::{box_assembly_scores, AssemblyOptions, AssemblyScores};
 use super::structmerge::{box_error, perturb_box, random_direction, Case};
 use crate::compose::init::{assemble, Source};
 use crate::compose::optimize::{compose, ComposeOptions, CompositionModel};
@@ -312,15 +313,24 @@ pub struct MergeScore {
     pub extra: usize,
 }
 
-/// Scores an output against the truth over placed boxes (implied symmetry instances
-/// included). Correspondence: an output box whose part descends from truth part p (by
-/// provenance) and instance k stands for truth box (p, k). Output boxes without such a
-/// counterpart (synthesised, duplicated, instances beyond the truth's count) are then matched
-/// greedily by box error to the truth boxes left over. Boxes still unmatched on either side
-/// are charged the box error to the nearest box of the other side, so a missing leg costs
-/// about as much as a leg in the wrong place, and an extra box near a true one costs little
-/// in parameters but shows in `extra`.
-pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
+/// Which output box stands for which truth box (placed boxes, symmetry instances included):
+/// the correspondence [`score`] describes, shared with the assembly metrics
+/// ([`crate::bench::assembly`]).
+#[derive(Debug, Clone)]
+pub struct BoxMatching {
+    /// The truth's placed boxes.
+    pub truth_boxes: Vec<crate::structure::PlacedBox>,
+    /// The output's placed boxes.
+    pub output_boxes: Vec<crate::structure::PlacedBox>,
+    /// For each truth box, the output box matched to it.
+    pub truth_match: Vec<Option<usize>>,
+    /// For each output box, the truth box matched to it.
+    pub output_match: Vec<Option<usize>>,
+}
+
+/// Matches output boxes to truth boxes: by provenance first (an output part taken from truth
+/// part p, instance k, stands for truth box (p, k)), then the leftovers greedily by box error.
+pub fn match_boxes(output: &Shape, truth: &Shape) -> BoxMatching {
     let truth_boxes = truth.placed_boxes();
     let out_boxes = output.placed_boxes();
     let mut index: HashMap<(usize, u32), usize> = HashMap::new();
@@ -366,6 +376,29 @@ pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
             truth_match[t] = Some(o);
         }
     }
+    BoxMatching {
+        truth_boxes,
+        output_boxes: out_boxes,
+        truth_match,
+        output_match: out_match,
+    }
+}
+
+/// Scores an output against the truth over placed boxes (implied symmetry instances
+/// included). Correspondence: an output box whose part descends from truth part p (by
+/// provenance) and instance k stands for truth box (p, k). Output boxes without such a
+/// counterpart (synthesised, duplicated, instances beyond the truth's count) are then matched
+/// greedily by box error to the truth boxes left over. Boxes still unmatched on either side
+/// are charged the box error to the nearest box of the other side, so a missing leg costs
+/// about as much as a leg in the wrong place, and an extra box near a true one costs little
+/// in parameters but shows in `extra`.
+pub fn score(output: &Shape, truth: &Shape) -> MergeScore {
+    let BoxMatching {
+        truth_boxes,
+        output_boxes: out_boxes,
+        truth_match,
+        output_match: out_match,
+    } = match_boxes(output, truth);
     let mut error = 0.0;
     let mut missing = 0;
     for (t, m) in truth_match.iter().enumerate() {
@@ -421,6 +454,16 @@ pub struct Outcome {
     pub restored: bool,
     /// Wall-clock time of the composition and scoring, in seconds (0 for the baseline).
     pub seconds: f64,
+    /// Assembly metrics of the input against the truth ([`crate::bench::assembly`]).
+    pub input_assembly: AssemblyScores,
+    /// Assembly metrics of the output against the truth.
+    pub output_assembly: AssemblyScores,
+    /// The output shape (the input itself for the baseline), for saving; not serialised.
+    #[serde(skip)]
+    pub output_shape: Shape,
+    /// The truth the output was scored against, for saving; not serialised.
+    #[serde(skip)]
+    pub truth_shape: Shape,
 }
 
 /// How close (share of the truth diagonal) an added part must come to the missing part's slot,
@@ -639,6 +682,8 @@ pub fn run_method(
 ) -> Result<Outcome> {
     let t = std::time::Instant::now();
     let input = score(&prepared.input, &prepared.truth);
+    let metrics = AssemblyOptions::default();
+    let input_assembly = box_assembly_scores(&prepared.input, &prepared.truth, &metrics)?;
     let Some(model) = model else {
         return Ok(Outcome {
             input,
@@ -648,6 +693,10 @@ pub fn run_method(
             parts_removed: 0,
             restored: structure_restored(prepared, &prepared.input, &[]),
             seconds: 0.0,
+            input_assembly,
+            output_assembly: input_assembly,
+            output_shape: prepared.input.clone(),
+            truth_shape: prepared.truth.clone(),
         });
     };
     let mut opts = options.clone();
@@ -667,6 +716,10 @@ pub fn run_method(
         parts_removed: c.removed.len(),
         restored: structure_restored(prepared, &c.shape, &c.added),
         seconds: t.elapsed().as_secs_f64(),
+        input_assembly,
+        output_assembly: box_assembly_scores(&c.shape, &prepared.truth, &metrics)?,
+        output_shape: c.shape,
+        truth_shape: prepared.truth.clone(),
     })
 }
 

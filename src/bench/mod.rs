@@ -1,7 +1,9 @@
 //! Evaluation: the StructMerge benchmark, ablations, baselines, plausibility measures and speed.
 
+pub mod assembly;
 pub mod cross;
 pub mod energy;
+pub mod eval;
 pub mod experiment;
 pub mod merge;
 pub mod plausibility;

@@ -57,6 +57,9 @@ pub struct SuiteOptions {
     pub distance: f64,
     /// Show progress bars.
     pub progress: bool,
+    /// Also write every output and its truth as shape files under `shapes/` (see
+    /// [`save_shapes`]), for `scores eval` or other tools.
+    pub save_shapes: bool,
 }
 
 impl Default for SuiteOptions {
@@ -81,6 +84,7 @@ impl Default for SuiteOptions {
             noise: Plan::default().fixed_noise,
             distance: Plan::default().fixed_distance,
             progress: false,
+            save_shapes: false,
         }
     }
 }
@@ -209,6 +213,9 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                 let names: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
                 let summary = summarize(&names, &records, &failures);
                 write_tables(out, name, &summary, &records)?;
+                if opts.save_shapes {
+                    save_shapes(&out.join("shapes").join(name), &records)?;
+                }
                 plot_against_x(
                     &out.join(format!("{name}.png")),
                     &format!("StructMerge: merge error vs {x_name}"),
@@ -225,6 +232,11 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                     report,
                     "## Merge error vs {x_name} ({fixed})\n\nMean merge error (mean ratio output/input in brackets); `{name}.png`, `{name}.csv`.\n\n{}\n",
                     markdown_table(x_name, &names, &summary, &cell)
+                );
+                let _ = write!(
+                    report,
+                    "Assembly metrics of the same merges, SCD / PA / CA (see `crate::bench::assembly`):\n\n{}\n",
+                    markdown_table(x_name, &names, &summary, &assembly_cell)
                 );
             }
             Experiment::Iterations => {
@@ -270,6 +282,9 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                 let names: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
                 let summary = summarize(&names, &records, &failures);
                 write_tables(out, "iterations", &summary, &records)?;
+                if opts.save_shapes {
+                    save_shapes(&out.join("shapes").join("iterations"), &records)?;
+                }
                 plot_iterations(
                     &out.join("iterations.png"),
                     &format!(
@@ -281,14 +296,21 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                 let _ = write!(
                     report,
                     "## Full method, ablations and baselines (noise {}, distance {})\n\n\
-                     | method | merge error | std. error | output/input | seconds per merge |\n|---|---|---|---|---|\n",
+                     | method | merge error | std. error | output/input | SCD | PA | CA | seconds per merge |\n|---|---|---|---|---|---|---|---|\n",
                     plan.fixed_noise, plan.fixed_distance
                 );
                 for s in &summary {
                     let _ = writeln!(
                         report,
-                        "| {} | {:.4} | {:.4} | {:.3} | {:.3} |",
-                        s.method, s.output_error, s.output_error_se, s.ratio, s.seconds
+                        "| {} | {:.4} | {:.4} | {:.3} | {:.5} | {:.3} | {:.3} | {:.3} |",
+                        s.method,
+                        s.output_error,
+                        s.output_error_se,
+                        s.ratio,
+                        s.scd,
+                        s.part_accuracy,
+                        s.connectivity_accuracy,
+                        s.seconds
                     );
                 }
                 report.push_str("\n`iterations.png` plots the mean error after each iteration.\n\n");
@@ -330,6 +352,10 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                     );
                     let (records, failures) = run_trials(&methods, &shapes, &ts, opts.seed, progress);
                     let ns: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
+                    if opts.save_shapes {
+                        let dir = out.join("shapes").join("flexible").join(slug(&flex.name()));
+                        save_shapes(&dir, &records)?;
+                    }
                     all_summary.extend(summarize(&ns, &records, &failures));
                     all_records.extend(records);
                     names.extend(ns);
@@ -371,7 +397,7 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                      *restored*: the truth's box count, every kept part still there and a missing part put back\n\
                      in its slot (within {:.0}% of the diagonal, in the output's own frame; see\n\
                      `bench::merge::structure_restored`).\n\n\
-                     | case | eta_T | restored | box count restored | merge error | parts added | parts removed |\n|---|---|---|---|---|---|---|\n",
+                     | case | eta_T | restored | box count restored | merge error | SCD | PA | CA | parts added | parts removed |\n|---|---|---|---|---|---|---|---|---|---|\n",
                     plan.fixed_noise,
                     plan.fixed_distance,
                     100.0 * crate::bench::merge::SLOT_TOLERANCE
@@ -384,11 +410,14 @@ pub fn run_suite(data: &Path, models: &SuiteModels, opts: &SuiteOptions, out: &P
                     let (case, eta) = s.method.rsplit_once(' ').unwrap_or((&s.method, ""));
                     let _ = writeln!(
                         report,
-                        "| {case} | {} | {:.1}% | {:.1}% | {:.4} | {added:.2} | {removed:.2} |",
+                        "| {case} | {} | {:.1}% | {:.1}% | {:.4} | {:.5} | {:.3} | {:.3} | {added:.2} | {removed:.2} |",
                         eta.trim_start_matches("eta="),
                         100.0 * s.restored,
                         100.0 * s.count_restored,
-                        s.output_error
+                        s.output_error,
+                        s.scd,
+                        s.part_accuracy,
+                        s.connectivity_accuracy
                     );
                 }
                 report.push('\n');
@@ -416,6 +445,45 @@ fn method<'a>(
         model,
         options,
     }
+}
+
+fn assembly_cell(s: &Summary) -> String {
+    format!(
+        "{:.5} / {:.3} / {:.3}",
+        s.scd, s.part_accuracy, s.connectivity_accuracy
+    )
+}
+
+/// A method or case name as a folder name: lower case, runs of other characters as `_`.
+pub fn slug(name: &str) -> String {
+    let mut out = String::new();
+    for c in name.chars() {
+        if c.is_ascii_alphanumeric() || c == '.' {
+            out.push(c.to_ascii_lowercase());
+        } else if !out.ends_with('_') {
+            out.push('_');
+        }
+    }
+    out.trim_matches('_').to_string()
+}
+
+/// Writes each record's output as `<dir>/<method>/x<x>/<trial>.json` and its truth as
+/// `<dir>/truth/<trial>.json` (trial numbers zero-padded to 5 digits), so that
+/// `scores eval --pred <dir>/<method>/x<x> --truth <dir>/truth` scores the same merges the
+/// tables sum up.
+pub fn save_shapes(dir: &Path, records: &[super::experiment::Record]) -> Result<()> {
+    for r in records {
+        let name = format!("{:05}.json", r.trial);
+        let method_dir = dir.join(slug(&r.method)).join(format!("x{}", r.x));
+        std::fs::create_dir_all(&method_dir).map_err(|e| Error::io(&method_dir, e))?;
+        crate::io::save_shape(&r.outcome.output_shape, method_dir.join(&name))?;
+        let truth = dir.join("truth").join(&name);
+        if !truth.exists() {
+            std::fs::create_dir_all(dir.join("truth")).map_err(|e| Error::io(dir.join("truth"), e))?;
+            crate::io::save_shape(&r.outcome.truth_shape, truth)?;
+        }
+    }
+    Ok(())
 }
 
 fn cell(s: &Summary) -> String {

@@ -4,6 +4,7 @@ mod bench;
 mod complete;
 mod compose;
 mod demo;
+mod eval;
 mod evolve;
 mod export;
 mod import;
@@ -88,6 +89,9 @@ enum Command {
     Evolve(evolve::Args),
     /// Train the SCORES networks (VQ-VAE, denoising, synthesis) on a dataset.
     Train(train::Args),
+    /// Score predicted shapes against ground truth: merge error, shape Chamfer distance, part
+    /// and connectivity accuracy.
+    Eval(eval::Args),
     /// Benchmarks: evaluation jobs writing CSV, JSON and PNG results.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -125,6 +129,7 @@ pub fn run() -> i32 {
     let result = match cli.command {
         Command::Import(a) => import::run(a),
         Command::Info(a) => info::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Models(a) => models::run(a),
         Command::Render(a) => render::run(a),
         Command::Export(a) => export::run(a),

@@ -248,6 +248,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         100.0 * summary.attached,
         summary.mean_part_shift
     );
+    println!(
+        "output against its input: SCD {:.5}, part accuracy {:.3}, connectivity {:.3} (assembly metrics, unit diagonal)",
+        summary.mean_change_scd, summary.mean_change_part_accuracy, summary.mean_change_connectivity
+    );
     println!("results in {}", dir.display());
     Ok(())
 }

@@ -75,6 +75,10 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Also write every output and its truth as shape files under OUT/shapes/ (for
+    /// `scores eval`).
+    #[arg(long)]
+    save_shapes: bool,
     /// Output folder (CSV, JSON, PNG and results.md).
     #[arg(short, long)]
     out: PathBuf,
@@ -105,6 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         noise: args.noise,
         distance: args.distance,
         progress: std::io::stderr().is_terminal(),
+        save_shapes: args.save_shapes,
     };
     // Bad values fail before any model is loaded.
     opts.validate()
