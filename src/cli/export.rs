@@ -1,5 +1,5 @@
 use super::render::{folder_of, ColorArg};
-use scores::io::export::{ensure_not_input, export_shape, ExportOptions, Format};
+use scores::io::export::{ensure_not_input, export_shape_as, ExportOptions, Format};
 use scores::io::load_shape;
 use scores::io::staged::check_new_file;
 use scores::render::{part_colors, ColorBy};
@@ -9,9 +9,13 @@ use std::path::PathBuf;
 pub struct Args {
     /// A shape JSON file.
     shape: PathBuf,
-    /// Output file: .obj (+ .mtl beside it), .ply or .glb; its folder is created.
+    /// Output file: .obj (+ .mtl beside it), .ply or .glb (or any name with --format); its
+    /// folder is created.
     #[arg(short, long)]
     out: PathBuf,
+    /// The format, instead of the one the extension names; a .json output needs `structurenet`.
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// Export boxes even where parts have meshes.
     #[arg(long)]
     boxes: bool,
@@ -32,8 +36,27 @@ pub struct Args {
     force: bool,
 }
 
+/// The formats `--format` names.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum FormatArg {
+    /// Wavefront OBJ (+ MTL).
+    Obj,
+    /// Stanford PLY.
+    Ply,
+    /// Binary glTF 2.0.
+    Glb,
+    /// StructureNet's hierarchy JSON (boxes and hierarchy, no meshes).
+    Structurenet,
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let format = Format::from_path(&args.out)?;
+    let format = match args.format {
+        None => Format::from_path(&args.out)?,
+        Some(FormatArg::Obj) => Format::Obj,
+        Some(FormatArg::Ply) => Format::Ply,
+        Some(FormatArg::Glb) => Format::Glb,
+        Some(FormatArg::Structurenet) => Format::StructureNet,
+    };
     let mut outputs = vec![args.out.clone()];
     if format == Format::Obj && !args.no_mtl {
         outputs.push(args.out.with_extension("mtl"));
@@ -58,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ply_ascii: args.ascii,
     };
     let folder = folder_of(&args.shape);
-    let report = export_shape(&shape, Some(&folder), &args.out, &opts)?;
+    let report = export_shape_as(&shape, Some(&folder), &args.out, format, &opts)?;
     let files: Vec<String> = report.files.iter().map(|f| f.display().to_string()).collect();
     println!(
         "wrote {}: {} part instances ({} from meshes), {} vertices, {} triangles",

@@ -11,6 +11,10 @@ enum Kind {
     Obj,
     /// ShapeAssembly programs: a folder with chair/, table/, storage/ and splits/.
     Shapeassembly,
+    /// StructureNet hierarchy JSON: a folder such as chair_hier/ (train/val/test.txt) or one file.
+    Structurenet,
+    /// PartNet v0: a folder of <anno_id>/ folders with result_after_merging.json and objs/.
+    Partnet,
 }
 
 #[derive(clap::Args)]
@@ -34,6 +38,10 @@ pub struct Args {
     /// Only this category (or the category to label shapes with).
     #[arg(long)]
     category: Option<String>,
+    /// PartNet: folder of the official <Category>.{train,val,test}.json split lists (default:
+    /// train_val_test_split/ or stats/train_val_test_split/ inside the input, if there).
+    #[arg(long)]
+    splits: Option<PathBuf>,
     /// Replace a dataset already in the output folder.
     #[arg(long)]
     force: bool,
@@ -45,6 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--test-fraction must be between 0 and 1, got {}",
             args.test_fraction
         );
+    }
+    if args.splits.is_some() && !matches!(args.kind, Kind::Partnet) {
+        anyhow::bail!("--splits is for `import partnet` only");
     }
     let opts = ImportOptions {
         seed: args.seed,
@@ -59,6 +70,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Kind::Psb => io::psb::import(&args.input, &args.out, &opts)?,
         Kind::Obj => io::obj::import(&args.input, &args.out, &opts)?,
         Kind::Shapeassembly => io::shapeassembly::import(&args.input, &args.out, &opts)?,
+        Kind::Structurenet => io::structurenet::import(&args.input, &args.out, &opts)?,
+        Kind::Partnet => {
+            io::partnet::import_with_splits(&args.input, &args.out, &opts, args.splits.as_deref())?
+        }
     };
     for note in &report.notes {
         println!("{note}");

@@ -34,6 +34,8 @@ pub enum Format {
     Ply,
     /// Binary glTF 2.0 (`.glb`).
     Glb,
+    /// StructureNet's hierarchy JSON (boxes only; see [`crate::io::structurenet`]).
+    StructureNet,
 }
 
 impl Format {
@@ -47,6 +49,10 @@ impl Format {
             Some("obj") => Ok(Format::Obj),
             Some("ply") => Ok(Format::Ply),
             Some("glb") => Ok(Format::Glb),
+            Some("json") => Err(Error::invalid(
+                path.display().to_string(),
+                "a .json export needs the format named: --format structurenet",
+            )),
             _ => Err(Error::invalid(
                 path.display().to_string(),
                 "unknown export format: the file name must end in .obj, .ply or .glb",
@@ -161,7 +167,35 @@ pub fn export_shape(
     out: &Path,
     opts: &ExportOptions,
 ) -> Result<ExportReport> {
-    let format = Format::from_path(out)?;
+    export_shape_as(shape, folder, out, Format::from_path(out)?, opts)
+}
+
+/// [`export_shape`] in the given format, whatever the extension of `out`.
+pub fn export_shape_as(
+    shape: &Shape,
+    folder: Option<&Path>,
+    out: &Path,
+    format: Format,
+    opts: &ExportOptions,
+) -> Result<ExportReport> {
+    if format == Format::StructureNet {
+        let mesh_files: Vec<PathBuf> = shape
+            .parts
+            .iter()
+            .filter_map(|p| Some(folder?.join(p.mesh.as_ref()?)))
+            .collect();
+        ensure_not_input(out, &mesh_files)?;
+        let text = crate::io::structurenet::to_structurenet_string(shape)?;
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        }
+        crate::io::staged::write_file_atomic(out, text.as_bytes())?;
+        return Ok(ExportReport {
+            files: vec![out.to_path_buf()],
+            instances: shape.placed_boxes().len(),
+            ..Default::default()
+        });
+    }
     let parts = placed_parts(shape, folder, opts.use_meshes)?;
     let mesh_files: Vec<PathBuf> = shape
         .parts
@@ -199,6 +233,7 @@ pub fn export_shape(
             &to_ply(shape, &parts, &opts.colors, opts.ply_ascii)?,
         )?,
         Format::Glb => write(out.to_path_buf(), &to_glb(shape, &parts, &opts.colors)?)?,
+        Format::StructureNet => {} // written above
     }
     report.files.reverse();
     Ok(report)

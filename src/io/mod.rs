@@ -7,10 +7,12 @@ pub mod json;
 pub mod mat;
 pub mod obj;
 pub mod off;
+pub mod partnet;
 pub mod psb;
 pub mod seg;
 pub mod shapeassembly;
 pub mod staged;
+pub mod structurenet;
 
 pub use dataset::{DatasetIndex, Split};
 pub use json::{load_shape, save_shape};
