@@ -144,11 +144,46 @@ fn glb_parses_with_gltf_and_matches_the_boxes() {
     let gltf = gltf::Gltf::from_slice(&bytes).expect("valid glTF");
     let blob = gltf.blob.as_deref().expect("binary chunk");
     assert_eq!(gltf.meshes().count(), 10);
-    assert_eq!(gltf.nodes().count(), 10);
+    // Mesh nodes first, then one group per adjacency / symmetry node, then the shape's root.
+    let h = shape.hierarchy.as_ref().unwrap();
+    let groups = h
+        .nodes
+        .iter()
+        .filter(|n| !matches!(n, scores::structure::Node::Leaf { .. }))
+        .count();
+    assert!(groups >= 3, "the chair has groups ({groups})");
+    assert_eq!(gltf.nodes().count(), 10 + groups + 1);
     assert_eq!(gltf.materials().count(), 5);
     let scene = gltf.default_scene().expect("default scene");
-    assert_eq!(scene.nodes().count(), 10);
-    for (node, p) in gltf.nodes().zip(&parts) {
+    let top: Vec<_> = scene.nodes().collect();
+    assert_eq!(top.len(), 1);
+    assert_eq!(top[0].name(), Some(shape.id.as_str()));
+    // The tree under the root reaches every node once; adjacency groups have two children and
+    // symmetry groups their generator plus one node per further instance.
+    let mut stack = vec![top[0].clone()];
+    let mut reached = 0;
+    while let Some(n) = stack.pop() {
+        reached += 1;
+        let kids: Vec<_> = n.children().collect();
+        let name = n.name().unwrap_or("");
+        if name.starts_with("adj_") {
+            assert_eq!(kids.len(), 2, "{name}");
+        } else if let Some(rest) = name.strip_prefix("sym_") {
+            assert!(rest.ends_with("reflect") || rest.ends_with("rotate") || rest.ends_with("translate"));
+            assert!(kids.len() >= 2, "{name}");
+        }
+        assert_eq!(
+            n.mesh().is_some(),
+            kids.is_empty(),
+            "{name}: mesh nodes are the leaves"
+        );
+        stack.extend(kids);
+    }
+    assert_eq!(reached, gltf.nodes().count());
+    for (node, p) in gltf.nodes().filter(|n| n.mesh().is_some()).zip(&parts) {
+        let extras: serde_json::Value = serde_json::from_str(node.extras().as_ref().unwrap().get()).unwrap();
+        assert_eq!(extras["part"], p.instance.part);
+        assert_eq!(extras["instance"], p.instance.instance);
         let mesh = node.mesh().unwrap();
         let prim = mesh.primitives().next().unwrap();
         assert_eq!(prim.mode(), gltf::mesh::Mode::Triangles);
@@ -182,7 +217,7 @@ fn glb_parses_with_gltf_and_matches_the_boxes() {
         }
     }
     let names: std::collections::BTreeSet<_> = gltf.nodes().map(|n| n.name().unwrap().to_string()).collect();
-    assert_eq!(names.len(), 10, "node names are unique");
+    assert_eq!(names.len(), gltf.nodes().count(), "node names are unique");
     let seat = gltf.materials().next().unwrap();
     let want = colors[0].map(|c| {
         let c = c as f32 / 255.0;

@@ -3,7 +3,8 @@
 //! composes them, adding the parts the prior and the shape's symmetries ask for.
 //!
 //! Scan files are text, one point a line: `x y z label` (spaces, tabs or commas between; `#`
-//! starts a comment). The label is the point's segment (the paper segments scans with Sung et
+//! starts a comment), or PLY point clouds with a per-vertex label (`.ply`, see
+//! [`crate::io::ply`]). The label is the point's segment (the paper segments scans with Sung et
 //! al.'s supervised clustering; any segmentation will do).
 
 use crate::error::{Error, Result};
@@ -28,8 +29,19 @@ pub struct Scan {
 /// Most points a scan file may hold.
 pub const MAX_SCAN_POINTS: usize = 10_000_000;
 
-/// Reads a scan file: one `x y z label` line per point (`#` starts a comment).
+/// Reads a scan file: a `.ply` point cloud with a per-vertex label ([`crate::io::ply`]), or
+/// else text with one `x y z label` line per point (`#` starts a comment).
 pub fn read_scan(path: &Path) -> Result<Scan> {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply")) {
+        let (points, labels) = crate::io::ply::read_labelled_points(path)?;
+        if points.len() > MAX_SCAN_POINTS {
+            return Err(Error::invalid(
+                path.display().to_string(),
+                format!("more than {MAX_SCAN_POINTS} points"),
+            ));
+        }
+        return Ok(Scan { points, labels });
+    }
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse_scan(&text).map_err(|(line, m)| Error::invalid(format!("{}:{line}", path.display()), m))
 }

@@ -15,6 +15,10 @@ enum Kind {
     Structurenet,
     /// PartNet v0: a folder of <anno_id>/ folders with result_after_merging.json and objs/.
     Partnet,
+    /// glTF 2.0 (.glb, or .gltf with its buffers), one part per mesh node: a file or a folder.
+    Glb,
+    /// PLY meshes, one part per face or vertex label (else per vertex colour): a file or a folder.
+    Ply,
 }
 
 #[derive(clap::Args)]
@@ -74,6 +78,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Kind::Partnet => {
             io::partnet::import_with_splits(&args.input, &args.out, &opts, args.splits.as_deref())?
         }
+        Kind::Glb => io::glb::import(&args.input, &args.out, &opts)?,
+        Kind::Ply => io::ply::import(&args.input, &args.out, &opts)?,
     };
     for note in &report.notes {
         println!("{note}");

@@ -2,11 +2,13 @@
 
 pub mod dataset;
 pub mod export;
+pub mod glb;
 pub mod grass;
 pub mod json;
 pub mod mat;
 pub mod obj;
 pub mod off;
+pub mod ply;
 pub mod partnet;
 pub mod psb;
 pub mod seg;

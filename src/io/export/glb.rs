@@ -1,13 +1,19 @@
 //! Binary glTF 2.0 (.glb) writer: one mesh and node per part instance (positions, normals,
 //! indices), one material per part.
 //!
+//! The scene has one root node (the shape) whose children mirror the hierarchy: adjacency and
+//! symmetry nodes become group nodes, part instances mesh nodes under their group (implied
+//! copies under the symmetry group that implies them). `extras` carry what [`crate::io::glb`]
+//! needs to rebuild the shape exactly. Vertices are in shape (world) coordinates, so every node
+//! transform is the identity.
+//!
 //! Boxes get flat normals (4 vertices per face); part meshes keep their shared vertices with
 //! area-weighted smooth normals.
 
 use super::{color_of, instance_name, PlacedPart, Rgb};
 use crate::error::{Error, Result};
 use crate::geom::Vec3;
-use crate::structure::Shape;
+use crate::structure::{Node, Shape};
 use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 use std::collections::BTreeMap;
@@ -165,6 +171,16 @@ pub fn to_glb(shape: &Shape, parts: &[PlacedPart], colors: &[Rgb]) -> Result<Vec
         .collect();
     let mut bin: Vec<u8> = Vec::new();
     let mut nodes = Vec::with_capacity(parts.len());
+    let mut leaf_of = vec![None; shape.parts.len()];
+    if let Some(h) = &shape.hierarchy {
+        for (id, n) in h.nodes.iter().enumerate() {
+            if let Node::Leaf { part } = n {
+                if let Some(slot) = leaf_of.get_mut(*part) {
+                    *slot = Some(id);
+                }
+            }
+        }
+    }
     for p in parts {
         let a = arrays(p);
         if a.positions.is_empty() || a.indices.is_empty() {
@@ -227,30 +243,187 @@ pub fn to_glb(shape: &Shape, parts: &[PlacedPart], colors: &[Rgb]) -> Result<Vec
             }],
             weights: None,
         });
-        let extras = serde_json::value::to_raw_value(&serde_json::json!({
-            "part": p.instance.part,
-            "instance": p.instance.instance,
-        }))
-        .ok();
         nodes.push(root.push(json::Node {
             mesh: Some(mesh),
             name: Some(name),
-            extras,
+            extras: raw(part_extras(shape, p, &leaf_of)),
             ..Default::default()
         }));
     }
     root.buffers[0].byte_length = USize64::from(bin.len());
+    let children = node_tree(&mut root, shape, parts, &nodes)?;
+    let category = shape.category.clone();
+    let top = root.push(json::Node {
+        name: Some(shape.id.clone()),
+        children: Some(children),
+        extras: raw(serde_json::json!({
+            "format": crate::io::glb::EXTRAS_FORMAT,
+            "version": crate::io::glb::EXTRAS_VERSION,
+            "id": shape.id,
+            "category": category,
+            "parts": shape.parts.len(),
+            "hierarchy_root": shape.hierarchy.as_ref().map(|h| h.root),
+        })),
+        ..Default::default()
+    });
     let scene = root.push(json::Scene {
         extensions: None,
         extras: None,
         name: Some(shape.id.clone()),
-        nodes,
+        nodes: vec![top],
     });
     root.scene = Some(scene);
     let text = json::serialize::to_string(&root)
         .map_err(|e| Error::invalid(format!("shape {}", shape.id), format!("glTF JSON: {e}")))?;
     glb_container(text.into_bytes(), bin)
         .ok_or_else(|| Error::invalid(format!("shape {}", shape.id), "too large for a .glb file (4 GiB)"))
+}
+
+fn raw(v: serde_json::Value) -> Option<Box<serde_json::value::RawValue>> {
+    serde_json::value::to_raw_value(&v).ok()
+}
+
+/// `extras` of a part instance's mesh node.
+fn part_extras(shape: &Shape, p: &PlacedPart, leaf_of: &[Option<usize>]) -> serde_json::Value {
+    let part = &shape.parts[p.instance.part];
+    let own = p.instance.instance == 0;
+    serde_json::json!({
+        "part": p.instance.part,
+        "instance": p.instance.instance,
+        "leaf": if own { leaf_of.get(p.instance.part).copied().flatten() } else { None },
+        "label": part.label,
+        "box": part.obb.to_params().to_vec(),
+        "provenance": part.provenance,
+        "mesh": part.mesh,
+        "from_mesh": p.from_mesh,
+    })
+}
+
+/// Adds the group nodes of the hierarchy above the mesh nodes `nodes` (one per entry of
+/// `parts`) and returns the root's children. Flat shapes: the mesh nodes themselves.
+fn node_tree(
+    root: &mut json::Root,
+    shape: &Shape,
+    parts: &[PlacedPart],
+    nodes: &[json::Index<json::Node>],
+) -> Result<Vec<json::Index<json::Node>>> {
+    let Some(h) = &shape.hierarchy else {
+        return Ok(nodes.to_vec());
+    };
+    let by_instance: std::collections::HashMap<(usize, u32), json::Index<json::Node>> = parts
+        .iter()
+        .zip(nodes)
+        .map(|(p, &n)| ((p.instance.part, p.instance.instance), n))
+        .collect();
+    let missing = |part: usize, instance: u32| {
+        Error::invalid(
+            format!("shape {} part {part}", shape.id),
+            format!("instance {instance} of the hierarchy was not placed"),
+        )
+    };
+    // Final instance number = local number (within a subtree) times the counts of the groups
+    // with implied instances above it.
+    let mut mult = vec![1u32; h.nodes.len()];
+    let order = h.post_order();
+    for &id in order.iter().rev() {
+        let m = mult[id];
+        match &h.nodes[id] {
+            Node::Leaf { .. } => {}
+            Node::Adj { left, right } => {
+                mult[*left] = m;
+                mult[*right] = m;
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                mult[*child] = if copies.is_empty() {
+                    m * symmetry.count()
+                } else {
+                    m
+                }
+            }
+        }
+    }
+    let mut under: Vec<Vec<(usize, u32)>> = vec![Vec::new(); h.nodes.len()];
+    let mut gl: Vec<Option<json::Index<json::Node>>> = vec![None; h.nodes.len()];
+    for id in order {
+        let (node, local) = match &h.nodes[id] {
+            Node::Leaf { part } => {
+                let n = by_instance
+                    .get(&(*part, 0))
+                    .copied()
+                    .ok_or_else(|| missing(*part, 0))?;
+                (n, vec![(*part, 0)])
+            }
+            Node::Adj { left, right } => {
+                let kids = [gl[*left], gl[*right]].into_iter().flatten().collect();
+                let n = root.push(json::Node {
+                    name: Some(format!("adj_{id}")),
+                    children: Some(kids),
+                    extras: raw(serde_json::json!({ "node": id, "type": "adj" })),
+                    ..Default::default()
+                });
+                let mut v = std::mem::take(&mut under[*left]);
+                v.append(&mut under[*right]);
+                (n, v)
+            }
+            Node::Sym {
+                child,
+                symmetry,
+                copies,
+            } => {
+                let gen = std::mem::take(&mut under[*child]);
+                let mut kids: Vec<_> = gl[*child].into_iter().collect();
+                let mut v = gen.clone();
+                if copies.is_empty() {
+                    let count = symmetry.count();
+                    for g in &mut v {
+                        g.1 *= count; // the generator is instance 0 of this group
+                    }
+                    for k in 1..count {
+                        for &(part, inst) in &gen {
+                            let local = inst * count + k;
+                            let fin = local * mult[id];
+                            kids.push(
+                                by_instance
+                                    .get(&(part, fin))
+                                    .copied()
+                                    .ok_or_else(|| missing(part, fin))?,
+                            );
+                            v.push((part, local));
+                        }
+                    }
+                } else {
+                    for &part in copies {
+                        kids.push(
+                            by_instance
+                                .get(&(part, 0))
+                                .copied()
+                                .ok_or_else(|| missing(part, 0))?,
+                        );
+                        v.push((part, 0));
+                    }
+                }
+                let n = root.push(json::Node {
+                    name: Some(format!("sym_{id}_{}", symmetry.kind_name())),
+                    children: Some(kids),
+                    extras: raw(serde_json::json!({
+                        "node": id,
+                        "type": "sym",
+                        "symmetry": symmetry,
+                        "copies": copies,
+                    })),
+                    ..Default::default()
+                });
+                (n, v)
+            }
+        };
+        gl[id] = Some(node);
+        under[id] = local;
+    }
+    Ok(gl[h.root].into_iter().collect())
 }
 
 /// Wraps JSON and binary chunks in the GLB container: 12-byte header, then chunks whose
