@@ -122,6 +122,28 @@ impl Geometry {
         }
     }
 
+    /// Each part's own mesh given in memory (by part index, shape coordinates; `None`: its
+    /// box), placed for every symmetry copy.
+    pub fn from_part_meshes(shape: &Shape, meshes: &[Option<Mesh>]) -> Geometry {
+        let mut has_meshes = false;
+        let meshes = shape
+            .instances()
+            .iter()
+            .map(|inst| match meshes.get(inst.part).and_then(Option::as_ref) {
+                Some(m) => {
+                    has_meshes = true;
+                    if inst.implied() {
+                        m.transformed(&inst.transform())
+                    } else {
+                        m.clone()
+                    }
+                }
+                None => box_mesh(&inst.obb),
+            })
+            .collect();
+        Geometry { meshes, has_meshes }
+    }
+
     /// Part meshes where parts have them (paths relative to `folder`, the shape file's folder),
     /// boxes elsewhere.
     pub fn load(shape: &Shape, folder: &Path) -> Result<Geometry> {

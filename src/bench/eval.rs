@@ -1,6 +1,6 @@
 //! Scoring any set of shapes against ground truth (`scores eval`): our outputs or another
-//! system's, in any format [`crate::io::load_any_shape`] reads, with the StructMerge merge error
-//! and the assembly metrics ([`crate::bench::assembly`]).
+//! system's, in any format [`crate::io::any::load_any`] reads, with the StructMerge merge error
+//! and the assembly metrics ([`crate::bench::assembly`]). Formats: [`crate::io::any`].
 //!
 //! Pairing: a predicted file goes with the truth file of the same name (stem); failing that,
 //! with the truth shape its parts' provenance names most often; a single prediction against a
@@ -9,8 +9,8 @@
 use super::assembly::{assembly_scores, AssemblyOptions, AssemblyScores, Geometry};
 use super::merge::{score, MergeScore};
 use crate::error::{Error, Result};
+use crate::io::any::load_any;
 use crate::io::dataset::{DatasetIndex, INDEX_FILE};
-use crate::io::load_any_shape;
 use crate::structure::Shape;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -37,6 +37,8 @@ pub struct Loaded {
     pub file: PathBuf,
     /// The shape.
     pub shape: Shape,
+    /// Part meshes a mesh format carried in the file ([`crate::io::any::AnyShape::meshes`]).
+    pub meshes: Option<Vec<Option<crate::geom::Mesh>>>,
 }
 
 /// One predicted shape scored against its truth.
@@ -87,7 +89,7 @@ pub struct EvalReport {
 }
 
 /// Reads the shapes at `path`: one file, a dataset folder (its `index.json`), or a folder of
-/// shape files (every file whose extension [`load_any_shape`] reads, not recursing).
+/// shape files (every file whose extension [`load_any`] reads, not recursing).
 pub fn load_shapes(path: &Path) -> Result<Vec<Loaded>> {
     let stem = |p: &Path| {
         p.file_stem()
@@ -95,11 +97,7 @@ pub fn load_shapes(path: &Path) -> Result<Vec<Loaded>> {
             .unwrap_or_default()
     };
     if path.is_file() {
-        return Ok(vec![Loaded {
-            key: stem(path),
-            file: path.to_path_buf(),
-            shape: load_any_shape(path)?,
-        }]);
+        return Ok(vec![loaded(stem(path), path.to_path_buf())?]);
     }
     if !path.is_dir() {
         return Err(Error::invalid(
@@ -111,14 +109,7 @@ pub fn load_shapes(path: &Path) -> Result<Vec<Loaded>> {
         let index = DatasetIndex::load(path)?;
         return index
             .entries(None)
-            .map(|e| {
-                let file = path.join(&e.file);
-                Ok(Loaded {
-                    key: e.id.clone(),
-                    shape: load_any_shape(&file)?,
-                    file,
-                })
-            })
+            .map(|e| loaded(e.id.clone(), path.join(&e.file)))
             .collect();
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(path)
@@ -133,16 +124,17 @@ pub fn load_shapes(path: &Path) -> Result<Vec<Loaded>> {
             format!("holds {} shape files, more than {MAX_EVAL_SHAPES}", files.len()),
         ));
     }
-    files
-        .into_iter()
-        .map(|file| {
-            Ok(Loaded {
-                key: stem(&file),
-                shape: load_any_shape(&file)?,
-                file,
-            })
-        })
-        .collect()
+    files.into_iter().map(|file| loaded(stem(&file), file)).collect()
+}
+
+fn loaded(key: String, file: PathBuf) -> Result<Loaded> {
+    let any = load_any(&file)?;
+    Ok(Loaded {
+        key,
+        file,
+        shape: any.shape,
+        meshes: any.meshes,
+    })
 }
 
 /// The truth shape id a prediction's parts name most often in their provenance.
@@ -157,6 +149,9 @@ fn provenance_source(shape: &Shape) -> Option<&str> {
 }
 
 fn geometry(l: &Loaded, use_meshes: bool) -> Result<Geometry> {
+    if let (true, Some(meshes)) = (use_meshes, &l.meshes) {
+        return Ok(Geometry::from_part_meshes(&l.shape, meshes));
+    }
     if use_meshes && l.shape.parts.iter().any(|p| p.mesh.is_some()) {
         let folder = l.file.parent().unwrap_or(Path::new("."));
         Geometry::load(&l.shape, folder)

@@ -27,7 +27,9 @@ pub mod standin;
 
 use crate::error::Result;
 pub use init::{assemble, Assembly, Source};
-pub use optimize::{compose, Change, ComposeOptions, Composition, CompositionModel, RemovalReason};
+pub use optimize::{
+    compose, compose_observed, Change, ComposeOptions, Composition, CompositionModel, RemovalReason,
+};
 
 /// Composes an assembled input: [`compose`] with the options completed for it (each part's
 /// source, the seams to attach the sources at when [`ComposeOptions::attach`] is on, and
@@ -37,12 +39,22 @@ pub fn compose_assembly(
     assembly: &Assembly,
     options: &ComposeOptions,
 ) -> Result<Composition> {
+    compose_assembly_observed(model, assembly, options, &mut |_, _| {})
+}
+
+/// [`compose_assembly`] calling `observe` after every iteration (see [`compose_observed`]).
+pub fn compose_assembly_observed(
+    model: &dyn CompositionModel,
+    assembly: &Assembly,
+    options: &ComposeOptions,
+    observe: &mut dyn FnMut(&optimize::IterationLog, &crate::structure::Shape),
+) -> Result<Composition> {
     let sources = assembly.source_of.iter().max().map_or(0, |&s| s + 1);
     let options = ComposeOptions {
         single_source: options.single_source || sources <= 1,
         ..options.for_assembly(assembly)
     };
-    compose(model, &assembly.shape, &options)
+    compose_observed(model, &assembly.shape, &options, observe)
 }
 
 /// Puts the chosen parts of `sources` together ([`assemble`]) and composes them

@@ -568,7 +568,7 @@ fn new_part_floats(shape: &Shape, source: &Obb, new: usize) -> bool {
 }
 
 /// Node errors and the energy ([`super::energy`]) of a shape under its own hierarchy.
-fn total_energy(
+pub(crate) fn total_energy(
     model: &dyn CompositionModel,
     shape: &Shape,
     weights: &super::energy::EnergyWeights,
@@ -686,6 +686,17 @@ impl std::fmt::Display for Change {
 /// less than `tolerance` (relative) in an iteration without re-synthesis, or after
 /// `iterations`.
 pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOptions) -> Result<Composition> {
+    compose_observed(model, input, opts, &mut |_, _| {})
+}
+
+/// [`compose`], calling `observe` after every iteration with its log and the shape as it
+/// stands (for live progress: a server streaming the boxes, a progress bar).
+pub fn compose_observed(
+    model: &dyn CompositionModel,
+    input: &Shape,
+    opts: &ComposeOptions,
+    observe: &mut dyn FnMut(&IterationLog, &Shape),
+) -> Result<Composition> {
     check_input(model, input, opts)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut shape = with_provenance(input);
@@ -736,6 +747,9 @@ pub fn compose(model: &dyn CompositionModel, input: &Shape, opts: &ComposeOption
             seconds_inference: (t1 - t0).as_secs_f64(),
             seconds_adjustment: t1.elapsed().as_secs_f64(),
         });
+        if let Some(last) = log.last() {
+            observe(last, &shape);
+        }
         if opts.keep_history {
             history.push(shape.clone());
         }

@@ -1,5 +1,6 @@
 //! Reading and writing shapes: our JSON format, importers for real datasets, mesh formats.
 
+pub mod any;
 pub mod dataset;
 pub mod export;
 pub mod glb;
@@ -8,14 +9,15 @@ pub mod json;
 pub mod mat;
 pub mod obj;
 pub mod off;
-pub mod ply;
 pub mod partnet;
+pub mod ply;
 pub mod psb;
 pub mod seg;
 pub mod shapeassembly;
 pub mod staged;
 pub mod structurenet;
 
+pub use any::{load_any_shape, reads_shape_format};
 pub use dataset::{DatasetIndex, Split};
 pub use json::{load_shape, save_shape};
 

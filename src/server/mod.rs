@@ -2,7 +2,7 @@
 //! the result. [`respond`] answers one request (so it is tested without sockets); [`serve`] runs
 //! it behind a small HTTP server bound to the address given (127.0.0.1 by default in the CLI).
 
-use crate::compose::{compose_sources, ComposeOptions, Source};
+use crate::compose::{ComposeOptions, Source};
 use crate::error::{Error, Result};
 use crate::geom::Vec3;
 use crate::model::Model;
@@ -195,6 +195,16 @@ struct ComposeRequest {
     offset_b: [f64; 3],
     #[serde(default = "default_iterations")]
     iterations: usize,
+    /// Turn of source B about the up axis, in degrees.
+    #[serde(default)]
+    rotate_b: f64,
+    /// Uniform scale of source B about its centre.
+    #[serde(default = "default_scale")]
+    scale_b: f64,
+}
+
+fn default_scale() -> f64 {
+    1.0
 }
 
 fn default_eta() -> f64 {
@@ -298,7 +308,11 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                 _ => Reply::error(404, "expected .png or .json"),
             }
         }
-        ("POST", "/api/compose") => match compose_request(state, body) {
+        ("POST", "/api/compose") => match compose_request(state, body, &mut |_| {}) {
+            Ok(v) => Reply::json(&v),
+            Err(e) => Reply::error(400, &e.to_string()),
+        },
+        ("POST", "/api/orient") => match orient_request(state, body) {
             Ok(v) => Reply::json(&v),
             Err(e) => Reply::error(400, &e.to_string()),
         },
@@ -399,7 +413,36 @@ fn boxes_only(shape: &Shape) -> Shape {
     s
 }
 
-fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
+/// The parsed, checked request with its two shapes (B renamed when it is A itself).
+struct Parsed<'a> {
+    req: ComposeRequest,
+    a: &'a Shape,
+    b: std::borrow::Cow<'a, Shape>,
+    folder_a: Option<&'a std::path::Path>,
+    folder_b: Option<&'a std::path::Path>,
+}
+
+impl Parsed<'_> {
+    /// The two sources, B turned by `rotate_b` degrees about the up axis.
+    fn sources(&self, rotate_b: f64) -> [Source<'_>; 2] {
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), rotate_b.to_radians());
+        [
+            Source {
+                parts: Some(self.req.a_parts.clone()),
+                ..Source::whole(self.a)
+            },
+            Source {
+                parts: Some(self.req.b_parts.clone()),
+                offset: Vec3::new(self.req.offset_b[0], self.req.offset_b[1], self.req.offset_b[2]),
+                rotation: *turn.matrix(),
+                scale: self.req.scale_b,
+                ..Source::whole(&self.b)
+            },
+        ]
+    }
+}
+
+fn parse_request<'a>(state: &'a State, body: &[u8]) -> Result<Parsed<'a>> {
     let req: ComposeRequest =
         serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_slice(body)).map_err(|e| {
             let field = e.path().to_string();
@@ -434,6 +477,15 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
             format!("offset_b must be finite numbers of at most {limit:e}"),
         ));
     }
+    if !(req.rotate_b.is_finite() && req.rotate_b.abs() <= 3600.0) {
+        return Err(Error::invalid(
+            "compose request",
+            "rotate_b must be degrees, -3600 to 3600",
+        ));
+    }
+    if !(req.scale_b.is_finite() && (0.05..=20.0).contains(&req.scale_b)) {
+        return Err(Error::invalid("compose request", "scale_b must be 0.05 to 20"));
+    }
     let get = |id: &str| {
         state
             .by_id
@@ -443,27 +495,63 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
     };
     let ((a, folder_a), (b, folder_b)) = (get(&req.a)?, get(&req.b)?);
     // The same shape twice: give the second its own id so provenance stays apart.
-    let b_own;
     let b = if a.id == b.id {
-        b_own = Shape {
+        std::borrow::Cow::Owned(Shape {
             id: format!("{}#2", b.id),
             ..b.clone()
-        };
-        &b_own
+        })
     } else {
-        b
+        std::borrow::Cow::Borrowed(b)
     };
-    let sources = [
-        Source {
-            parts: Some(req.a_parts.clone()),
-            ..Source::whole(a)
-        },
-        Source {
-            parts: Some(req.b_parts.clone()),
-            offset: Vec3::new(req.offset_b[0], req.offset_b[1], req.offset_b[2]),
-            ..Source::whole(b)
-        },
-    ];
+    Ok(Parsed {
+        req,
+        a,
+        b,
+        folder_a,
+        folder_b,
+    })
+}
+
+/// The turn of B about the up axis (0, 90, 180 or 270 degrees) under which the model gives
+/// the assembly, as composition starts it, the lowest energy: the page's auto-orient.
+fn orient_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
+    let parsed = parse_request(state, body)?;
+    let weights = crate::compose::energy::EnergyWeights::default();
+    let mut energies = Vec::new();
+    for k in 0..4 {
+        let degrees = parsed.req.rotate_b + 90.0 * k as f64;
+        let assembly = crate::compose::assemble(&parsed.sources(degrees))?;
+        energies.push((
+            degrees.rem_euclid(360.0),
+            crate::compose::optimize::total_energy(&state.model, &assembly.shape, &weights)?.1,
+        ));
+    }
+    let best = energies
+        .iter()
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .map_or(0.0, |e| e.0);
+    Ok(serde_json::json!({
+        "rotate_b": best,
+        "energies": energies.iter().map(|(d, e)| serde_json::json!({"rotate_b": d, "energy": e})).collect::<Vec<_>>(),
+    }))
+}
+
+/// Parses and runs a composition request; `frame` gets each iteration's boxes as it ends (the
+/// streamed route sends them on), the return value is the result the page shows.
+fn compose_request(
+    state: &State,
+    body: &[u8],
+    frame: &mut dyn FnMut(serde_json::Value),
+) -> Result<serde_json::Value> {
+    let parsed = parse_request(state, body)?;
+    let (req, a, b, folder_a, folder_b) = (
+        &parsed.req,
+        parsed.a,
+        &*parsed.b,
+        parsed.folder_a,
+        parsed.folder_b,
+    );
+    let sources = parsed.sources(req.rotate_b);
     let start = std::time::Instant::now();
     let options = ComposeOptions {
         eta_threshold: req.eta,
@@ -471,12 +559,30 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
         keep_history: true,
         ..Default::default()
     };
-    let (assembly, c) = compose_sources(&state.model, &sources, &options)?;
-    let input = assembly.shape;
-    let seconds = start.elapsed().as_secs_f64();
     let by = ColorBy::Provenance {
         sources: vec![a.id.clone(), b.id.clone()],
     };
+    let assembly = crate::compose::assemble(&sources)?;
+    let mut failed = None;
+    let c =
+        crate::compose::compose_assembly_observed(&state.model, &assembly, &options, &mut |log, shape| {
+            let boxes = boxes_only(shape);
+            match mesh_json(&boxes, None, &part_colors(shape, &by)) {
+                Ok(mesh) => frame(serde_json::json!({
+                    "iteration": log.iteration,
+                    "energy": log.energy,
+                    "energy_after_hierarchy": log.energy_hierarchy,
+                    "mesh": mesh,
+                })),
+                Err(e) => failed = Some(e),
+            }
+        })?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let input = assembly.shape;
+    let seconds = start.elapsed().as_secs_f64();
+    let moved = moved_parts(&input, &c.shape);
     let (input_boxes, result_boxes) = (boxes_only(&input), boxes_only(&c.shape));
     let mut before = RenderItem::new(&input_boxes, None);
     before.colors = Some(part_colors(&input, &by));
@@ -557,12 +663,37 @@ fn compose_request(state: &State, body: &[u8]) -> Result<serde_json::Value> {
             None => serde_json::json!({"source": null, "part": null}),
         }).collect::<Vec<_>>(),
         "changes": c.changes.iter().map(ToString::to_string).collect::<Vec<_>>(),
+        "moved": moved,
         "initial_energy": c.initial_energy,
         "final_energy": c.log.last().map(|l| l.energy).unwrap_or(c.initial_energy),
         "iterations": c.log.len(),
         "seconds": seconds,
     }))
 }
+
+/// Output parts composition moved or resized by more than [`MOVED_SHARE`] of the diagonal
+/// (the largest corner distance to the input part of the same provenance): the page marks
+/// them.
+fn moved_parts(input: &Shape, output: &Shape) -> Vec<usize> {
+    let diag = crate::geom::contact::shape_diagonal(&input.boxes()).max(1e-12);
+    output
+        .parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            let Some(q) = &p.provenance else { return false };
+            input
+                .parts
+                .iter()
+                .find(|i| i.provenance.as_ref() == Some(q))
+                .is_some_and(|i| p.obb.corner_distance(&i.obb) > MOVED_SHARE * diag)
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// How far (share of the diagonal) a part must move to be marked as moved.
+pub const MOVED_SHARE: f64 = 0.02;
 
 /// Largest request body accepted (a composition request is a few hundred bytes).
 pub const MAX_BODY: usize = 64 * 1024;
@@ -685,6 +816,9 @@ async fn handle(
         .map(|p| p.as_str().to_string())
         .unwrap_or_else(|| "/".into());
     let worker = served.clone();
+    if method == "POST" && url == STREAM_ROUTE {
+        return compose_stream(worker, body);
+    }
     match tokio::task::spawn_blocking(move || respond(&worker.state, &method, &url, &body)).await {
         Ok(reply) => to_response(reply),
         Err(e) => {
@@ -692,6 +826,48 @@ async fn handle(
             plain(500, "internal error while answering this request")
         }
     }
+}
+
+/// The composition route that streams each iteration as it ends (server-sent events).
+pub const STREAM_ROUTE: &str = "/api/compose/stream";
+
+/// One server-sent event.
+fn sse(event: &str, data: &serde_json::Value) -> axum::body::Bytes {
+    format!("event: {event}\ndata: {data}\n\n").into()
+}
+
+/// Runs a composition on a blocking thread and streams it as server-sent events: `frame`
+/// (the boxes after an iteration), then `result` (what `/api/compose` answers) or `error`.
+fn compose_stream(served: std::sync::Arc<Served>, body: axum::body::Bytes) -> axum::response::Response {
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::result::Result<axum::body::Bytes, std::io::Error>>(256);
+    tokio::task::spawn_blocking(move || {
+        // A client that went away only stops the sending, not the composition.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            compose_request(&served.state, &body, &mut |frame| {
+                let _ = tx.blocking_send(Ok(sse("frame", &frame)));
+            })
+        }));
+        let last = match outcome {
+            Ok(Ok(result)) => sse("result", &result),
+            Ok(Err(e)) => sse("error", &serde_json::json!({ "error": e.to_string() })),
+            Err(_) => {
+                tracing::error!("a streamed composition panicked");
+                sse(
+                    "error",
+                    &serde_json::json!({ "error": "internal error while composing" }),
+                )
+            }
+        };
+        let _ = tx.blocking_send(Ok(last));
+    });
+    (
+        [
+            (axum::http::header::CONTENT_TYPE, "text/event-stream"),
+            (axum::http::header::CACHE_CONTROL, "no-cache"),
+        ],
+        axum::body::Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(rx)),
+    )
+        .into_response()
 }
 
 const PAGE: &str = r##"<!doctype html>
@@ -730,7 +906,10 @@ In the result source A is red, B green, added parts blue.</p>
 <p>eta_T <input id="eta" type="number" value="0.7" min="0" max="1" step="0.05">
  (1 = exact composition) &nbsp; iterations <input id="iters" type="number" value="20" min="1" max="100" size="4">
  &nbsp; offset of B: <input id="off" value="0,0,0" size="10">
- <button id="go">Compose</button> <span id="status"></span></p>
+ turn B <input id="rot" type="number" value="0" step="15" size="4" style="width: 4em">&deg;
+ scale B <input id="scl" type="number" value="1" min="0.05" max="20" step="0.05" style="width: 4em">
+ <button id="orient" title="turn B about the up axis to where the model finds the assembly most plausible">auto-orient B</button>
+ <button id="go">Compose</button> <button id="undo" disabled>Undo</button> <span id="status"></span></p>
 <div id="result"></div>
 <script type="module">
 import * as THREE from 'three';
@@ -817,19 +996,27 @@ class Viewer {
     return hit ? hit.object.userData.part : null;
   }
   show(data, fit = true) {
-    for (const m of this.meshes) { m.geometry.dispose(); m.material.dispose(); }
+    for (const m of [...this.meshes, ...(this.outlines ?? [])]) { m.geometry.dispose(); m.material.dispose(); }
     this.group.clear();
     this.meshes = [];
+    this.outlines = [];
     for (const p of data.parts) {
       const g = new THREE.BufferGeometry();
       g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(p.positions), 3));
       g.setIndex(p.triangles);
       g.computeVertexNormals();
-      const material = new THREE.MeshStandardMaterial({ color: p.color, side: THREE.DoubleSide, flatShading: true, roughness: 0.8 });
+      const material = new THREE.MeshLambertMaterial({ color: p.color, side: THREE.DoubleSide, flatShading: true });
       const mesh = new THREE.Mesh(g, material);
       mesh.userData = { part: p.part, color: p.color, ghost: !!p.ghost };
       this.group.add(mesh);
       this.meshes.push(mesh);
+      if (p.moved) {
+        // Parts composition moved: outlined in orange.
+        const edges = new THREE.LineSegments(new THREE.EdgesGeometry(g, 30), new THREE.LineBasicMaterial({ color: 0xff8800 }));
+        edges.userData = { outline: true };
+        this.group.add(edges);
+        this.outlines.push(edges);
+      }
     }
     if (fit) this.fit();
     this.restyle();
@@ -914,15 +1101,25 @@ function offsetB() {
   const v = document.getElementById('off').value.split(',').map(Number);
   return v.length === 3 && v.every(Number.isFinite) ? v : [0, 0, 0];
 }
+function turnB() { const v = +document.getElementById('rot').value; return Number.isFinite(v) ? v : 0; }
+function scaleB() { const v = +document.getElementById('scl').value; return Number.isFinite(v) && v > 0 ? v : 1; }
 function showAssembly(fit) {
   if (!sources.srcA.mesh || !sources.srcB.mesh) return;
   previewing = true;
   const parts = [];
-  for (const [src, base, color, off] of [[sources.srcA, 0, '#d63a3a', [0, 0, 0]], [sources.srcB, B_PARTS, '#4ca64c', offsetB()]]) {
+  for (const [src, base, color, off, deg, k] of [[sources.srcA, 0, '#d63a3a', [0, 0, 0], 0, 1], [sources.srcB, B_PARTS, '#4ca64c', offsetB(), turnB(), scaleB()]]) {
     const c = src.info.centre;
+    // As the server assembles: scale and turn about the up axis around the centre, then offset.
+    const [cos, sin] = [Math.cos(deg * Math.PI / 180), Math.sin(deg * Math.PI / 180)];
     for (const p of src.mesh.parts) {
       if (!src.picked.has(p.part)) continue;
-      const positions = p.positions.map((x, i) => x - c[i % 3] + off[i % 3]);
+      const positions = new Array(p.positions.length);
+      for (let i = 0; i < p.positions.length; i += 3) {
+        const x = k * (p.positions[i] - c[0]), y = k * (p.positions[i + 1] - c[1]), z = k * (p.positions[i + 2] - c[2]);
+        positions[i] = cos * x + sin * z + off[0];
+        positions[i + 1] = y + off[1];
+        positions[i + 2] = -sin * x + cos * z + off[2];
+      }
       parts.push({ part: base + p.part, color, positions, triangles: p.triangles });
     }
   }
@@ -943,6 +1140,7 @@ function request() {
     b: B.box.querySelector('select').value, b_parts: [...B.picked].sort((x, y) => x - y),
     eta: +document.getElementById('eta').value, iterations: +document.getElementById('iters').value,
     offset_b: document.getElementById('off').value.split(',').map(Number),
+    rotate_b: turnB(), scale_b: scaleB(),
   };
 }
 
@@ -970,10 +1168,57 @@ function drawEnergy(frames, current) {
 function showFrame(frames, i) {
   // Removed parts (on the last frame) are drawn as grey ghosts, not pickable.
   const ghosts = (frames[i].ghosts ?? []).map(p => ({ ...p, part: -1 - p.part, ghost: true }));
-  result.show({ parts: [...frames[i].mesh.parts, ...ghosts] }, false);
+  const moved = new Set(i === frames.length - 1 ? (frames.moved ?? []) : []);
+  const parts = frames[i].mesh.parts.map(p => moved.has(p.part) ? { ...p, moved: true } : p);
+  result.show({ parts: [...parts, ...ghosts] }, false);
   document.getElementById('frame').value = i;
   document.getElementById('frameLabel').textContent = i === 0 ? 'input' : i + ' of ' + (frames.length - 1);
   drawEnergy(frames, i);
+}
+
+// Reads a server-sent event stream from a fetch response, calling `on(event, data)` per event.
+async function readEvents(response, on) {
+  const reader = response.body.getReader();
+  const decoder = new TextDecoder();
+  let buffer = '';
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) break;
+    buffer += decoder.decode(value, { stream: true });
+    let cut;
+    while ((cut = buffer.indexOf('\n\n')) >= 0) {
+      const block = buffer.slice(0, cut);
+      buffer = buffer.slice(cut + 2);
+      let event = 'message', data = '';
+      for (const line of block.split('\n')) {
+        if (line.startsWith('event: ')) event = line.slice(7);
+        else if (line.startsWith('data: ')) data += line.slice(6);
+      }
+      on(event, JSON.parse(data));
+    }
+  }
+}
+
+// Past compositions of this page, newest last: Undo goes back one.
+const undoStack = [];
+function showResult(entry) {
+  const { r, frames } = entry;
+  window.scoresComposed = r;
+  previewing = false;
+  frames.moved = r.moved;
+  const slider = document.getElementById('frame');
+  slider.max = frames.length - 1;
+  slider.oninput = () => showFrame(frames, +slider.value);
+  showFrame(frames, frames.length - 1);
+  const removed = r.removed_parts.map(p => 'removed part ' + p.part + ' of ' + p.source);
+  document.getElementById('summary').textContent = r.input_parts + ' parts -> ' + r.output_parts +
+    ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) + ', ' +
+    r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s; ' + r.moved.length + ' parts moved (outlined)';
+  document.getElementById('result').innerHTML = '<pre>' + [...r.changes, ...removed].join('\n') +
+    '</pre><img src="' + r.picture + '"><p>Download: <a href="' + r.glb + '" download="composed.glb">composed.glb</a> (with the part meshes) ' +
+    '&middot; <a href="' + r.shape + '" download="composed.json">composed.json</a> (boxes, for every scores command)</p>';
+  document.getElementById('undo').disabled = undoStack.length < 2;
+  window.scoresLastResult = r;
 }
 
 async function compose() {
@@ -987,34 +1232,73 @@ async function compose() {
   // The state is in the URL: a composition can be shared and reloaded.
   history.replaceState(null, '', '#' + encodeURIComponent(JSON.stringify(body)));
   try {
-    const r = await getJson('/api/compose', { method: 'POST', body: JSON.stringify(body) });
-    window.scoresComposed = r;
-    previewing = false;
+    const response = await fetch('/api/compose/stream', { method: 'POST', body: JSON.stringify(body) });
+    if (!response.ok) throw new Error((await response.json()).error || response.status);
+    // Live: the boxes move iteration by iteration and the energy curve grows as they arrive.
+    const live = [];
+    let r = null;
+    window.scoresStreamedFrames = 0;
+    await readEvents(response, (event, data) => {
+      if (event === 'frame') {
+        live.push(data);
+        window.scoresStreamedFrames = live.length;
+        result.show(data.mesh, false);
+        document.getElementById('frameLabel').textContent = 'iteration ' + (data.iteration + 1) + ' (live)';
+        drawEnergy(live, live.length - 1);
+      } else if (event === 'result') {
+        r = data;
+      } else if (event === 'error') {
+        throw new Error(data.error);
+      }
+    });
+    if (!r) throw new Error('the composition stream ended without a result');
+    // The full history (the input first, removed parts as ghosts) for the slider.
     const frames = await getJson(r.history);
-    // Replay: the input, then the shape after each iteration; the slider scrubs.
-    const slider = document.getElementById('frame');
-    slider.max = frames.length - 1;
-    slider.oninput = () => showFrame(frames, +slider.value);
-    result.show(frames[frames.length - 1].mesh);
-    for (let i = 0; i < frames.length; i++) {
-      showFrame(frames, i);
-      await new Promise(done => setTimeout(done, 250));
-    }
+    undoStack.push({ body, r, frames });
+    showResult(undoStack[undoStack.length - 1]);
     st.textContent = '';
-    const removed = r.removed_parts.map(p => 'removed part ' + p.part + ' of ' + p.source);
-    document.getElementById('summary').textContent = r.input_parts + ' parts -> ' + r.output_parts +
-      ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) + ', ' +
-      r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s';
-    document.getElementById('result').innerHTML = '<pre>' + [...r.changes, ...removed].join('\n') +
-      '</pre><img src="' + r.picture + '"><p>Download: <a href="' + r.glb + '" download="composed.glb">composed.glb</a> (with the part meshes) ' +
-      '&middot; <a href="' + r.shape + '" download="composed.json">composed.json</a> (boxes, for every scores command)</p>';
-    window.scoresLastResult = r;
   } catch (e) {
     st.textContent = 'error: ' + e.message;
   } finally {
     go.disabled = false;
   }
 }
+
+// Back to the composition before the last one: its picks, settings and result.
+async function undo() {
+  if (undoStack.length < 2) return;
+  undoStack.pop();
+  const entry = undoStack[undoStack.length - 1];
+  await applyRequest(entry.body);
+  history.replaceState(null, '', '#' + encodeURIComponent(JSON.stringify(entry.body)));
+  showResult(entry);
+}
+document.getElementById('undo').onclick = undo;
+
+async function applyRequest(body) {
+  for (const [name, id, picks] of [['srcA', body.a, body.a_parts], ['srcB', body.b, body.b_parts]]) {
+    const src = sources[name];
+    src.box.querySelector('select').value = id;
+    await fill(src, id, picks);
+  }
+  document.getElementById('eta').value = body.eta;
+  document.getElementById('iters').value = body.iterations;
+  document.getElementById('off').value = body.offset_b.join(',');
+  document.getElementById('rot').value = body.rotate_b ?? 0;
+  document.getElementById('scl').value = body.scale_b ?? 1;
+}
+
+document.getElementById('orient').onclick = async () => {
+  const st = document.getElementById('status');
+  try {
+    const o = await getJson('/api/orient', { method: 'POST', body: JSON.stringify(request()) });
+    document.getElementById('rot').value = o.rotate_b;
+    st.textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns)';
+    showAssembly(false);
+  } catch (e) {
+    st.textContent = 'error: ' + e.message;
+  }
+};
 document.getElementById('go').onclick = compose;
 
 (async () => {
@@ -1040,14 +1324,18 @@ document.getElementById('go').onclick = compose;
     const id = saved ? (name === 'srcA' ? saved.a : saved.b) : shapes[Math.min(pick, shapes.length - 1)].id;
     sel.value = id;
     sel.onchange = () => fill(src, sel.value);
-    await fill(src, sel.value, saved ? (name === 'srcA' ? saved.a_parts : saved.b_parts) : null);
   }
+  // Both sources load at once.
+  await Promise.all(['srcA', 'srcB'].map(name => fill(sources[name], sources[name].box.querySelector('select').value,
+    saved ? (name === 'srcA' ? saved.a_parts : saved.b_parts) : null)));
   if (saved) {
     document.getElementById('eta').value = saved.eta;
     document.getElementById('iters').value = saved.iterations;
     document.getElementById('off').value = saved.offset_b.join(',');
+    document.getElementById('rot').value = saved.rotate_b ?? 0;
+    document.getElementById('scl').value = saved.scale_b ?? 1;
   }
-  document.getElementById('off').onchange = () => showAssembly(false);
+  for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
   showAssembly(true);
   window.scoresReady = true;
 })();
@@ -1348,5 +1636,101 @@ mod tests {
             addr.port()
         );
         assert!(exchange(addr, local.as_bytes(), limit).contains(" 200"));
+    }
+
+    #[test]
+    fn a_streamed_composition_sends_every_iteration_then_the_result() {
+        use std::io::{Read, Write};
+        let addr = running();
+        let body = br#"{"a":"c0","a_parts":[0,1],"b":"c0","b_parts":[2,3,4,5],"eta":1,"iterations":6}"#;
+        let mut c = std::net::TcpStream::connect(addr).unwrap();
+        c.set_read_timeout(Some(std::time::Duration::from_secs(60)))
+            .unwrap();
+        c.write_all(
+            format!(
+                "POST {STREAM_ROUTE} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                body.len()
+            )
+            .as_bytes(),
+        )
+        .unwrap();
+        c.write_all(body).unwrap();
+        let mut answer = String::new();
+        c.read_to_string(&mut answer).unwrap();
+        assert!(answer.starts_with("HTTP/1.1 200"), "{answer:.200}");
+        assert!(answer.contains("text/event-stream"));
+        let frames = answer.matches("event: frame\n").count();
+        let result_at = answer.find("event: result\n").expect("a result event");
+        assert!(
+            answer.rfind("event: frame\n").unwrap() < result_at,
+            "frames come first"
+        );
+        // One frame per logged iteration: the result says how many there were.
+        let data = answer[result_at..]
+            .lines()
+            .nth(1)
+            .unwrap()
+            .trim_start_matches("data: ");
+        let result: serde_json::Value = serde_json::from_str(data).unwrap();
+        assert_eq!(frames as u64, result["iterations"].as_u64().unwrap());
+        assert!(frames >= 1);
+        // A bad request streams an error event instead.
+        let bad = br#"{"a":"c0","a_parts":[],"b":"c0","b_parts":[1]}"#;
+        let mut c = std::net::TcpStream::connect(addr).unwrap();
+        c.write_all(
+            format!(
+                "POST {STREAM_ROUTE} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                bad.len()
+            )
+            .as_bytes(),
+        )
+        .unwrap();
+        c.write_all(bad).unwrap();
+        let mut answer = String::new();
+        c.read_to_string(&mut answer).unwrap();
+        assert!(answer.contains("event: error\n"), "{answer}");
+        assert!(answer.contains("pick at least one part of source A"), "{answer}");
+    }
+
+    #[test]
+    fn auto_orient_picks_the_turn_of_lowest_energy_and_turns_are_checked() {
+        let s = state();
+        let req = br#"{"a":"c0","a_parts":[0,1],"b":"c1","b_parts":[2,3,4,5],"rotate_b":0}"#;
+        let v = json(&respond(&s, "POST", "/api/orient", req));
+        let energies = v["energies"].as_array().unwrap();
+        assert_eq!(energies.len(), 4);
+        let turns: Vec<f64> = energies.iter().map(|e| e["rotate_b"].as_f64().unwrap()).collect();
+        assert_eq!(turns, vec![0.0, 90.0, 180.0, 270.0]);
+        let lowest = energies
+            .iter()
+            .min_by(|a, b| {
+                a["energy"]
+                    .as_f64()
+                    .unwrap()
+                    .total_cmp(&b["energy"].as_f64().unwrap())
+            })
+            .unwrap();
+        assert_eq!(v["rotate_b"], lowest["rotate_b"]);
+        // Turning B changes the assembly, so the energies differ.
+        let e: Vec<f64> = energies.iter().map(|e| e["energy"].as_f64().unwrap()).collect();
+        assert!(e.iter().any(|x| (x - e[0]).abs() > 1e-9), "{e:?}");
+        // A turned and scaled B composes; the result lists the parts it moved.
+        let turned = br#"{"a":"c0","a_parts":[0,1],"b":"c1","b_parts":[2,3,4,5],"rotate_b":90,"scale_b":1.2,"iterations":3}"#;
+        let r = json(&respond(&s, "POST", "/api/compose", turned));
+        assert!(r["moved"].is_array(), "{r}");
+        for (bad, what) in [
+            (
+                &br#"{"a":"c0","a_parts":[0],"b":"c1","b_parts":[1],"scale_b":0}"#[..],
+                "scale_b",
+            ),
+            (
+                &br#"{"a":"c0","a_parts":[0],"b":"c1","b_parts":[1],"rotate_b":1e9}"#[..],
+                "rotate_b",
+            ),
+        ] {
+            let reply = respond(&s, "POST", "/api/orient", bad);
+            assert_eq!(reply.status, 400);
+            assert!(json(&reply)["error"].as_str().unwrap().contains(what));
+        }
     }
 }

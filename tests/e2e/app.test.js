@@ -129,10 +129,16 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.click('#go');
   await page.waitForFunction('window.scoresComposed !== undefined', { timeout: 30000 });
   timings.compose_round_trip_ms = Date.now() - t1;
-  // The page replays the iterations (the slider follows), then reports the result.
+  // The iterations arrive streamed while the composition runs, then the result.
   await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
+  const iterations = await page.evaluate(() => window.scoresLastResult.iterations);
+  assert.equal(await page.evaluate(() => window.scoresStreamedFrames), iterations, 'every iteration was streamed');
   const frames = await page.$eval('#frame', s => +s.max);
-  assert.equal(frames, (await page.evaluate(() => window.scoresLastResult.iterations)), 'one frame per iteration');
+  assert.equal(frames, iterations, 'one slider frame per iteration');
+  // Moved parts are outlined in the last frame.
+  const moved = await page.evaluate(() => window.scoresLastResult.moved.length);
+  assert.equal(await page.evaluate(() => window.scoresViewers.result.outlines.length), moved, 'moved parts outlined');
+  timings.moved_parts = moved;
   assert.ok((await drawn(page, '#energy')) > 0.01, 'the energy curve is drawn');
   // Removed parts stay in the last frame as ghosts.
   const last = await page.evaluate(async () => { const f = await (await fetch(window.scoresLastResult.history)).json(); return f[f.length - 1]; });
@@ -165,6 +171,24 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   assert.ok(gltf.meshes.length >= r.output_parts, 'a mesh per part');
   assert.ok(triangles > 12 * gltf.meshes.length * 10, `part meshes, not boxes (${triangles} triangles)`);
 
+  // Auto-orient turns B to one of four turns; a second composition, then Undo brings back the
+  // first one's settings and result.
+  await page.click('#orient');
+  await page.waitForFunction("document.getElementById('status').textContent.includes('turned')", { timeout: 20000 });
+  const turn = +(await page.$eval('#rot', i => i.value));
+  assert.ok([0, 90, 180, 270].includes(turn), `auto-orient picked ${turn}`);
+  timings.auto_orient_degrees = turn;
+  const first = await page.evaluate(() => window.scoresLastResult.shape);
+  await page.$eval('#eta', i => { i.value = '1'; });
+  await page.click('#go');
+  await page.waitForFunction(f => window.scoresLastResult.shape !== f, { timeout: 30000 }, first);
+  assert.equal(await page.$eval('#undo', b => b.disabled), false, 'undo is offered');
+  await page.click('#undo');
+  await page.waitForFunction(f => window.scoresLastResult.shape === f, { timeout: 30000 }, first);
+  assert.equal(await page.$eval('#eta', i => i.value), '0.7', 'undo restores the settings');
+  assert.equal(await page.$eval('#rot', i => i.value), '0', 'undo restores B turn');
+  await page.screenshot({ path: join(out, '4-undone.png'), fullPage: true });
+
   // Orbiting speed on the meshed source view (software GL).
   timings.orbit_fps = await page.evaluate(() => {
     const v = window.scoresViewers.A;
@@ -177,10 +201,48 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
       v.controls.update();
       v.draw();
+      // Reading a pixel waits for the frame to be drawn (finish() alone may not).
+      const gl = v.renderer.getContext();
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
     }
-    v.renderer.getContext().finish();
     return 60000 / (performance.now() - t);
   });
   timings.triangles_source_a = await page.evaluate(() => window.scoresViewers.A.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0));
+  // A 100k-triangle scene of PSB part meshes in the result view: the two sources' meshes
+  // side by side, repeated until there are 100k triangles; orbit it.
+  const big = await page.evaluate(() => {
+    const parts = [];
+    let triangles = 0, k = 0;
+    const meshes = [...window.scoresViewers.A.meshes, ...window.scoresViewers.B.meshes];
+    while (triangles < 100000) {
+      for (const m of meshes) {
+        const pos = m.geometry.attributes.position.array;
+        parts.push({ part: parts.length, color: '#8899aa', positions: Array.from(pos, (x, i) => i % 3 === 0 ? x + 1.2 * k : x),
+          triangles: Array.from(m.geometry.index.array) });
+        triangles += m.geometry.index.count / 3;
+      }
+      k++;
+    }
+    const v = window.scoresViewers.result;
+    v.show({ parts });
+    const t = performance.now();
+    const c = v.controls.target, p = v.camera.position;
+    for (let i = 0; i < 60; i++) {
+      const [dx, dz] = [p.x - c.x, p.z - c.z], a = 0.05;
+      p.x = c.x + dx * Math.cos(a) - dz * Math.sin(a);
+      p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
+      v.controls.update();
+      v.draw();
+      // Reading a pixel waits for the frame to be drawn (finish() alone may not).
+      const gl = v.renderer.getContext();
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+    }
+    return { triangles, fps: 60000 / (performance.now() - t) };
+  });
+  timings.orbit_100k_triangles = big.triangles;
+  timings.orbit_100k_fps = big.fps;
+  assert.ok(big.triangles >= 100000);
+  assert.ok(big.fps >= 30, `orbiting ${big.triangles} triangles at ${big.fps.toFixed(1)} fps`);
+  await page.screenshot({ path: join(out, '5-100k-triangles.png'), fullPage: true });
   await page.close();
 });
