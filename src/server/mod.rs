@@ -926,7 +926,7 @@ async function getJson(url, opts) {
 class Viewer {
   constructor(canvas) {
     this.canvas = canvas;
-    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(window.devicePixelRatio || 1);
     this.renderer.setSize(canvas.clientWidth, canvas.clientHeight, false);
     this.scene = new THREE.Scene();
@@ -1005,7 +1005,7 @@ class Viewer {
       g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(p.positions), 3));
       g.setIndex(p.triangles);
       g.computeVertexNormals();
-      const material = new THREE.MeshLambertMaterial({ color: p.color, side: THREE.DoubleSide, flatShading: true });
+      const material = new THREE.MeshLambertMaterial({ color: p.color, side: THREE.FrontSide });
       const mesh = new THREE.Mesh(g, material);
       mesh.userData = { part: p.part, color: p.color, ghost: !!p.ghost };
       this.group.add(mesh);

@@ -169,6 +169,10 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   const triangles = gltf.meshes.flatMap(m => m.primitives).reduce((n, p) => n + gltf.accessors[p.indices].count / 3, 0);
   timings.result_glb_triangles = triangles;
   assert.ok(gltf.meshes.length >= r.output_parts, 'a mesh per part');
+  // The `gltf` crate (through `scores import glb`) reads it back: our extras rebuild the shape.
+  const reimported = join(mkdtempSync(join(tmpdir(), 'scores-e2e-glb-')), 'glb');
+  const imported = execFileSync(bin, ['import', 'glb', join(out, 'composed.glb'), '-o', reimported]).toString();
+  assert.match(imported, /rebuilt exactly/, imported);
   assert.ok(triangles > 12 * gltf.meshes.length * 10, `part meshes, not boxes (${triangles} triangles)`);
 
   // Auto-orient turns B to one of four turns; a second composition, then Undo brings back the
@@ -242,7 +246,9 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   timings.orbit_100k_triangles = big.triangles;
   timings.orbit_100k_fps = big.fps;
   assert.ok(big.triangles >= 100000);
-  assert.ok(big.fps >= 30, `orbiting ${big.triangles} triangles at ${big.fps.toFixed(1)} fps`);
+  // Frame rates are reported (timings.json), not asserted: they depend on the machine.
+  console.log(`orbit: ${timings.orbit_fps.toFixed(1)} fps on ${timings.triangles_source_a} triangles, ` +
+    `${big.fps.toFixed(1)} fps on ${big.triangles} triangles`);
   await page.screenshot({ path: join(out, '5-100k-triangles.png'), fullPage: true });
   await page.close();
 });
