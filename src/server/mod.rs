@@ -31,7 +31,7 @@ struct Kept {
     /// The composed shape (with provenance) and its sources with their mesh folders: the GLB
     /// download is built from them when asked for ([`result_glb`]), not on every composition.
     composed: Shape,
-    sources: Vec<(Shape, Option<std::path::PathBuf>)>,
+    sources: Vec<(Shape, Option<std::path::PathBuf>, nalgebra::Matrix3<f64>)>,
     /// Colour of each composed part (by source).
     colors: Vec<crate::io::export::Rgb>,
 }
@@ -343,7 +343,7 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                 ".mesh.json" => json(&k.mesh),
                 ".history.json" => json(&k.history),
                 _ => {
-                    let sources: Vec<_> = k.sources.iter().map(|(s, f)| (s, f.as_deref())).collect();
+                    let sources: Vec<_> = k.sources.iter().map(|(s, f, r)| (s, f.as_deref(), *r)).collect();
                     match result_glb(&k.composed, &sources, &k.colors) {
                         Ok(body) => Reply {
                             status: 200,
@@ -365,7 +365,7 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
 /// private temporary folder, removed before returning.
 fn result_glb(
     result: &Shape,
-    sources: &[(&Shape, Option<&std::path::Path>)],
+    sources: &[(&Shape, Option<&std::path::Path>, nalgebra::Matrix3<f64>)],
     colors: &[crate::io::export::Rgb],
 ) -> Result<Vec<u8>> {
     use crate::transfer::{transfer_meshes, SourceGeometry};
@@ -376,10 +376,10 @@ fn result_glb(
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
         let geometry: Vec<SourceGeometry> = sources
             .iter()
-            .map(|(shape, folder)| SourceGeometry {
+            .map(|(shape, folder, rotation)| SourceGeometry {
                 shape,
                 folder: *folder,
-                rotation: nalgebra::Matrix3::identity(),
+                rotation: *rotation,
             })
             .collect();
         let mut shape = result.clone();
@@ -639,8 +639,16 @@ fn compose_request(
         history,
         composed: c.shape.clone(),
         sources: vec![
-            (a.clone(), folder_a.map(std::path::Path::to_path_buf)),
-            (b.clone(), folder_b.map(std::path::Path::to_path_buf)),
+            (
+                a.clone(),
+                folder_a.map(std::path::Path::to_path_buf),
+                sources[0].rotation,
+            ),
+            (
+                b.clone(),
+                folder_b.map(std::path::Path::to_path_buf),
+                sources[1].rotation,
+            ),
         ],
         colors,
     });
