@@ -9,8 +9,8 @@
 //! label is the node's name or else its mesh's, boxes are fitted to the meshes and the hierarchy
 //! comes from our builder.
 
-use super::dataset::{safe_id, split_for, DatasetWriter};
-use super::obj::{obj_string, write_prepared, PreparedShape};
+use super::dataset::safe_id;
+use super::obj::{obj_string, write_file_dataset, PreparedShape};
 use super::{ImportOptions, ImportReport};
 use crate::error::{read_file, Error, Result};
 use crate::geom::fit::fit_mesh;
@@ -573,58 +573,32 @@ fn read_generic(buffers: &[Vec<u8>], roots: &[gltf::Node], path: &Path, id: &str
 /// shape per file; part meshes go to `shapes/<id>/part_K.obj`. `opts.category` labels shapes
 /// without a category. Unreadable files are listed in `index.skipped`.
 pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportReport> {
-    let files = gltf_files(input)?;
-    let mut ok: Vec<PreparedShape> = Vec::new();
-    let mut skipped = Vec::new();
     let mut notes = Vec::new();
-    let mut seen = HashSet::new();
     let mut exact = 0;
-    for file in &files {
-        let name = file.display().to_string();
-        match read_gltf(file).and_then(|g| prepared(g, opts)) {
-            Ok((p, _)) if !seen.insert(p.shape.id.clone()) => skipped.push((
-                name,
-                format!("shape id {:?} is used by an earlier file", p.shape.id),
-            )),
-            Ok((p, (was_exact, n))) => {
-                exact += usize::from(was_exact);
-                notes.extend(n);
-                ok.push(p);
-            }
-            Err(e) => skipped.push((name, e.to_string())),
-        }
-    }
-    if ok.is_empty() {
-        let why: Vec<String> = skipped.iter().take(3).map(|(_, r)| r.clone()).collect();
-        return Err(Error::invalid(
-            input.display().to_string(),
-            format!("no shape could be imported: {}", why.join("; ")),
-        ));
-    }
-    let rule = format!(
-        "hash of the shape id (seed {}), test fraction {}",
-        opts.seed, opts.test_fraction
-    );
-    let mut w = DatasetWriter::create(out, "glb", &input.display().to_string(), &rule, opts.overwrite)?;
-    for p in &ok {
-        let split = split_for(p.shape.id.as_bytes(), opts.seed, opts.test_fraction);
-        write_prepared(&mut w, p, split)?;
-    }
-    for (source, reason) in &skipped {
-        w.skip(source.clone(), reason.clone());
-    }
-    let mut report_notes = vec![format!(
-        "{} glTF files: {} shapes imported ({exact} rebuilt exactly from scores extras), {} skipped",
-        files.len(),
-        ok.len(),
-        skipped.len()
-    )];
-    report_notes.extend(notes);
-    report_notes.extend(skipped.iter().map(|(s, r)| format!("skipped {s}: {r}")));
-    Ok(ImportReport {
-        index: w.finish()?,
-        notes: report_notes,
-    })
+    let results = gltf_files(input)?
+        .into_iter()
+        .map(|f| {
+            let r = read_gltf(&f)
+                .and_then(|g| prepared(g, opts))
+                .map(|(p, (was_exact, n))| {
+                    exact += usize::from(was_exact);
+                    notes.extend(n);
+                    p
+                });
+            (f, r)
+        })
+        .collect();
+    write_file_dataset(
+        input,
+        out,
+        "glb",
+        opts,
+        results,
+        notes,
+        &|files, ok, skipped, _| {
+            format!("{files} glTF files: {ok} shapes imported ({exact} rebuilt exactly from scores extras), {skipped} skipped")
+        },
+    )
 }
 
 /// The shape with its meshes named `<id>/part_K.obj`, ready to write.

@@ -335,6 +335,33 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
         .par_iter()
         .map(|f| (f.clone(), import_file(f, opts)))
         .collect();
+    write_file_dataset(
+        input,
+        out,
+        "obj",
+        opts,
+        results,
+        Vec::new(),
+        &|files, ok, skipped, parts| {
+            format!("{files} OBJ files: {ok} shapes with {parts} parts imported, {skipped} skipped")
+        },
+    )
+}
+
+/// Writes shapes prepared one per file (by a mesh importer) as a dataset of `kind`: the split
+/// by a hash of the id, a repeated id or an unreadable file skipped and listed. Fails only when
+/// no file could be imported or the output cannot be written. `summary(files, imported,
+/// skipped, parts)` is the first note; `notes` follow it.
+pub(crate) fn write_file_dataset(
+    input: &Path,
+    out: &Path,
+    kind: &str,
+    opts: &ImportOptions,
+    results: Vec<(PathBuf, Result<PreparedShape>)>,
+    notes: Vec<String>,
+    summary: &dyn Fn(usize, usize, usize, usize) -> String,
+) -> Result<ImportReport> {
+    let files = results.len();
     let mut ok = Vec::new();
     let mut skipped = Vec::new();
     let mut seen = HashSet::new();
@@ -360,7 +387,7 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
         "hash of the shape id (seed {}), test fraction {}",
         opts.seed, opts.test_fraction
     );
-    let mut w = DatasetWriter::create(out, "obj", &input.display().to_string(), &rule, opts.overwrite)?;
+    let mut w = DatasetWriter::create(out, kind, &input.display().to_string(), &rule, opts.overwrite)?;
     let parts: usize = ok.iter().map(|p| p.shape.parts.len()).sum();
     for p in &ok {
         let split = split_for(p.shape.id.as_bytes(), opts.seed, opts.test_fraction);
@@ -369,16 +396,12 @@ pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportRe
     for (source, reason) in &skipped {
         w.skip(source.clone(), reason.clone());
     }
-    let mut notes = vec![format!(
-        "{} OBJ files: {} shapes with {parts} parts imported, {} skipped",
-        files.len(),
-        ok.len(),
-        skipped.len()
-    )];
-    notes.extend(skipped.iter().map(|(s, r)| format!("skipped {s}: {r}")));
+    let mut all_notes = vec![summary(files, ok.len(), skipped.len(), parts)];
+    all_notes.extend(notes);
+    all_notes.extend(skipped.iter().map(|(s, r)| format!("skipped {s}: {r}")));
     Ok(ImportReport {
         index: w.finish()?,
-        notes,
+        notes: all_notes,
     })
 }
 

@@ -9,8 +9,8 @@
 //! output reads back one part per distinct part colour (parts sharing a colour merge), and a
 //! mesh with neither is one part.
 
-use super::dataset::{safe_id, split_for, DatasetWriter};
-use super::obj::{prepare_shape, sub_mesh, write_prepared, PartMesh, PreparedShape};
+use super::dataset::safe_id;
+use super::obj::{prepare_shape, sub_mesh, write_file_dataset, PartMesh, PreparedShape};
 use super::{ImportOptions, ImportReport};
 use crate::error::{read_file, Error, Result};
 use crate::geom::obb::MAX_COORDINATE;
@@ -19,7 +19,7 @@ use crate::structure::shape::MAX_PARTS;
 use crate::structure::Provenance;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Property names read as a part label, in order of preference.
@@ -299,51 +299,22 @@ pub fn segments(m: &PlyMesh) -> Vec<(String, Mesh)> {
 /// folder of them (not recursive). One shape per file, id = file stem, category from
 /// `opts.category`. Unreadable files are listed in `index.skipped`.
 pub fn import(input: &Path, out: &Path, opts: &ImportOptions) -> Result<ImportReport> {
-    let files = ply_files(input)?;
-    let mut ok: Vec<PreparedShape> = Vec::new();
-    let mut skipped = Vec::new();
-    let mut seen = HashSet::new();
-    for file in &files {
-        let name = file.display().to_string();
-        match import_file(file, opts) {
-            Ok(p) if !seen.insert(p.shape.id.clone()) => skipped.push((
-                name,
-                format!("shape id {:?} is used by an earlier file", p.shape.id),
-            )),
-            Ok(p) => ok.push(p),
-            Err(e) => skipped.push((name, e.to_string())),
-        }
-    }
-    if ok.is_empty() {
-        let why: Vec<String> = skipped.iter().take(3).map(|(_, r)| r.clone()).collect();
-        return Err(Error::invalid(
-            input.display().to_string(),
-            format!("no shape could be imported: {}", why.join("; ")),
-        ));
-    }
-    let rule = format!(
-        "hash of the shape id (seed {}), test fraction {}",
-        opts.seed, opts.test_fraction
-    );
-    let mut w = DatasetWriter::create(out, "ply", &input.display().to_string(), &rule, opts.overwrite)?;
-    for p in &ok {
-        let split = split_for(p.shape.id.as_bytes(), opts.seed, opts.test_fraction);
-        write_prepared(&mut w, p, split)?;
-    }
-    for (source, reason) in &skipped {
-        w.skip(source.clone(), reason.clone());
-    }
-    let mut notes = vec![format!(
-        "{} PLY files: {} shapes imported, {} skipped",
-        files.len(),
-        ok.len(),
-        skipped.len()
-    )];
-    notes.extend(skipped.iter().map(|(s, r)| format!("skipped {s}: {r}")));
-    Ok(ImportReport {
-        index: w.finish()?,
-        notes,
-    })
+    let results = ply_files(input)?
+        .into_iter()
+        .map(|f| {
+            let r = import_file(&f, opts);
+            (f, r)
+        })
+        .collect();
+    write_file_dataset(
+        input,
+        out,
+        "ply",
+        opts,
+        results,
+        Vec::new(),
+        &|files, ok, skipped, _| format!("{files} PLY files: {ok} shapes imported, {skipped} skipped"),
+    )
 }
 
 fn import_file(file: &Path, opts: &ImportOptions) -> Result<PreparedShape> {
