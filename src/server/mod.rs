@@ -23,8 +23,6 @@ struct Kept {
     n: u64,
     png: Vec<u8>,
     json: String,
-    /// The composed shape's triangles for the page's 3D view ([`mesh_json`]).
-    mesh: String,
     /// The shape after each iteration (the input first), with the energies: the page replays
     /// the composition from it.
     history: String,
@@ -340,18 +338,25 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
             match kind {
                 ".png" => Reply::png(k.png.clone()),
                 ".json" => json(&k.json),
-                ".mesh.json" => json(&k.mesh),
                 ".history.json" => json(&k.history),
                 _ => {
-                    let sources: Vec<_> = k.sources.iter().map(|(s, f, r)| (s, f.as_deref(), *r)).collect();
-                    match result_glb(&k.composed, &sources, &k.colors) {
-                        Ok(body) => Reply {
+                    // Meshes are carried over now, outside the lock (it takes a while).
+                    let (composed, sources, colors) = (k.composed.clone(), k.sources.clone(), k.colors.clone());
+                    drop(results);
+                    let sources: Vec<_> = sources.iter().map(|(s, f, r)| (s, f.as_deref(), *r)).collect();
+                    let made = if kind == ".glb" {
+                        result_glb(&composed, &sources, &colors).map(|body| Reply {
                             status: 200,
                             content_type: "model/gltf-binary",
                             body,
-                        },
-                        Err(e) => Reply::error(500, &e.to_string()),
-                    }
+                        })
+                    } else {
+                        with_transferred_meshes(&composed, &sources, |shape, dir| {
+                            mesh_json(shape, Some(dir), &colors)
+                        })
+                        .map(|v| Reply::json(&v))
+                    };
+                    made.unwrap_or_else(|e| Reply::error(500, &e.to_string()))
                 }
             }
         }
@@ -368,6 +373,24 @@ fn result_glb(
     sources: &[(&Shape, Option<&std::path::Path>, nalgebra::Matrix3<f64>)],
     colors: &[crate::io::export::Rgb],
 ) -> Result<Vec<u8>> {
+    with_transferred_meshes(result, sources, |shape, dir| {
+        let file = dir.join("composed.glb");
+        let opts = crate::io::export::ExportOptions {
+            colors: colors.to_vec(),
+            ..Default::default()
+        };
+        crate::io::export::export_shape(shape, Some(dir), &file, &opts)?;
+        crate::error::read_file(&file)
+    })
+}
+
+/// Calls `f` with the result whose parts carry the sources' meshes moved onto their boxes (as
+/// `scores compose` writes them), in a scratch folder removed afterwards.
+fn with_transferred_meshes<T>(
+    result: &Shape,
+    sources: &[(&Shape, Option<&std::path::Path>, nalgebra::Matrix3<f64>)],
+    f: impl FnOnce(&Shape, &std::path::Path) -> Result<T>,
+) -> Result<T> {
     use crate::transfer::{transfer_meshes, SourceGeometry};
     static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -384,13 +407,7 @@ fn result_glb(
             .collect();
         let mut shape = result.clone();
         transfer_meshes(&mut shape, &geometry, &dir)?;
-        let file = dir.join("composed.glb");
-        let opts = crate::io::export::ExportOptions {
-            colors: colors.to_vec(),
-            ..Default::default()
-        };
-        crate::io::export::export_shape(&shape, Some(&dir), &file, &opts)?;
-        crate::error::read_file(&file)
+        f(&shape, &dir)
     })();
     let _ = std::fs::remove_dir_all(&dir);
     made
@@ -594,7 +611,6 @@ fn compose_request(
     // With the format header, so that `scores info` and `scores export` read the download.
     let shape_json = crate::io::json::shape_to_string(&result_boxes);
     let colors = part_colors(&c.shape, &by);
-    let mesh = mesh_json(&result_boxes, None, &colors)?.to_string();
     let mut frames = vec![serde_json::json!({
         "iteration": null,
         "energy": c.initial_energy,
@@ -635,7 +651,6 @@ fn compose_request(
         n,
         png,
         json: shape_json,
-        mesh,
         history,
         composed: c.shape.clone(),
         sources: vec![
@@ -1015,11 +1030,11 @@ class Viewer {
       g.computeVertexNormals();
       const material = new THREE.MeshLambertMaterial({ color: p.color, side: THREE.FrontSide });
       const mesh = new THREE.Mesh(g, material);
-      mesh.userData = { part: p.part, color: p.color, ghost: !!p.ghost };
+      mesh.userData = { part: p.part, color: p.color, ghost: !!p.ghost, moved: !!p.moved };
       this.group.add(mesh);
       this.meshes.push(mesh);
       if (p.moved) {
-        // Parts composition moved: outlined in orange.
+        // Parts composition moved: outlined and tinted orange.
         const edges = new THREE.LineSegments(new THREE.EdgesGeometry(g, 30), new THREE.LineBasicMaterial({ color: 0xff8800 }));
         edges.userData = { outline: true };
         this.group.add(edges);
@@ -1051,7 +1066,8 @@ class Viewer {
       m.material.opacity = opacity;
       m.material.transparent = opacity < 1;
       m.material.depthWrite = opacity >= 1;
-      m.material.emissive.set(m.userData.part === this.hover ? 0x404040 : 0x000000);
+      // Hovered parts light up; moved ones glow orange (with their outline).
+      m.material.emissive.set(m.userData.part === this.hover ? 0x404040 : m.userData.moved ? 0x663300 : 0x000000);
     }
     this.draw();
   }
@@ -1176,8 +1192,11 @@ function drawEnergy(frames, current) {
 function showFrame(frames, i) {
   // Removed parts (on the last frame) are drawn as grey ghosts, not pickable.
   const ghosts = (frames[i].ghosts ?? []).map(p => ({ ...p, part: -1 - p.part, ghost: true }));
-  const moved = new Set(i === frames.length - 1 ? (frames.moved ?? []) : []);
-  const parts = frames[i].mesh.parts.map(p => moved.has(p.part) ? { ...p, moved: true } : p);
+  const last = i === frames.length - 1;
+  const moved = new Set(last ? (frames.moved ?? []) : []);
+  // The last frame shows the result with the sources' meshes moved onto its boxes.
+  const mesh = last && frames.finalMesh ? frames.finalMesh : frames[i].mesh;
+  const parts = mesh.parts.map(p => moved.has(p.part) ? { ...p, moved: true } : p);
   result.show({ parts: [...parts, ...ghosts] }, false);
   document.getElementById('frame').value = i;
   document.getElementById('frameLabel').textContent = i === 0 ? 'input' : i + ' of ' + (frames.length - 1);
@@ -1221,7 +1240,7 @@ function showResult(entry) {
   const removed = r.removed_parts.map(p => 'removed part ' + p.part + ' of ' + p.source);
   document.getElementById('summary').textContent = r.input_parts + ' parts -> ' + r.output_parts +
     ' parts, energy ' + r.initial_energy.toFixed(3) + ' -> ' + r.final_energy.toFixed(3) + ', ' +
-    r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s; ' + r.moved.length + ' parts moved (outlined)';
+    r.iterations + ' iterations, ' + r.seconds.toFixed(2) + ' s; ' + r.moved.length + ' parts moved (orange)';
   document.getElementById('result').innerHTML = '<pre>' + [...r.changes, ...removed].join('\n') +
     '</pre><img src="' + r.picture + '"><p>Download: <a href="' + r.glb + '" download="composed.glb">composed.glb</a> (with the part meshes) ' +
     '&middot; <a href="' + r.shape + '" download="composed.json">composed.json</a> (boxes, for every scores command)</p>';
@@ -1264,6 +1283,14 @@ async function compose() {
     const frames = await getJson(r.history);
     undoStack.push({ body, r, frames });
     showResult(undoStack[undoStack.length - 1]);
+    // The sources' meshes moved onto the result's boxes follow (they take a moment to carry
+    // over); the last frame switches to them when they arrive.
+    getJson(r.mesh).then(m => {
+      frames.finalMesh = m;
+      const slider = document.getElementById('frame');
+      if (window.scoresLastResult === r && +slider.value === frames.length - 1) showFrame(frames, frames.length - 1);
+      window.scoresResultMeshes = r.mesh;
+    }).catch(e => { document.getElementById('status').textContent = 'meshes: ' + e.message; });
     st.textContent = '';
   } catch (e) {
     st.textContent = 'error: ' + e.message;

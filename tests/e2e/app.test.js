@@ -132,12 +132,18 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   // The iterations arrive streamed while the composition runs, then the result.
   await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
   const iterations = await page.evaluate(() => window.scoresLastResult.iterations);
+  const r0 = await page.evaluate(() => window.scoresLastResult);
   assert.equal(await page.evaluate(() => window.scoresStreamedFrames), iterations, 'every iteration was streamed');
   const frames = await page.$eval('#frame', s => +s.max);
   assert.equal(frames, iterations, 'one slider frame per iteration');
   // Moved parts are outlined in the last frame.
   const moved = await page.evaluate(() => window.scoresLastResult.moved.length);
-  assert.equal(await page.evaluate(() => window.scoresViewers.result.outlines.length), moved, 'moved parts outlined');
+  const outlines = await page.evaluate(() => window.scoresViewers.result.outlines.length);
+  assert.ok(moved === 0 ? outlines === 0 : outlines >= moved, `moved parts outlined (${outlines} for ${moved})`);
+  // The result is drawn with the sources' part meshes, not boxes (they follow the result).
+  await page.waitForFunction(m => window.scoresResultMeshes === m, { timeout: 30000 }, r0.mesh);
+  timings.result_view_triangles = await page.evaluate(() => window.scoresViewers.result.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0));
+  assert.ok(timings.result_view_triangles > 12 * r0.output_parts * 10, `meshes in the result view (${timings.result_view_triangles} triangles)`);
   timings.moved_parts = moved;
   assert.ok((await drawn(page, '#energy')) > 0.01, 'the energy curve is drawn');
   // Removed parts stay in the last frame as ghosts.
