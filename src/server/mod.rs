@@ -341,7 +341,8 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                 ".history.json" => json(&k.history),
                 _ => {
                     // Meshes are carried over now, outside the lock (it takes a while).
-                    let (composed, sources, colors) = (k.composed.clone(), k.sources.clone(), k.colors.clone());
+                    let (composed, sources, colors) =
+                        (k.composed.clone(), k.sources.clone(), k.colors.clone());
                     drop(results);
                     let sources: Vec<_> = sources.iter().map(|(s, f, r)| (s, f.as_deref(), *r)).collect();
                     let made = if kind == ".glb" {
