@@ -946,6 +946,11 @@ async function getJson(url, opts) {
   return j;
 }
 
+// Scenes above this many triangles draw a simplified copy while the camera moves.
+const LOD_TRIANGLES = 60000;
+// Grid of the simplified copy: cells per scene diagonal.
+const LOD_CELLS = 120;
+
 // One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
 class Viewer {
   constructor(canvas) {
@@ -962,6 +967,9 @@ class Viewer {
     this.scene.add(sun);
     this.controls = new OrbitControls(this.camera, canvas);
     this.controls.addEventListener('change', () => this.draw());
+    // While the camera moves, big scenes draw a coarser copy of their meshes (see `buildLod`).
+    this.controls.addEventListener('start', () => this.useLod(true));
+    this.controls.addEventListener('end', () => this.useLod(false));
     this.group = new THREE.Group();
     this.scene.add(this.group);
     this.meshes = [];
@@ -1020,6 +1028,7 @@ class Viewer {
     return hit ? hit.object.userData.part : null;
   }
   show(data, fit = true) {
+    for (const m of this.meshes) { m.userData.full?.dispose(); m.userData.lod?.dispose(); }
     for (const m of [...this.meshes, ...(this.outlines ?? [])]) { m.geometry.dispose(); m.material.dispose(); }
     this.group.clear();
     this.meshes = [];
@@ -1042,8 +1051,51 @@ class Viewer {
         this.outlines.push(edges);
       }
     }
+    this.buildLod();
     if (fit) this.fit();
     this.restyle();
+  }
+  // Level of detail: above LOD_TRIANGLES, each mesh gets a copy simplified by vertex
+  // clustering (vertices snapped to a grid of 1/LOD_CELLS of the scene's size and merged,
+  // collapsed triangles dropped), drawn while the camera moves; still views draw full detail.
+  buildLod() {
+    for (const m of this.meshes) { m.userData.full = m.geometry; m.userData.lod = null; }
+    const triangles = this.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
+    if (triangles <= LOD_TRIANGLES) return;
+    const box = new THREE.Box3().setFromObject(this.group);
+    const step = box.getSize(new THREE.Vector3()).length() / LOD_CELLS;
+    for (const m of this.meshes) {
+      const pos = m.geometry.attributes.position.array, idx = m.geometry.index.array;
+      const cell = new Map(), sums = [], remap = new Uint32Array(pos.length / 3);
+      for (let v = 0; v < pos.length / 3; v++) {
+        const key = Math.floor((pos[3 * v] - box.min.x) / step) + ',' + Math.floor((pos[3 * v + 1] - box.min.y) / step) + ',' + Math.floor((pos[3 * v + 2] - box.min.z) / step);
+        let c = cell.get(key);
+        if (c === undefined) { c = sums.length / 4; cell.set(key, c); sums.push(0, 0, 0, 0); }
+        sums[4 * c] += pos[3 * v]; sums[4 * c + 1] += pos[3 * v + 1]; sums[4 * c + 2] += pos[3 * v + 2]; sums[4 * c + 3]++;
+        remap[v] = c;
+      }
+      const positions = new Float32Array((sums.length / 4) * 3);
+      for (let c = 0; c < sums.length / 4; c++) for (let k = 0; k < 3; k++) positions[3 * c + k] = sums[4 * c + k] / sums[4 * c + 3];
+      const kept = [];
+      for (let t = 0; t < idx.length; t += 3) {
+        const [a, b, c] = [remap[idx[t]], remap[idx[t + 1]], remap[idx[t + 2]]];
+        if (a !== b && b !== c && a !== c) kept.push(a, b, c);
+      }
+      if (kept.length === 0) continue;
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+      g.setIndex(kept);
+      g.computeVertexNormals();
+      m.userData.lod = g;
+    }
+  }
+  useLod(on) {
+    let changed = false;
+    for (const m of this.meshes) {
+      const g = on && m.userData.lod ? m.userData.lod : m.userData.full;
+      if (g && m.geometry !== g) { m.geometry = g; changed = true; }
+    }
+    if (changed) this.draw();
   }
   fit() {
     const box = new THREE.Box3().setFromObject(this.group);

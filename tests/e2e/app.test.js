@@ -235,6 +235,9 @@ test('pick parts in 3D, compose, and read the download back', async () => {
     }
     const v = window.scoresViewers.result;
     v.show({ parts });
+    // As a drag does: the controls start (the coarse copy is drawn while moving), then end.
+    v.controls.dispatchEvent({ type: 'start' });
+    const moving = v.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
     const t = performance.now();
     const c = v.controls.target, p = v.camera.position;
     for (let i = 0; i < 60; i++) {
@@ -247,14 +250,24 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       const gl = v.renderer.getContext();
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
     }
-    return { triangles, fps: 60000 / (performance.now() - t) };
+    const fps = 60000 / (performance.now() - t);
+    v.controls.dispatchEvent({ type: 'end' });
+    const still = v.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
+    return { triangles, moving, still, fps };
   });
   timings.orbit_100k_triangles = big.triangles;
   timings.orbit_100k_fps = big.fps;
+  timings.orbit_100k_triangles_drawn_while_moving = big.moving;
   assert.ok(big.triangles >= 100000);
+  assert.equal(big.still, big.triangles, 'full detail when the camera stops');
+  assert.ok(big.moving < big.triangles, 'a coarser copy while it moves');
   // Frame rates are reported (timings.json), not asserted: they depend on the machine.
   console.log(`orbit: ${timings.orbit_fps.toFixed(1)} fps on ${timings.triangles_source_a} triangles, ` +
     `${big.fps.toFixed(1)} fps on ${big.triangles} triangles`);
   await page.screenshot({ path: join(out, '5-100k-triangles.png'), fullPage: true });
+  // What the coarse copy looks like (drawn while the camera moves).
+  await page.evaluate(() => window.scoresViewers.result.controls.dispatchEvent({ type: 'start' }));
+  await page.screenshot({ path: join(out, '6-100k-while-moving.png'), fullPage: true });
+  await page.evaluate(() => window.scoresViewers.result.controls.dispatchEvent({ type: 'end' }));
   await page.close();
 });
