@@ -47,7 +47,7 @@ fn main() -> anyhow::Result<()> {
                     (symmetry.apply(&placed[source].obb, 1).center - target).norm()
                         < 0.25 * p.truth.diagonal()
                 }
-                EditKind::Remove { .. } => false,
+                EditKind::Remove { .. } | EditKind::Support { .. } => false,
             };
             if let Some(k) = (0..edits.len()).find(|&k| lands(k)) {
                 near += 1;

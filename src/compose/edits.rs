@@ -29,6 +29,17 @@ pub enum EditKind {
         /// The reflection or rotation whose instance 1 is the new box.
         symmetry: Symmetry,
     },
+    /// Give each of `nodes` (the groups of legs resting on the ground on one side) its image
+    /// across `plane` as new parts: the legs a shape that tips over lacks (a seat on one
+    /// source's front legs whose rear legs went up into its back). A group that is a
+    /// reflection keeps it, the new legs beside the old inside it (as the datasets group four
+    /// legs); other legs get their partners as adjacent leaves.
+    Support {
+        /// The hierarchy nodes whose legs are mirrored.
+        nodes: Vec<NodeId>,
+        /// The plane mirroring them.
+        plane: Symmetry,
+    },
 }
 
 /// A proposed structural edit and how strongly the shape asks for it.
@@ -794,10 +805,331 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
             s.hierarchy = Some(nh.compacted());
             s
         }
+        EditKind::Support { ref nodes, plane } => {
+            let mut s = shape.clone();
+            let mut nh = h.clone();
+            let no = |why: &str| Error::invalid("structural edit", why.to_string());
+            for &at in nodes {
+                if at >= h.nodes.len() {
+                    return Err(no("no such node"));
+                }
+                // The datasets' legs: a reflection of one side's legs (front and rear under an
+                // adjacency node), never a reflection of a reflection. So the legs under the
+                // group's generator get mirrored partners beside them, inside the group.
+                let (inner, group) = match &h.nodes[at] {
+                    Node::Sym {
+                        child,
+                        symmetry,
+                        copies,
+                    } => (*child, Some((*symmetry, copies.clone()))),
+                    _ => (at, None),
+                };
+                let sub = Hierarchy {
+                    root: inner,
+                    nodes: h.nodes.clone(),
+                };
+                if sub
+                    .post_order()
+                    .iter()
+                    .any(|&k| matches!(sub.nodes[k], Node::Sym { .. }))
+                {
+                    return Err(no("the legs are a nested symmetry group"));
+                }
+                let mirror_of = |p: usize, parts: &mut Vec<Part>| {
+                    let original = &shape.parts[p];
+                    parts.push(Part {
+                        obb: plane.apply(&original.obb, 1),
+                        label: original.label.clone(),
+                        mesh: None,
+                        provenance: None,
+                    });
+                    parts.len() - 1
+                };
+                let generators = h.all_parts(inner);
+                let mut map = std::collections::HashMap::new();
+                for &p in &generators {
+                    let q = mirror_of(p, &mut s.parts);
+                    map.insert(p, q);
+                }
+                let mirrored = h.graft_into(inner, &mut nh, &|p| map.get(&p).copied().unwrap_or(p));
+                let kept = nh.push(h.nodes[inner].clone());
+                match group {
+                    None => {
+                        nh.nodes[at] = Node::Adj {
+                            left: kept,
+                            right: mirrored,
+                        };
+                    }
+                    Some((symmetry, copies)) => {
+                        let g = generators.len();
+                        if g == 0 || copies.len() % g != 0 {
+                            return Err(no("a symmetry group's copies do not match its generator"));
+                        }
+                        // Copies are listed instance by instance, in the generator's part order:
+                        // each instance's mirrored copies follow its own.
+                        let mut new_copies = Vec::with_capacity(2 * copies.len());
+                        for instance in copies.chunks(g) {
+                            new_copies.extend_from_slice(instance);
+                            for &c in instance {
+                                let q = mirror_of(c, &mut s.parts);
+                                new_copies.push(q);
+                            }
+                        }
+                        let child = nh.push(Node::Adj {
+                            left: kept,
+                            right: mirrored,
+                        });
+                        nh.nodes[at] = Node::Sym {
+                            child,
+                            symmetry,
+                            copies: new_copies,
+                        };
+                    }
+                }
+            }
+            s.hierarchy = Some(nh.compacted());
+            s
+        }
     };
     out.id = shape.id.clone();
     out.validate()?;
     Ok(out)
+}
+
+/// Ground groups this far (relative to the diagonal) on the near side of the plane at least
+/// are mirrored; closer, their image would land on them.
+const SUPPORT_NEAR_SIDE: f64 = 0.05;
+
+/// Shapes whose centre of mass lies at least this far (relative to the diagonal) outside the
+/// support polygon are completed.
+const SUPPORT_MIN_OVERHANG: f64 = 0.03;
+
+/// A leg ends at most this far (relative to the diagonal) above the top of the part it carries.
+const SUPPORT_LEG_RISE: f64 = 0.15;
+
+/// A leg is at least this many times taller than it is deep along the tipping direction.
+const SUPPORT_LEG_RATIO: f64 = 1.5;
+
+/// A support completion ([`EditKind::Support`]) for a shape whose centre of mass is not over
+/// its support polygon (corners within `ground_tolerance` of the diagonal of the lowest point,
+/// as [`crate::geom::support::support_with`] counts them): the legs resting on the ground
+/// (groups ending below the top of the part they carry), all on the side the shape tips away
+/// from, mirrored across a plane through the centre of the
+/// part they carry (the seat), or else through the centre of mass; the plane is normal to the
+/// tipping direction snapped to the shape's front-back axis (horizontal and perpendicular to
+/// its bilateral reflection plane). Legs are upright boxes touching the carried part, off the
+/// bilateral plane (a central column is not one of a pair); a shape without a bilateral
+/// reflection group gets none. Proposed only when the shape then stands and no image
+/// lands on an existing box; evidence 1 (the physics' verdict). A shape that stands, tips
+/// sideways, or rests on a group that spans the plane (a sled's runners, a swivel base) gets
+/// none.
+pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
+    use crate::geom::support::support_with;
+    let h = shape.hierarchy.as_ref()?;
+    let placed = shape.placed_boxes();
+    let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
+    // A shape barely off balance has its legs (box noise tips it); one missing a pair of legs
+    // tips far (cross merges: 8-25% of the diagonal).
+    if boxes.is_empty() || support_with(&boxes, ground_tolerance).margin > -SUPPORT_MIN_OVERHANG {
+        return None;
+    }
+    let diag = shape.diagonal().max(1e-12);
+    let floor = boxes.iter().map(|b| b.aabb().0.y).fold(f64::INFINITY, f64::min);
+    let on_ground: Vec<usize> = (0..boxes.len())
+        .filter(|&i| boxes[i].aabb().0.y <= floor + ground_tolerance * diag)
+        .collect();
+    let mass: f64 = boxes.iter().map(|b| b.volume()).sum::<f64>().max(1e-300);
+    let com = boxes.iter().map(|b| b.center * b.volume()).sum::<Vec3>() / mass;
+    let feet = on_ground.iter().map(|&i| boxes[i].center).sum::<Vec3>() / on_ground.len() as f64;
+    let tip = Vec3::new(com.x - feet.x, 0.0, com.z - feet.z);
+    if tip.norm() < 1e-9 * diag {
+        return None;
+    }
+    let (front, bilateral) = front_back_axis(h, &tip)?;
+    // Without a bilateral reflection there are no pairs of legs to complete (a swivel base).
+    bilateral?;
+    let n = if front.dot(&tip) >= 0.0 { front } else { -front };
+    // Tipping sideways is not a missing pair of front or rear legs.
+    if n.dot(&tip) < 0.5 * tip.norm() {
+        return None;
+    }
+    // The groups holding the ground boxes: each part's outermost symmetry group.
+    let parents = h.parents();
+    let mut nodes: Vec<NodeId> = Vec::new();
+    for &i in &on_ground {
+        let part = placed[i].part;
+        let mut at = leaf_of(h, part).or_else(|| {
+            (0..h.nodes.len())
+                .find(|&id| matches!(&h.nodes[id], Node::Sym { copies, .. } if copies.contains(&part)))
+        })?;
+        let mut up = parents[at];
+        while let Some(p) = up {
+            if matches!(h.nodes[p], Node::Sym { .. }) || h.under_explicit_copies(&parents, p) {
+                at = p;
+                up = parents[p];
+            } else {
+                break;
+            }
+        }
+        if !nodes.contains(&at) {
+            nodes.push(at);
+        }
+    }
+    let under = |id: NodeId| -> Vec<Obb> {
+        let sub = Shape {
+            hierarchy: Some(Hierarchy {
+                root: id,
+                nodes: h.nodes.clone(),
+            }),
+            ..shape.clone()
+        };
+        sub.placed_boxes().iter().map(|b| b.obb).collect()
+    };
+    let group_boxes: Vec<Obb> = nodes.iter().flat_map(|&id| under(id)).collect();
+    // A swivel base turns about its own axis; its legs are complete.
+    let turns = |id: NodeId| {
+        let sub = Hierarchy {
+            root: id,
+            nodes: h.nodes.clone(),
+        };
+        sub.post_order().iter().any(|&k| {
+            matches!(
+                sub.nodes[k],
+                Node::Sym {
+                    symmetry: Symmetry::Rotate { .. },
+                    ..
+                }
+            )
+        })
+    };
+    if nodes.iter().any(|&id| turns(id)) {
+        return None;
+    }
+    // The part the ground groups carry: the widest box touching them from above.
+    let tol = 0.02 * diag;
+    let carried = (0..boxes.len())
+        .filter(|&i| !on_ground.contains(&i) && !group_boxes.iter().any(|g| g == &boxes[i]))
+        .filter(|&i| {
+            group_boxes
+                .iter()
+                .any(|g| crate::geom::contact::box_distance(g, &boxes[i]) < tol)
+        })
+        .max_by(|&a, &b| {
+            let area = |i: usize| {
+                let (lo, hi) = boxes[i].aabb();
+                (hi.x - lo.x) * (hi.z - lo.z)
+            };
+            area(a).total_cmp(&area(b))
+        });
+    // Only legs are mirrored: groups that end at most a little above the part they carry
+    // (front legs often rise into the arms; a back panel reaching the floor is not a leg).
+    let carried = carried?;
+    let top = boxes[carried].aabb().1.y + SUPPORT_LEG_RISE * diag;
+    // A central column is not one of a pair of legs.
+    let on_the_midplane = |b: &Obb| match bilateral {
+        Some(Symmetry::Reflect { normal, point }) => {
+            normal.dot(&(b.center - point)).abs() < SUPPORT_NEAR_SIDE * diag
+        }
+        _ => false,
+    };
+    // Legs stand upright, taller than deep along the tipping direction (a runner on the floor
+    // or a slanted panel is not mirrored), and hold the part they carry (a swivel base's feet
+    // hold its column).
+    let leg_like = |b: &Obb| {
+        let (lo, hi) = b.aabb();
+        let extent = (0..3)
+            .map(|k| b.axes[k].dot(&n).abs() * b.lengths[k])
+            .sum::<f64>();
+        hi.y - lo.y >= SUPPORT_LEG_RATIO * extent
+            && hi.y <= top
+            && crate::geom::contact::box_distance(b, &boxes[carried]) < tol
+            && !on_the_midplane(b)
+    };
+    let (nodes, group_boxes): (Vec<NodeId>, Vec<Obb>) = {
+        let legs: Vec<NodeId> = nodes
+            .into_iter()
+            .filter(|&id| under(id).iter().all(leg_like))
+            .collect();
+        let boxes = legs.iter().flat_map(|&id| under(id)).collect();
+        (legs, boxes)
+    };
+    if nodes.is_empty() {
+        return None;
+    }
+    let points = [boxes[carried].center, com];
+    for point in points {
+        // Every leg group wholly on the near side, so its image lands on the far side.
+        if group_boxes
+            .iter()
+            .any(|g| n.dot(&(g.center - point)) > -SUPPORT_NEAR_SIDE * diag)
+        {
+            continue;
+        }
+        // Something under the seat on the far side already (a rear leg lifted off the floor,
+        // which grounding stretches): no legs are missing there.
+        let below = boxes[carried].aabb().0.y;
+        let far_side_taken = (0..boxes.len()).any(|i| {
+            i != carried
+                && !group_boxes.iter().any(|g| g == &boxes[i])
+                && boxes[i].center.y < below
+                && n.dot(&(boxes[i].center - point)) > SUPPORT_NEAR_SIDE * diag
+        });
+        if far_side_taken {
+            continue;
+        }
+        let plane = Symmetry::Reflect { normal: n, point };
+        let lands_on_a_part = group_boxes.iter().any(|g| {
+            let m = plane.apply(g, 1);
+            boxes.iter().any(|o| {
+                dissimilarity(&m, o) < TWIN_DISSIMILARITY || overlap_ratio(&m, o) > MIRROR_MAX_OVERLAP
+            })
+        });
+        if lands_on_a_part {
+            continue;
+        }
+        let edit = Edit {
+            kind: EditKind::Support {
+                nodes: nodes.clone(),
+                plane,
+            },
+            evidence: 1.0,
+        };
+        let Ok(trial) = apply(shape, &edit) else {
+            continue;
+        };
+        let after: Vec<Obb> = trial.placed_boxes().iter().map(|b| b.obb).collect();
+        if support_with(&after, ground_tolerance).stands {
+            return Some(edit);
+        }
+    }
+    None
+}
+
+/// The horizontal axis perpendicular to the shape's bilateral reflection plane (the reflection
+/// group with a horizontal normal covering the most parts), or without one the horizontal
+/// coordinate axis closest to `tip`; and that reflection.
+fn front_back_axis(h: &Hierarchy, tip: &Vec3) -> Option<(Vec3, Option<Symmetry>)> {
+    let bilateral = h
+        .post_order()
+        .into_iter()
+        .filter_map(|id| match h.nodes[id] {
+            Node::Sym {
+                symmetry: Symmetry::Reflect { normal, .. },
+                ..
+            } if normal.y.abs() < 0.3 => Some((h.all_parts(id).len(), h.nodes[id].clone())),
+            _ => None,
+        })
+        .max_by_key(|(count, _)| *count)
+        .and_then(|(_, node)| match node {
+            Node::Sym { symmetry, .. } => Some(symmetry),
+            _ => None,
+        });
+    let axis = match bilateral {
+        Some(Symmetry::Reflect { normal: b, .. }) => Vec3::new(-b.z, 0.0, b.x),
+        _ if tip.x.abs() >= tip.z.abs() => Vec3::new(1.0, 0.0, 0.0),
+        _ => Vec3::new(0.0, 0.0, 1.0),
+    };
+    (axis.norm() > 1e-9).then(|| (axis.normalize(), bilateral))
 }
 
 /// The hierarchy with the orbit of rotation `turn` through part `source` (instance 0) and the
@@ -1015,6 +1347,90 @@ mod tests {
         parts.extend(legs.iter().map(|&(x, z)| Part::from_obb(leg(x, z))));
         let h = Hierarchy::chain(parts.len());
         Shape::new("stool", parts, Some(h))
+    }
+
+    /// A chair (y up, bilateral plane x = 0, front +z) whose only legs are a mirrored front
+    /// pair: seat, a back rising from the seat's rear edge, `Sym(leg)` at z = `front_z`.
+    fn chair_on_front_legs(front_z: f64) -> Shape {
+        let parts = vec![
+            Part::from_obb(Obb::axis_aligned(
+                Vec3::new(0.0, 0.55, 0.0),
+                Vec3::new(0.6, 0.1, 0.6),
+            )),
+            Part::from_obb(Obb::axis_aligned(
+                Vec3::new(0.0, 1.0, -0.27),
+                Vec3::new(0.6, 0.8, 0.06),
+            )),
+            Part::from_obb(leg(-0.25, front_z)),
+        ];
+        let mut h = Hierarchy {
+            root: 0,
+            nodes: vec![],
+        };
+        let seat = h.push(Node::Leaf { part: 0 });
+        let back = h.push(Node::Leaf { part: 1 });
+        let leg = h.push(Node::Leaf { part: 2 });
+        let legs = h.push(Node::Sym {
+            child: leg,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::new(1.0, 0.0, 0.0),
+                point: Vec3::zeros(),
+            },
+            copies: vec![],
+        });
+        let upper = h.push(Node::Adj {
+            left: back,
+            right: seat,
+        });
+        h.root = h.push(Node::Adj {
+            left: legs,
+            right: upper,
+        });
+        Shape::new("front legs", parts, Some(h))
+    }
+
+    fn stands(s: &Shape) -> bool {
+        let boxes: Vec<Obb> = s.placed_boxes().iter().map(|b| b.obb).collect();
+        crate::geom::support::support_with(&boxes, 0.03).stands
+    }
+
+    #[test]
+    fn a_chair_on_its_front_legs_gets_rear_legs_mirrored_through_the_seat() {
+        let s = chair_on_front_legs(0.25);
+        assert!(!stands(&s), "the back tips it over");
+        let edit = propose_support(&s, 0.03).expect("a support completion");
+        let out = apply(&s, &edit).unwrap();
+        assert!(stands(&out));
+        // Four legs now, the new ones at the rear corners, still one bilateral group over a
+        // side's front and rear legs (the datasets' form).
+        assert_eq!(out.parts.len(), 4);
+        assert!(out.parts[3].provenance.is_none());
+        let placed: Vec<Obb> = out.placed_boxes().iter().map(|b| b.obb).collect();
+        assert_eq!(placed.len(), 6);
+        for (x, z) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+            assert!(
+                placed.iter().any(|b| b.corner_distance(&leg(x, z)) < 1e-9),
+                "no leg at ({x}, {z}): {placed:?}"
+            );
+        }
+        let h = out.hierarchy.as_ref().unwrap();
+        let nested = h.post_order().into_iter().any(|id| match &h.nodes[id] {
+            Node::Sym { child, .. } => matches!(h.nodes[*child], Node::Sym { .. }),
+            _ => false,
+        });
+        assert!(!nested, "{h:?}");
+    }
+
+    #[test]
+    fn no_support_completion_for_a_standing_chair_or_legs_on_the_midplane() {
+        let standing = stool(&CORNERS);
+        assert!(stands(&standing));
+        assert!(propose_support(&standing, 0.03).is_none());
+        // A central column in front of the seat's centre is not one of a pair of legs.
+        let mut column = chair_on_front_legs(0.25);
+        column.parts[2].obb.center.x = 0.0;
+        assert!(!stands(&column));
+        assert!(propose_support(&column, 0.03).is_none());
     }
 
     const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];

@@ -633,6 +633,18 @@ pub enum Change {
         /// The energy of the shape with the edit applied.
         energy: f64,
     },
+    /// The groups resting on the ground on one side mirrored to the other, so that a shape
+    /// that tipped over stands ([`super::edits::propose_support`]).
+    Supported {
+        /// Iteration that kept the change.
+        iteration: usize,
+        /// Groups mirrored.
+        groups: usize,
+        /// Boxes the mirrored groups added (implied symmetry instances).
+        added_boxes: usize,
+        /// The energy of the shape with the edit applied.
+        energy: f64,
+    },
     /// A substructure decoded anew by the synthesis decoder.
     Resynthesized {
         /// Iteration that kept the change.
@@ -656,6 +668,15 @@ impl std::fmt::Display for Change {
             } => write!(
                 f,
                 "iteration {iteration}: removed part {part} ({reason}), evidence {evidence:.2}, energy {energy:.3}"
+            ),
+            Change::Supported {
+                iteration,
+                groups,
+                added_boxes,
+                energy,
+            } => write!(
+                f,
+                "iteration {iteration}: mirrored {groups} group(s) resting on the ground ({added_boxes} boxes) so the shape stands, energy {energy:.3}"
             ),
             Change::Added {
                 iteration,
@@ -711,6 +732,8 @@ pub fn compose_observed(
     }
     let (mut removed, mut changes, mut log, mut history) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut resyntheses = 0;
+    // At most one support completion, outside the budget of structural changes.
+    let mut supported = false;
     let structure_pass =
         opts.structural_edits && opts.edits_on_input && opts.eta_threshold < 1.0 && opts.max_resyntheses > 0;
     for iteration in 0..opts.iterations + usize::from(structure_pass) {
@@ -730,11 +753,22 @@ pub fn compose_observed(
         let mut resynthesized = 0;
         if resyntheses < opts.max_resyntheses && opts.eta_threshold < 1.0 {
             if let Some(kept) = structural_change(model, &shape, &errors, opts, settle, iteration)? {
+                tracing::debug!(shape = %input.id, "{}", kept.change);
                 changes.push(kept.change);
                 shape = kept.shape;
                 removed.extend(kept.removed);
                 resyntheses += 1;
                 resynthesized = 1;
+                after = total_energy(model, &shape, &opts.energy)?.1;
+            }
+        }
+        if !supported && opts.structural_edits && opts.eta_threshold < 1.0 {
+            if let Some(kept) = support_step(model, &shape, opts, iteration)? {
+                tracing::debug!(shape = %input.id, "{}", kept.change);
+                changes.push(kept.change);
+                shape = kept.shape;
+                supported = true;
+                resynthesized += 1;
                 after = total_energy(model, &shape, &opts.energy)?.1;
             }
         }
@@ -882,6 +916,60 @@ fn adjust_step(
     }
 }
 
+/// The support completion of a shape that tips over ([`super::edits::propose_support`]),
+/// kept when no more boxes float and the physical terms of the energy (detachment and
+/// overhang) drop.
+fn support_step(
+    model: &dyn CompositionModel,
+    shape: &Shape,
+    opts: &ComposeOptions,
+    iteration: usize,
+) -> Result<Option<Kept>> {
+    if opts.energy.support <= 0.0 {
+        return Ok(None);
+    }
+    let Some(edit) = super::edits::propose_support(shape, opts.energy.ground_tolerance) else {
+        return Ok(None);
+    };
+    // Not re-attached: the mirrored legs meet the seat where their originals do.
+    let Ok(trial) = super::edits::apply(shape, &edit) else {
+        return Ok(None);
+    };
+    if opts.keep_contact && floating_boxes(&trial) > floating_boxes(shape) {
+        return Ok(None);
+    }
+    let (before, after) = (
+        super::energy::physical(shape, &opts.energy),
+        super::energy::physical(&trial, &opts.energy),
+    );
+    // The prior is not asked: it scores a chair's own rear legs put back this way as it scores
+    // the chair (mean internal error 0.744 against 0.719 on 200 test chairs,
+    // `examples/support_probe`), but raises new legs under a seat of another source by two to
+    // three times, plausible and implausible alike (see docs/results.md).
+    if after >= before {
+        return Ok(None);
+    }
+    let energy = total_energy(model, &trial, &opts.energy)?.1;
+    let groups = match &edit.kind {
+        super::edits::EditKind::Support { nodes, .. } => nodes.len(),
+        _ => 0,
+    };
+    let change = Change::Supported {
+        iteration,
+        groups,
+        added_boxes: trial
+            .placed_boxes()
+            .len()
+            .saturating_sub(shape.placed_boxes().len()),
+        energy,
+    };
+    Ok(Some(Kept {
+        shape: trial,
+        removed: vec![],
+        change,
+    }))
+}
+
 /// A structural change that was kept: the new shape, the input parts it took out, and what
 /// it was.
 struct Kept {
@@ -1003,6 +1091,7 @@ fn edit_candidates(
         proposed.extend(completions.into_iter().map(|e| (e, Duplicate)));
         proposed
     };
+
     let mut ranked: Vec<(f64, f64, Candidate)> = Vec::new();
     for (edit, reason) in proposed
         .into_iter()
@@ -1021,6 +1110,7 @@ fn edit_candidates(
         let energy = total_energy(model, &trial, &opts.energy)?.1;
         let evidence = edit.evidence;
         let (removed, change, bar, completes) = match edit.kind {
+            EditKind::Support { .. } => continue,
             // A twin is the geometry's own verdict; the prior is not asked.
             EditKind::Remove { part } => (
                 vec![shape.parts[part].clone()],
