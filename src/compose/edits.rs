@@ -900,10 +900,6 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
 /// are mirrored; closer, their image would land on them.
 const SUPPORT_NEAR_SIDE: f64 = 0.05;
 
-/// Shapes whose centre of mass lies at least this far (relative to the diagonal) outside the
-/// support polygon are completed.
-const SUPPORT_MIN_OVERHANG: f64 = 0.03;
-
 /// A leg ends at most this far (relative to the diagonal) above the top of the part it carries.
 const SUPPORT_LEG_RISE: f64 = 0.15;
 
@@ -919,7 +915,8 @@ const SUPPORT_LEG_RATIO: f64 = 1.5;
 /// tipping direction snapped to the shape's front-back axis (horizontal and perpendicular to
 /// its bilateral reflection plane). Legs are upright boxes touching the carried part, off the
 /// bilateral plane (a central column is not one of a pair); a shape without a bilateral
-/// reflection group gets none. Proposed only when the shape then stands and no image
+/// reflection group, or whose legs come from the same shape as the seat (by provenance), gets
+/// none. Proposed only when the shape then stands and no image
 /// lands on an existing box; evidence 1 (the physics' verdict). A shape that stands, tips
 /// sideways, or rests on a group that spans the plane (a sled's runners, a swivel base) gets
 /// none.
@@ -928,9 +925,7 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     let h = shape.hierarchy.as_ref()?;
     let placed = shape.placed_boxes();
     let boxes: Vec<Obb> = placed.iter().map(|b| b.obb).collect();
-    // A shape barely off balance has its legs (box noise tips it); one missing a pair of legs
-    // tips far (cross merges: 8-25% of the diagonal).
-    if boxes.is_empty() || support_with(&boxes, ground_tolerance).margin > -SUPPORT_MIN_OVERHANG {
+    if boxes.is_empty() || support_with(&boxes, ground_tolerance).stands {
         return None;
     }
     let diag = shape.diagonal().max(1e-12);
@@ -1056,6 +1051,17 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     if nodes.is_empty() {
         return None;
     }
+    // Legs of the seat's own shape are as that shape had them (a noisy or displaced copy of
+    // one chair tips, but lacks nothing): only legs from another source are completed.
+    let source_of = |p: usize| shape.parts[p].provenance.as_ref().map(|v| v.shape.as_str());
+    let seat_source = source_of(placed[carried].part)?;
+    let foreign = nodes
+        .iter()
+        .flat_map(|&id| h.all_parts(id))
+        .any(|p| source_of(p).is_some_and(|s| s != seat_source));
+    if !foreign {
+        return None;
+    }
     let points = [boxes[carried].center, com];
     for point in points {
         // Every leg group wholly on the near side, so its image lands on the far side.
@@ -1063,18 +1069,6 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
             .iter()
             .any(|g| n.dot(&(g.center - point)) > -SUPPORT_NEAR_SIDE * diag)
         {
-            continue;
-        }
-        // Something under the seat on the far side already (a rear leg lifted off the floor,
-        // which grounding stretches): no legs are missing there.
-        let below = boxes[carried].aabb().0.y;
-        let far_side_taken = (0..boxes.len()).any(|i| {
-            i != carried
-                && !group_boxes.iter().any(|g| g == &boxes[i])
-                && boxes[i].center.y < below
-                && n.dot(&(boxes[i].center - point)) > SUPPORT_NEAR_SIDE * diag
-        });
-        if far_side_taken {
             continue;
         }
         let plane = Symmetry::Reflect { normal: n, point };
@@ -1386,6 +1380,14 @@ mod tests {
             left: legs,
             right: upper,
         });
+        // Seat and back from chair a, the legs from chair b.
+        let mut parts = parts;
+        for (i, part) in parts.iter_mut().enumerate() {
+            part.provenance = Some(crate::structure::Provenance {
+                shape: if i < 2 { "a" } else { "b" }.to_string(),
+                part: i,
+            });
+        }
         Shape::new("front legs", parts, Some(h))
     }
 
@@ -1431,6 +1433,10 @@ mod tests {
         column.parts[2].obb.center.x = 0.0;
         assert!(!stands(&column));
         assert!(propose_support(&column, 0.03).is_none());
+        // A chair on its own front legs (one source shape) lacks nothing.
+        let mut own = chair_on_front_legs(0.25);
+        own.parts[2].provenance.as_mut().unwrap().shape = "a".to_string();
+        assert!(propose_support(&own, 0.03).is_none());
     }
 
     const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
