@@ -291,6 +291,15 @@ pub const STACK_GAP: f64 = 0.05;
 /// Slabs smaller than this (footprint diagonal relative to the shape diagonal) are details.
 pub const STACK_MIN_SIZE: f64 = 0.25;
 
+/// Stacked slabs narrower than this share of the other's width (middle side) do different jobs
+/// (a strip or rail along a seat, tilted onto it by noise, is not a second seat).
+pub const STACK_WIDTH_RATIO: f64 = 0.3;
+
+/// A slab thinner than this share of the other's thickness is a panel: such a pair is stacked
+/// only when the panel is sunk in the thick slab or lies wholly over a slab of at least half its
+/// footprint (a panel beside or along a seat of the same chair stays).
+pub const STACK_PANEL_RATIO: f64 = 0.2;
+
 /// Two parts of different sources that do one part's job: slabs (a seat, a back) lying on
 /// each other, thin axes parallel, within [`STACK_GAP`] of each other, the smaller footprint
 /// mostly over the larger (a chair's seat and the other chair's seat that came along with its
@@ -320,12 +329,16 @@ pub fn propose_stacked(
         .map(|p| leaf_of(h, p).is_some_and(|l| editable(h, &parents, l)))
         .collect();
     let diag = shape.diagonal().max(1e-12);
-    let slab = |b: &Obb| -> Option<(usize, f64)> {
+    let slab = |b: &Obb| -> Option<(usize, f64, f64, f64)> {
         let mut order = [0usize, 1, 2];
         order.sort_by(|&i, &j| b.lengths[i].total_cmp(&b.lengths[j]));
         let (t, m, l) = (b.lengths[order[0]], b.lengths[order[1]], b.lengths[order[2]]);
-        (t <= SLAB_THINNESS * m && (m * m + l * l).sqrt() >= STACK_MIN_SIZE * diag)
-            .then_some((order[0], m * l))
+        (t <= SLAB_THINNESS * m && (m * m + l * l).sqrt() >= STACK_MIN_SIZE * diag).then_some((
+            order[0],
+            m * l,
+            m,
+            t,
+        ))
     };
     let mut out = Vec::new();
     for p in 0..shape.parts.len() {
@@ -335,10 +348,24 @@ pub fn propose_stacked(
                 continue;
             }
             let (a, b) = (shape.parts[p].obb, shape.parts[q].obb);
-            let (Some((ta, area_a)), Some((tb, area_b))) = (slab(&a), slab(&b)) else {
+            let (Some((ta, area_a, width_a, thin_a)), Some((tb, area_b, width_b, thin_b))) =
+                (slab(&a), slab(&b))
+            else {
                 continue;
             };
+            if width_a.min(width_b) < STACK_WIDTH_RATIO * width_a.max(width_b) {
+                continue;
+            }
             let n = a.axes[ta];
+            // A panel against a much thicker slab: stacked only when sunk in the slab (its
+            // centre within the slab's thickness) or wholly over a slab of its own size.
+            let panel = thin_a.min(thin_b) < STACK_PANEL_RATIO * thin_a.max(thin_b);
+            let (thin, thick, thick_len) = if thin_a < thin_b {
+                (b, a, thin_a)
+            } else {
+                (a, b, thin_b)
+            };
+            let sunk = n.dot(&(thin.center - thick.center)).abs() < 0.5 * thick_len;
             if n.dot(&b.axes[tb]).abs() < 0.9 {
                 continue;
             }
@@ -356,6 +383,9 @@ pub fn propose_stacked(
                 covered *= (hi.min(h) - lo.max(-h)).max(0.0);
             }
             let evidence = (covered / area_a.min(area_b).max(1e-12)).min(1.0);
+            if panel && !sunk && (evidence < 0.95 || area_a.min(area_b) < 0.5 * area_a.max(area_b)) {
+                continue;
+            }
             for part in [p, q] {
                 if removable[part] {
                     out.push(Edit {
@@ -1937,5 +1967,45 @@ mod tests {
         .unwrap();
         assert_eq!(out.parts.len(), 5);
         assert_eq!(out.parts[..], stool(&CORNERS).parts[..]);
+    }
+
+    /// Source 0: a stool (seat 0.6 x 0.1 x 0.6 at y 0.55); source 1: one slab `other`.
+    fn seat_and_slab(other: Obb) -> Vec<usize> {
+        let mut s = stool(&CORNERS);
+        s.parts.push(Part::from_obb(other));
+        let h = s.hierarchy.as_mut().unwrap();
+        let l = h.push(Node::Leaf { part: 5 });
+        h.root = h.push(Node::Adj {
+            left: h.root,
+            right: l,
+        });
+        let source_of = [0, 0, 0, 0, 0, 1];
+        let mut removed: Vec<usize> = propose_stacked(&s, Some(&source_of), &|_, _| false)
+            .iter()
+            .filter_map(|e| match e.kind {
+                EditKind::Remove { part } => Some(part),
+                _ => None,
+            })
+            .collect();
+        removed.dedup();
+        removed
+    }
+
+    #[test]
+    fn a_second_seat_is_stacked_but_a_rail_or_a_panel_beside_the_seat_is_not() {
+        // Another chair's seat lying on this one: either may go.
+        let seat = Obb::axis_aligned(Vec3::new(0.02, 0.64, 0.0), Vec3::new(0.55, 0.08, 0.58));
+        assert_eq!(seat_and_slab(seat), vec![0, 5]);
+        // A thin plate of the other chair's size sunk in the seat, or lying wholly on it.
+        let plate = Obb::axis_aligned(Vec3::new(0.0, 0.57, 0.0), Vec3::new(0.5, 0.01, 0.5));
+        assert_eq!(seat_and_slab(plate), vec![0, 5]);
+        let plate = Obb::axis_aligned(Vec3::new(0.0, 0.605, 0.0), Vec3::new(0.5, 0.01, 0.5));
+        assert_eq!(seat_and_slab(plate), vec![0, 5]);
+        // A rail along the seat, a fifth of its width: a different job.
+        let rail = Obb::axis_aligned(Vec3::new(0.0, 0.62, 0.2), Vec3::new(0.6, 0.03, 0.12));
+        assert!(seat_and_slab(rail).is_empty());
+        // A thin panel on the seat, half over its edge: a panel of the same chair, not a seat.
+        let panel = Obb::axis_aligned(Vec3::new(0.25, 0.605, 0.0), Vec3::new(0.5, 0.01, 0.5));
+        assert!(seat_and_slab(panel).is_empty());
     }
 }
