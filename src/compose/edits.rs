@@ -360,12 +360,7 @@ pub fn propose_stacked(
             // A panel against a much thicker slab: stacked only when sunk in the slab (its
             // centre within the slab's thickness) or wholly over a slab of its own size.
             let panel = thin_a.min(thin_b) < STACK_PANEL_RATIO * thin_a.max(thin_b);
-            let (thin, thick, thick_len) = if thin_a < thin_b {
-                (b, a, thin_a)
-            } else {
-                (a, b, thin_b)
-            };
-            let sunk = n.dot(&(thin.center - thick.center)).abs() < 0.5 * thick_len;
+            let sunk = n.dot(&(b.center - a.center)).abs() < 0.5 * thin_a.max(thin_b);
             if n.dot(&b.axes[tb]).abs() < 0.9 {
                 continue;
             }
@@ -2001,6 +1996,11 @@ mod tests {
         assert_eq!(seat_and_slab(plate), vec![0, 5]);
         let plate = Obb::axis_aligned(Vec3::new(0.0, 0.605, 0.0), Vec3::new(0.5, 0.01, 0.5));
         assert_eq!(seat_and_slab(plate), vec![0, 5]);
+        // A small plate counts only when sunk in the seat.
+        let small = Obb::axis_aligned(Vec3::new(0.0, 0.57, 0.0), Vec3::new(0.3, 0.01, 0.3));
+        assert_eq!(seat_and_slab(small), vec![0, 5]);
+        let small = Obb::axis_aligned(Vec3::new(0.0, 0.605, 0.0), Vec3::new(0.3, 0.01, 0.3));
+        assert!(seat_and_slab(small).is_empty());
         // A rail along the seat, a fifth of its width: a different job.
         let rail = Obb::axis_aligned(Vec3::new(0.0, 0.62, 0.2), Vec3::new(0.6, 0.03, 0.12));
         assert!(seat_and_slab(rail).is_empty());
