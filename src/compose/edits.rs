@@ -940,9 +940,9 @@ const SUPPORT_LEG_RATIO: f64 = 1.5;
 /// tipping direction snapped to the shape's front-back axis (horizontal and perpendicular to
 /// its bilateral reflection plane). Legs are upright boxes touching the carried part, off the
 /// bilateral plane (a central column is not one of a pair); a shape without a bilateral
-/// reflection group, or whose legs come from the same shape as the seat (by provenance), gets
-/// none. Proposed only when the shape then stands and no image
-/// lands on an existing box; evidence 1 (the physics' verdict). A shape that stands, tips
+/// reflection group, or made of parts of one source shape only (by provenance), gets none.
+/// Proposed only when the shape then stands and no image lands on an existing box; evidence 1
+/// (the physics' verdict). A shape that stands, tips
 /// sideways, or rests on a group that spans the plane (a sled's runners, a swivel base) gets
 /// none.
 pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
@@ -1076,15 +1076,13 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     if nodes.is_empty() {
         return None;
     }
-    // Legs of the seat's own shape are as that shape had them (a noisy or displaced copy of
-    // one chair tips, but lacks nothing): only legs from another source are completed.
+    // A noisy or displaced copy of one chair tips, but lacks nothing: only a merge of parts of
+    // two or more source shapes is completed (the legs of either: a cut may leave a chair its
+    // front legs alone).
     let source_of = |p: usize| shape.parts[p].provenance.as_ref().map(|v| v.shape.as_str());
     let seat_source = source_of(placed[carried].part)?;
-    let foreign = nodes
-        .iter()
-        .flat_map(|&id| h.all_parts(id))
-        .any(|p| source_of(p).is_some_and(|s| s != seat_source));
-    if !foreign {
+    let merged = (0..shape.parts.len()).any(|p| source_of(p).is_some_and(|s| s != seat_source));
+    if !merged {
         return None;
     }
     let points = [boxes[carried].center, com];
@@ -1458,10 +1456,13 @@ mod tests {
         column.parts[2].obb.center.x = 0.0;
         assert!(!stands(&column));
         assert!(propose_support(&column, 0.03).is_none());
-        // A chair on its own front legs (one source shape) lacks nothing.
+        // A chair on its own front legs (one source shape) lacks nothing...
         let mut own = chair_on_front_legs(0.25);
         own.parts[2].provenance.as_mut().unwrap().shape = "a".to_string();
         assert!(propose_support(&own, 0.03).is_none());
+        // ... but a merge that kept the seat's own front legs and dropped its rear ones does.
+        own.parts[1].provenance.as_mut().unwrap().shape = "b".to_string();
+        assert!(propose_support(&own, 0.03).is_some());
     }
 
     const CORNERS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
