@@ -234,6 +234,18 @@ fn editable(h: &Hierarchy, parents: &[Option<NodeId>], leaf: NodeId) -> bool {
         && !matches!(parents[leaf].map(|p| &h.nodes[p]), Some(Node::Sym { .. }))
 }
 
+/// The outermost group above `id` it belongs to: climbs while the parent is a symmetry group or
+/// lies under explicit copies.
+fn outermost_group(h: &Hierarchy, parents: &[Option<NodeId>], mut id: NodeId) -> NodeId {
+    while let Some(p) = parents[id] {
+        if !(matches!(h.nodes[p], Node::Sym { .. }) || h.under_explicit_copies(parents, p)) {
+            break;
+        }
+        id = p;
+    }
+    id
+}
+
 fn leaf_of(h: &Hierarchy, part: usize) -> Option<NodeId> {
     let parents = h.parents();
     (0..h.nodes.len()).find(|&id| {
@@ -808,15 +820,7 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
                 join_sibling_group(&mut nh, at, &boxes, shape.diagonal());
             } else {
                 // Climb to the outermost group the source belongs to.
-                let mut up = parents[at];
-                while let Some(p) = up {
-                    if matches!(h.nodes[p], Node::Sym { .. }) || h.under_explicit_copies(&parents, p) {
-                        at = p;
-                        up = parents[p];
-                    } else {
-                        break;
-                    }
-                }
+                at = outermost_group(h, &parents, at);
                 if matches!(h.nodes[at], Node::Leaf { .. }) && h.under_explicit_copies(&parents, at) {
                     return Err(Error::invalid("structural edit", "no place for the new part"));
                 }
@@ -849,14 +853,9 @@ pub fn apply(shape: &Shape, edit: &Edit) -> Result<Shape> {
                     } => (*child, Some((*symmetry, copies.clone()))),
                     _ => (at, None),
                 };
-                let sub = Hierarchy {
-                    root: inner,
-                    nodes: h.nodes.clone(),
-                };
-                if sub
-                    .post_order()
+                if h.post_order_from(inner)
                     .iter()
-                    .any(|&k| matches!(sub.nodes[k], Node::Sym { .. }))
+                    .any(|&k| matches!(h.nodes[k], Node::Sym { .. }))
                 {
                     return Err(no("the legs are a nested symmetry group"));
                 }
@@ -965,9 +964,8 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     if tip.norm() < 1e-9 * diag {
         return None;
     }
-    let (front, bilateral) = front_back_axis(h, &tip)?;
     // Without a bilateral reflection there are no pairs of legs to complete (a swivel base).
-    bilateral?;
+    let (front, bilateral) = front_back_axis(h)?;
     let n = if front.dot(&tip) >= 0.0 { front } else { -front };
     // Tipping sideways is not a missing pair of front or rear legs.
     if n.dot(&tip) < 0.5 * tip.norm() {
@@ -978,43 +976,22 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     let mut nodes: Vec<NodeId> = Vec::new();
     for &i in &on_ground {
         let part = placed[i].part;
-        let mut at = leaf_of(h, part).or_else(|| {
+        let at = leaf_of(h, part).or_else(|| {
             (0..h.nodes.len())
                 .find(|&id| matches!(&h.nodes[id], Node::Sym { copies, .. } if copies.contains(&part)))
         })?;
-        let mut up = parents[at];
-        while let Some(p) = up {
-            if matches!(h.nodes[p], Node::Sym { .. }) || h.under_explicit_copies(&parents, p) {
-                at = p;
-                up = parents[p];
-            } else {
-                break;
-            }
-        }
+        let at = outermost_group(h, &parents, at);
         if !nodes.contains(&at) {
             nodes.push(at);
         }
     }
-    let under = |id: NodeId| -> Vec<Obb> {
-        let sub = Shape {
-            hierarchy: Some(Hierarchy {
-                root: id,
-                nodes: h.nodes.clone(),
-            }),
-            ..shape.clone()
-        };
-        sub.placed_boxes().iter().map(|b| b.obb).collect()
-    };
+    let under = |id: NodeId| -> Vec<Obb> { shape.placed_boxes_under(id).iter().map(|b| b.obb).collect() };
     let group_boxes: Vec<Obb> = nodes.iter().flat_map(|&id| under(id)).collect();
     // A swivel base turns about its own axis; its legs are complete.
     let turns = |id: NodeId| {
-        let sub = Hierarchy {
-            root: id,
-            nodes: h.nodes.clone(),
-        };
-        sub.post_order().iter().any(|&k| {
+        h.post_order_from(id).iter().any(|&k| {
             matches!(
-                sub.nodes[k],
+                h.nodes[k],
                 Node::Sym {
                     symmetry: Symmetry::Rotate { .. },
                     ..
@@ -1047,7 +1024,7 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
     let top = boxes[carried].aabb().1.y + SUPPORT_LEG_RISE * diag;
     // A central column is not one of a pair of legs.
     let on_the_midplane = |b: &Obb| match bilateral {
-        Some(Symmetry::Reflect { normal, point }) => {
+        Symmetry::Reflect { normal, point } => {
             normal.dot(&(b.center - point)).abs() < SUPPORT_NEAR_SIDE * diag
         }
         _ => false,
@@ -1123,29 +1100,25 @@ pub fn propose_support(shape: &Shape, ground_tolerance: f64) -> Option<Edit> {
 }
 
 /// The horizontal axis perpendicular to the shape's bilateral reflection plane (the reflection
-/// group with a horizontal normal covering the most parts), or without one the horizontal
-/// coordinate axis closest to `tip`; and that reflection.
-fn front_back_axis(h: &Hierarchy, tip: &Vec3) -> Option<(Vec3, Option<Symmetry>)> {
+/// group with a horizontal normal covering the most parts), and that reflection; `None` without
+/// one.
+fn front_back_axis(h: &Hierarchy) -> Option<(Vec3, Symmetry)> {
     let bilateral = h
         .post_order()
         .into_iter()
         .filter_map(|id| match h.nodes[id] {
             Node::Sym {
-                symmetry: Symmetry::Reflect { normal, .. },
+                symmetry: symmetry @ Symmetry::Reflect { normal, .. },
                 ..
-            } if normal.y.abs() < 0.3 => Some((h.all_parts(id).len(), h.nodes[id].clone())),
+            } if normal.y.abs() < 0.3 => Some((h.all_parts(id).len(), symmetry)),
             _ => None,
         })
-        .max_by_key(|(count, _)| *count)
-        .and_then(|(_, node)| match node {
-            Node::Sym { symmetry, .. } => Some(symmetry),
-            _ => None,
-        });
-    let axis = match bilateral {
-        Some(Symmetry::Reflect { normal: b, .. }) => Vec3::new(-b.z, 0.0, b.x),
-        _ if tip.x.abs() >= tip.z.abs() => Vec3::new(1.0, 0.0, 0.0),
-        _ => Vec3::new(0.0, 0.0, 1.0),
+        .max_by_key(|(count, _)| *count)?
+        .1;
+    let Symmetry::Reflect { normal: b, .. } = bilateral else {
+        return None;
     };
+    let axis = Vec3::new(-b.z, 0.0, b.x);
     (axis.norm() > 1e-9).then(|| (axis.normalize(), bilateral))
 }
 

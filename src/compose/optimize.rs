@@ -765,11 +765,13 @@ pub fn compose_observed(
         if !supported && opts.structural_edits && opts.eta_threshold < 1.0 {
             if let Some(kept) = support_step(model, &shape, opts, iteration)? {
                 tracing::debug!(shape = %input.id, "{}", kept.change);
+                if let Change::Supported { energy, .. } = kept.change {
+                    after = energy;
+                }
                 changes.push(kept.change);
                 shape = kept.shape;
                 supported = true;
                 resynthesized += 1;
-                after = total_energy(model, &shape, &opts.energy)?.1;
             }
         }
         log.push(IterationLog {
@@ -1091,7 +1093,6 @@ fn edit_candidates(
         proposed.extend(completions.into_iter().map(|e| (e, Duplicate)));
         proposed
     };
-
     let mut ranked: Vec<(f64, f64, Candidate)> = Vec::new();
     for (edit, reason) in proposed
         .into_iter()

@@ -313,8 +313,13 @@ impl Hierarchy {
 
     /// Node ids children-before-parents (left subtree, right subtree, node).
     pub fn post_order(&self) -> Vec<NodeId> {
-        let mut out = Vec::with_capacity(self.nodes.len());
-        let mut stack = vec![(self.root, false)];
+        self.post_order_from(self.root)
+    }
+
+    /// [`Hierarchy::post_order`] of the subtree under `id`.
+    pub fn post_order_from(&self, id: NodeId) -> Vec<NodeId> {
+        let mut out = Vec::new();
+        let mut stack = vec![(id, false)];
         while let Some((id, expanded)) = stack.pop() {
             if expanded {
                 out.push(id);

@@ -75,6 +75,16 @@ pub struct PlacedBox {
     pub instance: u32,
 }
 
+impl From<Instance> for PlacedBox {
+    fn from(i: Instance) -> Self {
+        PlacedBox {
+            obb: i.obb,
+            part: i.part,
+            instance: i.instance,
+        }
+    }
+}
+
 /// A part's mesh path must stay inside the shape file's folder: relative, without `..`, and
 /// naming an OBJ file (so no file elsewhere on the system is read through a shape file).
 pub fn check_mesh_path(mesh: &str) -> std::result::Result<(), &'static str> {
@@ -283,26 +293,36 @@ impl Shape {
     /// [`Hierarchy::all_parts`] order for the parts. Parts realised as explicit symmetry copies
     /// (at any depth) appear once, as themselves, with instance 0. Nested implied groups compose.
     pub fn placed_boxes(&self) -> Vec<PlacedBox> {
-        self.instances()
-            .into_iter()
-            .map(|i| PlacedBox {
-                obb: i.obb,
-                part: i.part,
-                instance: i.instance,
-            })
-            .collect()
+        self.instances().into_iter().map(PlacedBox::from).collect()
     }
 
-    /// [`Shape::placed_boxes`] with the exact symmetry map of each copy (what meshes need:
-    /// unlike the box-to-box map, it keeps mirror copies mirrored).
-    pub fn instances(&self) -> Vec<Instance> {
-        let own = |part: usize| Instance {
+    /// [`Shape::placed_boxes`] of the substructure under node `id` of the shape's hierarchy
+    /// (empty without one).
+    pub fn placed_boxes_under(&self, id: NodeId) -> Vec<PlacedBox> {
+        match &self.hierarchy {
+            Some(h) if id < h.nodes.len() => instances_under(h, id, &|p| self.own_instance(p))
+                .into_iter()
+                .map(PlacedBox::from)
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Part `part` as itself: instance 0, the identity map.
+    fn own_instance(&self, part: usize) -> Instance {
+        Instance {
             part,
             instance: 0,
             obb: self.parts[part].obb,
             linear: Matrix3::identity(),
             offset: Vec3::zeros(),
-        };
+        }
+    }
+
+    /// [`Shape::placed_boxes`] with the exact symmetry map of each copy (what meshes need:
+    /// unlike the box-to-box map, it keeps mirror copies mirrored).
+    pub fn instances(&self) -> Vec<Instance> {
+        let own = |part: usize| self.own_instance(part);
         match &self.hierarchy {
             None => (0..self.parts.len()).map(own).collect(),
             Some(h) => instances_under(h, h.root, &own),
