@@ -18,6 +18,9 @@ use std::sync::Mutex;
 /// Results kept for download (oldest dropped first).
 const KEPT_RESULTS: usize = 16;
 
+/// Shape pictures kept for the gallery (about 20 kB each; the cache starts over when full).
+const KEPT_THUMBNAILS: usize = 512;
+
 /// A kept result: its number, the before/after picture (PNG bytes) and the composed shape (JSON).
 struct Kept {
     n: u64,
@@ -46,6 +49,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         "/assets/jsm/controls/OrbitControls.js",
         "text/javascript; charset=utf-8",
         include_bytes!("assets/jsm/controls/OrbitControls.js"),
+    ),
+    (
+        "/assets/jsm/controls/TransformControls.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("assets/jsm/controls/TransformControls.js"),
     ),
     (
         "/assets/THREE-LICENSE",
@@ -94,6 +102,8 @@ pub struct State {
     folders: Vec<Option<std::path::PathBuf>>,
     by_id: HashMap<String, usize>,
     results: Mutex<Results>,
+    /// Gallery pictures drawn so far, by shape index.
+    thumbnails: Mutex<HashMap<usize, Vec<u8>>>,
 }
 
 impl State {
@@ -131,6 +141,7 @@ impl State {
             folders,
             by_id,
             results: Mutex::new(Results::default()),
+            thumbnails: Mutex::new(HashMap::new()),
         })
     }
 
@@ -295,11 +306,22 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                     })).collect::<Vec<_>>(),
                 })),
                 "png" => {
+                    let index = state.by_id[&shape.id];
+                    if let Some(png) = state.thumbnails.lock().expect("thumbnails lock").get(&index) {
+                        return Reply::png(png.clone());
+                    }
                     let mut item = RenderItem::new(shape, folder);
                     item.colors = Some(part_colors(shape, &ColorBy::Part));
                     item.caption = Some(shape.id.clone());
                     match picture(&[item], vec![View::ThreeQuarter], 320, 280) {
-                        Ok(b) => Reply::png(b),
+                        Ok(b) => {
+                            let mut kept = state.thumbnails.lock().expect("thumbnails lock");
+                            if kept.len() >= KEPT_THUMBNAILS {
+                                kept.clear();
+                            }
+                            kept.insert(index, b.clone());
+                            Reply::png(b)
+                        }
                         Err(e) => Reply::error(500, &e.to_string()),
                     }
                 }
@@ -899,15 +921,35 @@ const PAGE: &str = r##"<!doctype html>
 <style>
 body { font-family: sans-serif; margin: 1em 2em; color: #222; }
 .row { display: flex; gap: 1.5em; flex-wrap: wrap; align-items: flex-start; }
-.src { border: 1px solid #ccc; padding: 0.8em; border-radius: 6px; width: 380px; }
+.src { border: 1px solid #ccc; padding: 0.8em; border-radius: 6px; width: 360px; }
 .src h2 { margin: 0 0 0.4em 0; font-size: 1.1em; }
-.view { width: 380px; height: 320px; display: block; margin: 0.4em 0; border: 1px solid #eee; cursor: pointer; }
+.view { width: 360px; height: 320px; display: block; margin: 0.4em 0; border: 1px solid #eee; cursor: pointer; }
 .parts label { display: inline-block; margin: 2px 6px 2px 0; }
 .sw { display: inline-block; width: 0.9em; height: 0.9em; vertical-align: middle; border: 1px solid #555; }
 .filter { width: 8em; }
+.gallery { display: flex; gap: 4px; overflow-x: auto; height: 80px; margin-top: 0.4em; }
+.gallery img { width: 80px; height: 70px; flex: none; border: 2px solid transparent; border-radius: 4px; cursor: pointer; background: #fafafa; object-fit: contain; }
+.gallery img.on { border-color: #0072b2; }
 #result img { max-width: 100%; }
+button.mode { margin-right: 2px; }
+button.mode.on { background: #0072b2; color: white; border: 1px solid #005080; }
 pre { background: #f5f5f5; padding: 0.6em; white-space: pre-wrap; }
 </style>
+<script>
+// Started before three.js loads and the 3D views start: the shape list and the two shapes
+// first shown (the URL's, or the first two), so the page is ready sooner. The module takes
+// each answer once (`takePrefetched`); later requests go to the server.
+window.scoresPrefetched = new Map();
+(() => {
+  const get = url => { const p = fetch(url); window.scoresPrefetched.set(url, p); return p; };
+  get('/api/shapes').then(r => r.ok ? r.clone().json() : null).then(shapes => {
+    if (!shapes || shapes.length === 0) return;
+    let ids = [shapes[0].id, shapes[Math.min(1, shapes.length - 1)].id];
+    try { if (location.hash.length > 1) { const s = JSON.parse(decodeURIComponent(location.hash.slice(1))); ids = [s.a, s.b]; } } catch (e) { /* the module reports it */ }
+    for (const id of new Set(ids)) for (const kind of ['shape', 'mesh']) get('/api/' + kind + '/' + encodeURIComponent(id) + '.json');
+  }).catch(() => { /* the module asks again and reports it */ });
+})();
+</script>
 <script type="importmap">{"imports": {"three": "/assets/three.module.min.js", "three/addons/": "/assets/jsm/"}}</script>
 </head>
 <body>
@@ -915,16 +957,19 @@ pre { background: #f5f5f5; padding: 0.6em; white-space: pre-wrap; }
 <p>Pick a shape for each source, click parts in the 3D views to take or leave them (or tick them
 below), and compose. Drag to orbit, wheel to zoom, right-drag to pan. Taken parts keep their
 colour, the rest turn grey. Until you compose, the result view shows the assembly (the taken
-parts placed as composition starts them); drag source B's parts there to place B roughly.
-In the result source A is red, B green, added parts blue.</p>
+parts placed as composition starts them); drag source B's parts there to place B roughly, or
+use the gizmo on B (move, turn about the up axis, scale). Linked views turn together. In the
+result source A is red, B green, added parts blue.</p>
 <div class="row">
-  <div class="src" id="srcA"><h2>Source A</h2><input class="filter" placeholder="search"> <select></select>
+  <div class="src" id="srcA"><h2>Source A</h2><input class="filter" placeholder="search"> <select></select><div class="gallery"></div>
     <canvas class="view"></canvas><div class="parts"></div></div>
-  <div class="src" id="srcB"><h2>Source B</h2><input class="filter" placeholder="search"> <select></select>
+  <div class="src" id="srcB"><h2>Source B</h2><input class="filter" placeholder="search"> <select></select><div class="gallery"></div>
     <canvas class="view"></canvas><div class="parts"></div></div>
   <div class="src" id="res"><h2>Result</h2><canvas class="view"></canvas>
+    <div>place B: <button id="gMove" class="mode">move</button><button id="gTurn" class="mode">turn</button><button id="gScale" class="mode">scale</button>
+     &nbsp; <label title="orbiting one view turns the others the same way"><input type="checkbox" id="link" checked> link views</label></div>
     <div>iteration <input id="frame" type="range" min="0" max="0" value="0" style="width: 14em"> <span id="frameLabel"></span></div>
-    <canvas id="energy" width="380" height="120"></canvas>
+    <canvas id="energy" width="360" height="120"></canvas>
     <div id="summary">Compose to see the result here, replayed iteration by iteration.</div></div>
 </div>
 <p>eta_T <input id="eta" type="number" value="0.7" min="0" max="1" step="0.05">
@@ -939,8 +984,15 @@ In the result source A is red, B green, added parts blue.</p>
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
+// A prefetched answer to a GET of `url`, taken once (null when there is none).
+function takePrefetched(url) {
+  const p = window.scoresPrefetched.get(url);
+  window.scoresPrefetched.delete(url);
+  return p ?? null;
+}
+
 async function getJson(url, opts) {
-  const r = await fetch(url, opts);
+  const r = await ((!opts && takePrefetched(url)) || fetch(url, opts));
   const j = await r.json();
   if (!r.ok) throw new Error(j.error || r.status);
   return j;
@@ -966,7 +1018,10 @@ class Viewer {
     sun.position.set(2, 3, 2.5);
     this.scene.add(sun);
     this.controls = new OrbitControls(this.camera, canvas);
-    this.controls.addEventListener('change', () => this.draw());
+    // Linked views follow this one's camera (see `linkViews`).
+    this.onCameraChange = null;
+    this.following = false;
+    this.controls.addEventListener('change', () => { if (this.following) return; this.draw(); this.onCameraChange?.(this); });
     // While the camera moves, big scenes draw a coarser copy of their meshes (see `buildLod`).
     this.controls.addEventListener('start', () => this.useLod(true));
     this.controls.addEventListener('end', () => this.useLod(false));
@@ -977,16 +1032,20 @@ class Viewer {
     this.onPick = null;
     this.styleOf = null;
     let down = null;
-    // A drag that starts on a draggable part moves it in the view plane (see `draggable`).
+    // A drag that starts on a draggable part moves the object `draggable(part)` gives in the
+    // view plane. A gizmo (TransformControls) set in `gizmo` takes the pointer first.
     this.draggable = null;
+    this.gizmo = null;
     this.onDragEnd = null;
     let drag = null;
     canvas.addEventListener('pointerdown', e => {
+      if (this.gizmo && this.gizmo.object && this.gizmo.axis !== null) { down = null; return; }
       down = [e.clientX, e.clientY];
       const hit = this.hitAt(e);
-      if (hit && this.draggable && this.draggable(hit.object.userData.part)) {
+      const object = hit && this.draggable ? this.draggable(hit.object.userData.part) : null;
+      if (object) {
         const normal = this.camera.getWorldDirection(new THREE.Vector3());
-        drag = { plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, hit.point), from: hit.point.clone(), by: new THREE.Vector3() };
+        drag = { object, start: object.position.clone(), plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, hit.point), from: hit.point.clone(), by: new THREE.Vector3() };
         this.controls.enabled = false;
       }
     });
@@ -1006,7 +1065,7 @@ class Viewer {
         const at = new THREE.Vector3();
         if (this.rayAt(e).ray.intersectPlane(drag.plane, at)) {
           drag.by.copy(at).sub(drag.from);
-          for (const m of this.meshes) if (this.draggable(m.userData.part)) m.position.copy(drag.by);
+          drag.object.position.copy(drag.start).add(drag.by);
           this.draw();
         }
         return;
@@ -1028,6 +1087,8 @@ class Viewer {
     return hit ? hit.object.userData.part : null;
   }
   show(data, fit = true) {
+    // The gizmo's object goes with the old meshes (the assembly attaches it again).
+    if (this.gizmo) { this.gizmo.detach(); this.pivot = null; }
     for (const m of this.meshes) { m.userData.full?.dispose(); m.userData.lod?.dispose(); }
     for (const m of [...this.meshes, ...(this.outlines ?? [])]) { m.geometry.dispose(); m.material.dispose(); }
     this.group.clear();
@@ -1166,8 +1227,16 @@ async function fill(src, id, picks) {
   src.viewer.onPick = part => { if (src.picked.has(part)) src.picked.delete(part); else src.picked.add(part); syncTicks(src); };
   src.viewer.show(mesh);
   src.mesh = mesh;
+  for (const img of src.box.querySelectorAll('.gallery img')) img.classList.toggle('on', img.dataset.id === id);
   src.info = s;
   syncTicks(src);
+}
+
+// Gallery pictures load once the page is ready (they would compete with the views' data).
+let galleryOn = false;
+function showGallery() {
+  galleryOn = true;
+  for (const img of document.querySelectorAll('.gallery img')) if (!img.src) img.src = img.dataset.src;
 }
 
 // The assembly as composition starts it: each source's taken parts with the centre of its
@@ -1184,31 +1253,115 @@ function showAssembly(fit) {
   if (!sources.srcA.mesh || !sources.srcB.mesh) return;
   previewing = true;
   const parts = [];
-  for (const [src, base, color, off, deg, k] of [[sources.srcA, 0, '#d63a3a', [0, 0, 0], 0, 1], [sources.srcB, B_PARTS, '#4ca64c', offsetB(), turnB(), scaleB()]]) {
+  for (const [src, base, color] of [[sources.srcA, 0, '#d63a3a'], [sources.srcB, B_PARTS, '#4ca64c']]) {
+    // About each source's centre; B's turn, scale and offset are its pivot's transform below.
     const c = src.info.centre;
-    // As the server assembles: scale and turn about the up axis around the centre, then offset.
-    const [cos, sin] = [Math.cos(deg * Math.PI / 180), Math.sin(deg * Math.PI / 180)];
     for (const p of src.mesh.parts) {
       if (!src.picked.has(p.part)) continue;
-      const positions = new Array(p.positions.length);
-      for (let i = 0; i < p.positions.length; i += 3) {
-        const x = k * (p.positions[i] - c[0]), y = k * (p.positions[i + 1] - c[1]), z = k * (p.positions[i + 2] - c[2]);
-        positions[i] = cos * x + sin * z + off[0];
-        positions[i + 1] = y + off[1];
-        positions[i + 2] = -sin * x + cos * z + off[2];
-      }
+      const positions = new Float32Array(p.positions.length);
+      for (let i = 0; i < p.positions.length; i++) positions[i] = p.positions[i] - c[i % 3];
       parts.push({ part: base + p.part, color, positions, triangles: p.triangles });
     }
   }
-  result.show({ parts }, fit);
-  document.getElementById('frameLabel').textContent = 'assembly (drag B to place it)';
+  result.show({ parts }, false);
+  // As the server assembles: scale and turn about the up axis around B's centre, then offset.
+  const pivot = new THREE.Group();
+  pivot.position.fromArray(offsetB());
+  pivot.rotation.y = turnB() * Math.PI / 180;
+  pivot.scale.setScalar(scaleB());
+  result.group.add(pivot);
+  for (const m of result.meshes) if (m.userData.part >= B_PARTS) pivot.add(m);
+  result.pivot = pivot;
+  gizmo?.attach(pivot);
+  if (fit) result.fit(); else result.draw();
+  document.getElementById('frameLabel').textContent = 'assembly (drag B, or use the gizmo, to place it)';
 }
-result.draggable = part => previewing && part >= B_PARTS;
-result.onDragEnd = by => {
-  const o = offsetB();
-  document.getElementById('off').value = [o[0] + by.x, o[1] + by.y, o[2] + by.z].map(v => +v.toFixed(3)).join(',');
-  showAssembly(false);
+// Dragging one of B's parts moves B's pivot in the view plane.
+result.draggable = part => previewing && part >= B_PARTS ? result.pivot : null;
+result.onDragEnd = () => placeFromPivot();
+
+// The gizmo on B in the assembly: move, turn (about the up axis only, as composition takes it)
+// or scale (uniformly). Its result goes to the offset, turn and scale fields when a drag ends.
+// Built once the page is ready (`makeGizmo`): its handles' geometry and shaders cost the first
+// view about 0.1 s in software GL, and the page works without it.
+let gizmo = null;
+let gizmoMode = 'translate';
+async function makeGizmo() {
+  const { TransformControls } = await import('three/addons/controls/TransformControls.js');
+  gizmo = new TransformControls(result.camera, result.canvas);
+  gizmo.size = 1.5;
+  result.scene.add(gizmo.getHelper());
+  result.gizmo = gizmo;
+  gizmo.addEventListener('change', () => result.draw());
+  gizmo.addEventListener('dragging-changed', e => { result.controls.enabled = !e.value; });
+  let scaleAtStart = 1;
+  gizmo.addEventListener('mouseDown', () => { scaleAtStart = gizmo.object.scale.x; });
+  gizmo.addEventListener('objectChange', () => {
+    const o = gizmo.object;
+    if (gizmo.mode === 'scale') {
+      // The handle moved furthest gives the uniform scale.
+      const k = [o.scale.x, o.scale.y, o.scale.z].reduce((a, b) => Math.abs(b - scaleAtStart) > Math.abs(a - scaleAtStart) ? b : a);
+      o.scale.setScalar(Math.min(20, Math.max(0.05, k)));
+    }
+  });
+  gizmo.addEventListener('mouseUp', () => placeFromPivot());
+  setGizmoMode(gizmoMode);
+  if (previewing && result.pivot) gizmo.attach(result.pivot);
+  result.draw();
+}
+function setGizmoMode(mode) {
+  gizmoMode = mode;
+  for (const [id, m] of [['gMove', 'translate'], ['gTurn', 'rotate'], ['gScale', 'scale']]) {
+    document.getElementById(id).classList.toggle('on', m === mode);
+  }
+  if (!gizmo) return;
+  gizmo.mode = mode;
+  // Turns are about the up axis only.
+  gizmo.showX = gizmo.showZ = mode !== 'rotate';
+}
+for (const [id, m] of [['gMove', 'translate'], ['gTurn', 'rotate'], ['gScale', 'scale']]) {
+  document.getElementById(id).onclick = () => setGizmoMode(m);
+}
+setGizmoMode('translate');
+// Which gizmo handle is under a point of the page (null: none), for scripts and tests.
+window.scoresGizmoAxisAt = (x, y) => {
+  if (!gizmo) return null;
+  const r = result.canvas.getBoundingClientRect();
+  gizmo.pointerHover({ x: ((x - r.left) / r.width) * 2 - 1, y: -((y - r.top) / r.height) * 2 + 1, button: 0 });
+  return gizmo.axis;
 };
+// B's pivot as it stands -> the offset, turn and scale fields (the request reads those).
+function placeFromPivot() {
+  const p = result.pivot;
+  if (!p) return;
+  document.getElementById('off').value = [p.position.x, p.position.y, p.position.z].map(v => +v.toFixed(3)).join(',');
+  const deg = ((p.rotation.y * 180 / Math.PI) % 360 + 360) % 360;
+  document.getElementById('rot').value = +deg.toFixed(1);
+  document.getElementById('scl').value = +p.scale.x.toFixed(3);
+  showAssembly(false);
+}
+
+// Linked views: orbiting one turns the others to the same direction (each keeps its own
+// target and distance). A view that follows redraws at most once per frame.
+let linking = false;
+function linkViews(from) {
+  if (linking || !document.getElementById('link').checked) return;
+  linking = true;
+  const dir = from.camera.position.clone().sub(from.controls.target).normalize();
+  for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) {
+    if (v === from) continue;
+    const d = v.camera.position.distanceTo(v.controls.target);
+    v.camera.position.copy(v.controls.target).addScaledVector(dir, d);
+    v.camera.up.copy(from.camera.up);
+    v.camera.lookAt(v.controls.target);
+    v.following = true;
+    v.controls.update();
+    v.following = false;
+    if (!v.redrawQueued) { v.redrawQueued = true; requestAnimationFrame(() => { v.redrawQueued = false; v.draw(); }); }
+  }
+  linking = false;
+}
+for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) v.onCameraChange = linkViews;
 
 function request() {
   const A = sources.srcA, B = sources.srcB;
@@ -1305,6 +1458,7 @@ async function compose() {
   const go = document.getElementById('go');
   if (go.disabled) return; // one composition at a time from this page
   go.disabled = true;
+  const started = performance.now();
   const st = document.getElementById('status');
   st.textContent = 'composing...';
   document.getElementById('result').innerHTML = '';
@@ -1336,6 +1490,8 @@ async function compose() {
     const frames = await getJson(r.history);
     undoStack.push({ body, r, frames });
     showResult(undoStack[undoStack.length - 1]);
+    // Click to result shown, as the page measures it (the e2e test reports it).
+    window.scoresComposeMs = performance.now() - started;
     // The sources' meshes moved onto the result's boxes follow (they take a moment to carry
     // over); the last frame switches to them when they arrive.
     getJson(r.mesh).then(m => {
@@ -1397,13 +1553,26 @@ document.getElementById('go').onclick = compose;
     const src = sources[name];
     const sel = src.box.querySelector('select');
     const filter = src.box.querySelector('.filter');
+    const gallery = src.box.querySelector('.gallery');
+    // The search matches the id or the category; the gallery shows the matches' pictures
+    // (drawn by the server, loaded as they scroll into view, once the page is ready).
     const list = q => {
       const keep = sel.value;
       sel.innerHTML = '';
-      for (const s of shapes.filter(s => s.id.includes(q))) {
+      gallery.innerHTML = '';
+      for (const s of shapes.filter(s => (s.id + ' ' + (s.category ?? '')).includes(q))) {
         const o = document.createElement('option');
         o.value = s.id; o.text = s.id + ' (' + s.parts + ' parts)';
         sel.append(o);
+        const img = document.createElement('img');
+        img.loading = 'lazy';
+        img.alt = img.title = s.id + ' (' + s.parts + ' parts)';
+        img.dataset.id = s.id;
+        img.dataset.src = '/api/shape/' + encodeURIComponent(s.id) + '.png';
+        if (galleryOn) img.src = img.dataset.src;
+        img.classList.toggle('on', s.id === keep);
+        img.onclick = () => { sel.value = s.id; fill(src, s.id); };
+        gallery.append(img);
       }
       if ([...sel.options].some(o => o.value === keep)) sel.value = keep;
     };
@@ -1425,7 +1594,13 @@ document.getElementById('go').onclick = compose;
   }
   for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
   showAssembly(true);
+  // Navigation start to ready, as the page measures it (the e2e test reports it).
+  window.scoresReadyMs = performance.now();
   window.scoresReady = true;
+  showGallery();
+  // The gizmo follows a moment later (the e2e test reports when).
+  setTimeout(() => makeGizmo().then(() => { window.scoresGizmoMs = performance.now(); })
+    .catch(e => { document.getElementById('status').textContent = 'gizmo: ' + e.message; }), 0);
 })();
 </script>
 </body></html>
@@ -1470,6 +1645,9 @@ mod tests {
         assert_eq!(list[1]["id"], "c1");
         let png = respond(&s, "GET", "/api/shape/c0.png", b"");
         assert_eq!((png.status, png.content_type), (200, "image/png"));
+        // The gallery asks again: the same picture, drawn once.
+        assert_eq!(respond(&s, "GET", "/api/shape/c0.png", b"").body, png.body);
+        assert_eq!(s.thumbnails.lock().unwrap().len(), 1);
         assert_eq!(&png.body[..4], b"\x89PNG");
         let parts = json(&respond(&s, "GET", "/api/shape/c0.json", b""));
         assert_eq!(parts["parts"][0]["color"].as_str().unwrap().len(), 7);
@@ -1541,6 +1719,8 @@ mod tests {
         assert!(js.body.len() > 500_000 && String::from_utf8_lossy(&js.body[..400]).contains("Three.js"));
         let controls = respond(&s, "GET", "/assets/jsm/controls/OrbitControls.js", b"");
         assert!(String::from_utf8_lossy(&controls.body).contains("class OrbitControls"));
+        let gizmo = respond(&s, "GET", "/assets/jsm/controls/TransformControls.js", b"");
+        assert!(String::from_utf8_lossy(&gizmo.body).contains("class TransformControls"));
         assert!(
             String::from_utf8_lossy(&respond(&s, "GET", "/assets/THREE-LICENSE", b"").body).contains("MIT")
         );

@@ -37,7 +37,10 @@ before(async () => {
   browser = await puppeteer.launch({
     executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium',
     headless: true,
-    args: ['--no-sandbox', '--enable-unsafe-swiftshader', '--use-angle=swiftshader', '--window-size=1300,1000'],
+    // Software GL: SwiftShader (the renderer is recorded in timings.json). Not
+    // `--use-angle=swiftshader`, which puts the same SwiftShader behind a second start of the
+    // GPU path that costs the first WebGL context about 0.6 s.
+    args: ['--no-sandbox', '--enable-unsafe-swiftshader', '--window-size=1300,1000'],
   });
 });
 
@@ -73,7 +76,15 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   const t0 = Date.now();
   await page.goto(url);
   await page.waitForFunction('window.scoresReady === true', { timeout: 20000 });
-  timings.page_ready_ms = Date.now() - t0;
+  // Navigation start to the page's ready flag, as the page measures it; the wall time here
+  // adds puppeteer's own start in the new page.
+  timings.page_ready_ms = await page.evaluate(() => window.scoresReadyMs);
+  timings.page_ready_wall_ms = Date.now() - t0;
+  timings.webgl_renderer = await page.evaluate(() => {
+    const gl = window.scoresViewers.A.renderer.getContext();
+    return gl.getParameter(gl.getExtension('WEBGL_debug_renderer_info').UNMASKED_RENDERER_WEBGL);
+  });
+  assert.match(timings.webgl_renderer, /SwiftShader/, 'software GL');
   await page.screenshot({ path: join(out, '1-loaded.png') });
   assert.ok((await drawn(page, '#srcA canvas')) > 0.05, 'source A shows its mesh');
   assert.ok((await drawn(page, '#srcB canvas')) > 0.05, 'source B shows its mesh');
@@ -91,25 +102,38 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.mouse.down();
   await page.mouse.up();
   assert.deepEqual(await ticked(), before);
-  // Orbit by dragging: the view changes.
+  // Orbit by dragging: the view changes, and the linked views turn with it.
   const still = await page.$eval('#srcA canvas', c => c.toDataURL());
+  const direction = name => page.evaluate(n => {
+    const v = window.scoresViewers[n];
+    return v.camera.position.clone().sub(v.controls.target).normalize().toArray();
+  }, name);
+  const bBefore = await direction('B');
   await page.mouse.move(box.x + 60, box.y + 60);
   await page.mouse.down();
   await page.mouse.move(box.x + 160, box.y + 90, { steps: 8 });
   await page.mouse.up();
   assert.notEqual(await page.$eval('#srcA canvas', c => c.toDataURL()), still, 'dragging orbits the view');
+  const [aDir, bDir, rDir] = [await direction('A'), await direction('B'), await direction('result')];
+  const near = (u, v) => u.every((x, i) => Math.abs(x - v[i]) < 1e-6);
+  assert.ok(!near(bDir, bBefore), 'the linked view B turned');
+  assert.ok(near(aDir, bDir) && near(aDir, rDir), `linked views look the same way (${aDir} ${bDir} ${rDir})`);
   await page.screenshot({ path: join(out, '2-picked.png') });
 
+  // The gizmo on B follows the page's ready flag.
+  await page.waitForFunction('window.scoresGizmoMs !== undefined', { timeout: 20000 });
+  timings.gizmo_ready_ms = await page.evaluate(() => window.scoresGizmoMs);
   // The result view shows the assembly; drag one of B's parts to place B roughly.
   assert.ok((await drawn(page, '#res canvas')) > 0.03, 'the assembly shows');
   const at = await page.evaluate(() => {
     const v = window.scoresViewers.result;
     const r = v.canvas.getBoundingClientRect();
-    // Probe a grid for a pixel whose part is one of B's (numbered from 10000 in the preview).
+    // Probe a grid for a pixel whose part is one of B's (numbered from 10000 in the preview),
+    // away from the gizmo's handles.
     for (let y = 0.1; y < 0.95; y += 0.02) for (let x = 0.1; x < 0.95; x += 0.02) {
       const e = { clientX: r.left + x * r.width, clientY: r.top + y * r.height };
       const p = v.partAt(e);
-      if (p !== null && p >= 10000) return [e.clientX, e.clientY];
+      if (p !== null && p >= 10000 && window.scoresGizmoAxisAt(e.clientX, e.clientY) === null) return [e.clientX, e.clientY];
     }
     return null;
   });
@@ -125,14 +149,59 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   timings.dragged_offset = offset;
   await page.screenshot({ path: join(out, '2b-placed.png') });
 
+  // The gizmo on B: a mouse drag on a handle of each mode changes what that mode places.
+  const handleAt = axis => page.evaluate(a => {
+    const r = window.scoresViewers.result.canvas.getBoundingClientRect();
+    for (let y = 0.02; y < 0.98; y += 0.01) for (let x = 0.02; x < 0.98; x += 0.01) {
+      const [cx, cy] = [r.left + x * r.width, r.top + y * r.height];
+      if (window.scoresGizmoAxisAt(cx, cy) === a) return [cx, cy];
+    }
+    return null;
+  }, axis);
+  const gizmoDrag = async (button, axis, by) => {
+    await page.click(button);
+    const h = await handleAt(axis);
+    assert.ok(h, `the gizmo's ${axis} handle shows in ${button}`);
+    await page.mouse.move(h[0], h[1]);
+    await page.mouse.down();
+    await page.mouse.move(h[0] + by[0], h[1] + by[1], { steps: 8 });
+    await page.mouse.up();
+  };
+  const fields = () => page.evaluate(() => ({ off: document.getElementById('off').value.split(',').map(Number),
+    rot: +document.getElementById('rot').value, scl: +document.getElementById('scl').value }));
+  const f0 = await fields();
+  await gizmoDrag('#gMove', 'Y', [0, -30]);
+  const f1 = await fields();
+  assert.ok(f1.off[1] > f0.off[1] + 0.01 && f1.off[0] === f0.off[0] && f1.off[2] === f0.off[2], `the Y arrow moves B up only (${f0.off} -> ${f1.off})`);
+  await gizmoDrag('#gTurn', 'Y', [40, 25]);
+  const f2 = await fields();
+  assert.ok(f2.rot !== f1.rot && f2.scl === f1.scl, `the up ring turns B (${f1.rot} -> ${f2.rot} degrees)`);
+  await gizmoDrag('#gScale', 'Y', [0, -40]);
+  const f3 = await fields();
+  assert.ok(f3.scl > 1.02 && f3.rot === f2.rot, `a scale handle scales B uniformly (${f2.scl} -> ${f3.scl})`);
+  timings.gizmo = { offset: f3.off, turn: f3.rot, scale: f3.scl };
+  await page.screenshot({ path: join(out, '2c-gizmo.png') });
+  // Back to B as it was dragged, so the composition below is the one measured before.
+  await page.evaluate(o => {
+    document.getElementById('off').value = o.join(',');
+    document.getElementById('rot').value = '0';
+    document.getElementById('scl').value = '1';
+    document.getElementById('off').dispatchEvent(new Event('change'));
+  }, offset);
+  await page.click('#gMove');
+
   const t1 = Date.now();
   await page.click('#go');
   await page.waitForFunction('window.scoresComposed !== undefined', { timeout: 30000 });
-  timings.compose_round_trip_ms = Date.now() - t1;
+  timings.compose_round_trip_wall_ms = Date.now() - t1;
+  timings.compose_round_trip_ms = await page.evaluate(() => window.scoresComposeMs);
   // The iterations arrive streamed while the composition runs, then the result.
   await page.waitForFunction('window.scoresLastResult !== undefined', { timeout: 30000 });
   const iterations = await page.evaluate(() => window.scoresLastResult.iterations);
   const r0 = await page.evaluate(() => window.scoresLastResult);
+  // Of the round trip, the composition itself on the server.
+  timings.compose_server_ms = r0.seconds * 1000;
+  timings.compose_iterations = iterations;
   assert.equal(await page.evaluate(() => window.scoresStreamedFrames), iterations, 'every iteration was streamed');
   const frames = await page.$eval('#frame', s => +s.max);
   assert.equal(frames, iterations, 'one slider frame per iteration');
@@ -251,12 +320,27 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
     }
     const fps = 60000 / (performance.now() - t);
+    // The same with the linked source views drawn every frame too (they follow the camera).
+    const t2 = performance.now();
+    for (let i = 0; i < 30; i++) {
+      const [dx, dz] = [p.x - c.x, p.z - c.z], a = 0.05;
+      p.x = c.x + dx * Math.cos(a) - dz * Math.sin(a);
+      p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
+      v.controls.update();
+      for (const w of [v, window.scoresViewers.A, window.scoresViewers.B]) {
+        w.draw();
+        const gl = w.renderer.getContext();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+      }
+    }
+    const linkedFps = 30000 / (performance.now() - t2);
     v.controls.dispatchEvent({ type: 'end' });
     const still = v.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
-    return { triangles, moving, still, fps };
+    return { triangles, moving, still, fps, linkedFps };
   });
   timings.orbit_100k_triangles = big.triangles;
   timings.orbit_100k_fps = big.fps;
+  timings.orbit_100k_with_linked_views_fps = big.linkedFps;
   timings.orbit_100k_triangles_drawn_while_moving = big.moving;
   assert.ok(big.triangles >= 100000);
   assert.equal(big.still, big.triangles, 'full detail when the camera stops');
@@ -269,5 +353,21 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.evaluate(() => window.scoresViewers.result.controls.dispatchEvent({ type: 'start' }));
   await page.screenshot({ path: join(out, '6-100k-while-moving.png'), fullPage: true });
   await page.evaluate(() => window.scoresViewers.result.controls.dispatchEvent({ type: 'end' }));
+
+  // The gallery: a picture per shape, the shown one marked; clicking another shows that shape.
+  await page.waitForFunction(() => { const i = document.querySelector('#srcB .gallery img.on'); return i && i.complete && i.naturalWidth > 0; }, { timeout: 20000 });
+  const gallery = await page.$$eval('#srcB .gallery img', is => is.map(i => i.dataset.id));
+  assert.ok(gallery.length >= 2, 'the gallery lists the shapes');
+  const shown = await page.$eval('#srcB select', s => s.value);
+  assert.equal(await page.$eval('#srcB .gallery img.on', i => i.dataset.id), shown);
+  const other = gallery.find(id => id !== shown);
+  await page.click(`#srcB .gallery img[data-id="${other}"]`);
+  await page.waitForFunction(id => document.querySelector('#srcB .gallery img.on')?.dataset.id === id, { timeout: 20000 }, other);
+  assert.equal(await page.$eval('#srcB select', s => s.value), other, 'the gallery click picks the shape');
+  await page.waitForFunction(id => window.scoresViewers.B.meshes.length > 0 && document.querySelector('#srcB .parts input') !== null, { timeout: 20000 }, other);
+  // The search narrows the gallery.
+  await page.type('#srcB .filter', other);
+  assert.ok((await page.$$eval('#srcB .gallery img', is => is.map(i => i.dataset.id))).every(id => id.includes(other)), 'the search filters the gallery');
+  await page.screenshot({ path: join(out, '7-gallery.png') });
   await page.close();
 });
