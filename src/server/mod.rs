@@ -1251,6 +1251,15 @@ function turnB() { const v = +document.getElementById('rot').value; return Numbe
 function scaleB() { const v = +document.getElementById('scl').value; return Number.isFinite(v) && v > 0 ? v : 1; }
 function showAssembly(fit) {
   if (!sources.srcA.mesh || !sources.srcB.mesh) return;
+  if (!previewing) {
+    // Back from a shown result to a new assembly: the old result's curve, slider, summary and
+    // downloads go (Undo brings them back).
+    drawEnergy([], 0);
+    const slider = document.getElementById('frame');
+    slider.oninput = null; slider.max = 0; slider.value = 0;
+    document.getElementById('summary').textContent = 'Compose to see the result here, replayed iteration by iteration.';
+    document.getElementById('result').innerHTML = '';
+  }
   previewing = true;
   const parts = [];
   for (const [src, base, color] of [[sources.srcA, 0, '#d63a3a'], [sources.srcB, B_PARTS, '#4ca64c']]) {
@@ -1597,6 +1606,9 @@ document.getElementById('go').onclick = compose;
   // Navigation start to ready, as the page measures it (the e2e test reports it).
   window.scoresReadyMs = performance.now();
   window.scoresReady = true;
+  // The frame after the one that shows the views begins once that one is drawn: a bound on
+  // when the views are on screen (the e2e test reports it beside the ready time).
+  requestAnimationFrame(() => requestAnimationFrame(() => { window.scoresShownMs = performance.now(); }));
   showGallery();
   // The gizmo follows a moment later (the e2e test reports when).
   setTimeout(() => makeGizmo().then(() => { window.scoresGizmoMs = performance.now(); })

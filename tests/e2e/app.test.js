@@ -80,6 +80,8 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   // adds puppeteer's own start in the new page.
   timings.page_ready_ms = await page.evaluate(() => window.scoresReadyMs);
   timings.page_ready_wall_ms = Date.now() - t0;
+  await page.waitForFunction('window.scoresShownMs !== undefined', { timeout: 20000 });
+  timings.page_shown_ms = await page.evaluate(() => window.scoresShownMs);
   timings.webgl_renderer = await page.evaluate(() => {
     const gl = window.scoresViewers.A.renderer.getContext();
     return gl.getParameter(gl.getExtension('WEBGL_debug_renderer_info').UNMASKED_RENDERER_WEBGL);
@@ -364,6 +366,9 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.click(`#srcB .gallery img[data-id="${other}"]`);
   await page.waitForFunction(id => document.querySelector('#srcB .gallery img.on')?.dataset.id === id, { timeout: 20000 }, other);
   assert.equal(await page.$eval('#srcB select', s => s.value), other, 'the gallery click picks the shape');
+  // A new source is a new assembly: the old result's summary and downloads leave the page.
+  assert.match(await page.$eval('#summary', d => d.textContent), /Compose to see/);
+  assert.equal(await page.$eval('#result', d => d.innerHTML), '');
   await page.waitForFunction(id => window.scoresViewers.B.meshes.length > 0 && document.querySelector('#srcB .parts input') !== null, { timeout: 20000 }, other);
   // The search narrows the gallery.
   await page.type('#srcB .filter', other);
