@@ -1001,7 +1001,7 @@ async function getJson(url, opts) {
 // Scenes above this many triangles draw a simplified copy while the camera moves.
 const LOD_TRIANGLES = 60000;
 // Grid of the simplified copy: cells per scene diagonal.
-const LOD_CELLS = 120;
+const LOD_CELLS = 90;
 
 // One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
 class Viewer {
