@@ -23,6 +23,11 @@ pub struct Args {
     /// Address to listen on (only this machine by default).
     #[arg(long, default_value = "127.0.0.1:8080")]
     addr: String,
+    /// Turn source B about the up axis to the model's most plausible quarter turn whenever a
+    /// shape is picked: on or off. Default: on for datasets whose shapes face every which way
+    /// (PSB), off for those that face one way (GRASS, PartNet).
+    #[arg(long, value_parser = ["on", "off"])]
+    auto_orient: Option<String>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -44,8 +49,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let n = shapes.len();
-    let state = State::with_folders(model, shapes, folders)?;
-    println!("serving {n} shapes on http://{} (Ctrl-C to stop)", args.addr);
+    let auto_orient = match args.auto_orient.as_deref() {
+        Some(v) => v == "on",
+        None => index.kind == "psb",
+    };
+    let state = State::with_folders(model, shapes, folders)?.with_auto_orient(auto_orient);
+    println!(
+        "serving {n} shapes on http://{} (auto-orient {}; Ctrl-C to stop)",
+        args.addr,
+        if auto_orient { "on" } else { "off" }
+    );
     serve(state, &args.addr)?;
     Ok(())
 }

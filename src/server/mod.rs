@@ -104,6 +104,9 @@ pub struct State {
     results: Mutex<Results>,
     /// Gallery pictures drawn so far, by shape index.
     thumbnails: Mutex<HashMap<usize, Vec<u8>>>,
+    /// Whether the page turns source B to its most plausible quarter turn when a shape is
+    /// picked ([`State::with_auto_orient`]).
+    auto_orient: bool,
 }
 
 impl State {
@@ -142,7 +145,17 @@ impl State {
             by_id,
             results: Mutex::new(Results::default()),
             thumbnails: Mutex::new(HashMap::new()),
+            auto_orient: false,
         })
+    }
+
+    /// Has the page auto-orient source B whenever a shape is picked (for datasets whose shapes
+    /// face every which way, such as PSB; off by default).
+    pub fn with_auto_orient(self, on: bool) -> State {
+        State {
+            auto_orient: on,
+            ..self
+        }
     }
 
     fn shape(&self, id: &str) -> std::result::Result<(&Shape, Option<&std::path::Path>), Reply> {
@@ -274,6 +287,7 @@ pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
                 Err(e) => Reply::error(500, &e.to_string()),
             }
         }
+        ("GET", "/api/settings") => Reply::json(&serde_json::json!({ "auto_orient": state.auto_orient })),
         ("GET", "/api/shapes") => Reply::json(&serde_json::Value::Array(
             state
                 .shapes
@@ -942,6 +956,7 @@ pre { background: #f5f5f5; padding: 0.6em; white-space: pre-wrap; }
 window.scoresPrefetched = new Map();
 (() => {
   const get = url => { const p = fetch(url); window.scoresPrefetched.set(url, p); return p; };
+  get('/api/settings');
   get('/api/shapes').then(r => r.ok ? r.clone().json() : null).then(shapes => {
     if (!shapes || shapes.length === 0) return;
     let ids = [shapes[0].id, shapes[Math.min(1, shapes.length - 1)].id];
@@ -1203,15 +1218,21 @@ function syncTicks(src) {
   showAssembly(!previewing);
 }
 
-async function fill(src, id, picks) {
+// Upper parts of A and lower parts of B by default: split at the median part-centre height.
+function defaultPicks(info, half) {
+  const ys = info.parts.map(p => p.center[1]).sort((x, y) => x - y);
+  const cut = ys[Math.floor(ys.length / 2)];
+  return info.parts.filter(p => half === 'upper' ? p.center[1] >= cut : p.center[1] < cut).map(p => p.index);
+}
+
+// Shows shape `id` in a source's view with `picks` taken (the default split without);
+// `info`: the shape's description when already fetched.
+async function fill(src, id, picks, info) {
   const [s, mesh] = await Promise.all([
-    getJson('/api/shape/' + encodeURIComponent(id) + '.json'),
+    info ?? getJson('/api/shape/' + encodeURIComponent(id) + '.json'),
     getJson('/api/mesh/' + encodeURIComponent(id) + '.json'),
   ]);
-  // Upper parts of A and lower parts of B by default: split at the median part-centre height.
-  const ys = s.parts.map(p => p.center[1]).sort((x, y) => x - y);
-  const cut = ys[Math.floor(ys.length / 2)];
-  src.picked = new Set(picks ?? s.parts.filter(p => src.half === 'upper' ? p.center[1] >= cut : p.center[1] < cut).map(p => p.index));
+  src.picked = new Set(picks ?? defaultPicks(s, src.half));
   const parts = src.box.querySelector('.parts');
   parts.innerHTML = '';
   for (const p of s.parts) {
@@ -1541,21 +1562,34 @@ async function applyRequest(body) {
   document.getElementById('scl').value = body.scale_b ?? 1;
 }
 
-document.getElementById('orient').onclick = async () => {
+// Turns B to the quarter turn (from its current turn, or from none with `fresh`) under which
+// the model finds the assembly most plausible; `show`: draw the assembly after.
+async function orientB(fresh, show = true) {
   const st = document.getElementById('status');
   try {
+    if (fresh) document.getElementById('rot').value = '0';
     const o = await getJson('/api/orient', { method: 'POST', body: JSON.stringify(request()) });
     document.getElementById('rot').value = o.rotate_b;
-    st.textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns)';
-    showAssembly(false);
+    st.textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns' + (fresh ? ', auto-orient' : '') + ')';
+    window.scoresOrientedB = { turn: o.rotate_b, b: request().b };
+    if (show) showAssembly(false);
   } catch (e) {
     st.textContent = 'error: ' + e.message;
   }
-};
+}
+document.getElementById('orient').onclick = () => orientB(false);
+// Datasets whose shapes face every which way (the server's `--auto-orient`) have B turned
+// whenever either source's shape is picked; a turn from the URL or from Undo is kept.
+let settings = { auto_orient: false };
+async function pickShape(src, id) {
+  await fill(src, id);
+  if (settings.auto_orient) await orientB(true);
+}
 document.getElementById('go').onclick = compose;
 
 (async () => {
-  const shapes = await getJson('/api/shapes');
+  const [shapes, got] = await Promise.all([getJson('/api/shapes'), getJson('/api/settings')]);
+  settings = got;
   let saved = null;
   try { saved = location.hash.length > 1 ? JSON.parse(decodeURIComponent(location.hash.slice(1))) : null; } catch (e) { saved = null; }
   for (const [name, pick] of [['srcA', 0], ['srcB', 1]]) {
@@ -1580,20 +1614,27 @@ document.getElementById('go').onclick = compose;
         img.dataset.src = '/api/shape/' + encodeURIComponent(s.id) + '.png';
         if (galleryOn) img.src = img.dataset.src;
         img.classList.toggle('on', s.id === keep);
-        img.onclick = () => { sel.value = s.id; fill(src, s.id); };
+        img.onclick = () => { sel.value = s.id; pickShape(src, s.id); };
         gallery.append(img);
       }
       if ([...sel.options].some(o => o.value === keep)) sel.value = keep;
     };
     list('');
-    filter.oninput = () => { list(filter.value); if (sel.value) fill(src, sel.value); };
+    filter.oninput = () => { list(filter.value); if (sel.value) pickShape(src, sel.value); };
     const id = saved ? (name === 'srcA' ? saved.a : saved.b) : shapes[Math.min(pick, shapes.length - 1)].id;
     sel.value = id;
-    sel.onchange = () => fill(src, sel.value);
+    sel.onchange = () => pickShape(src, sel.value);
   }
-  // Both sources load at once.
-  await Promise.all(['srcA', 'srcB'].map(name => fill(sources[name], sources[name].box.querySelector('select').value,
-    saved ? (name === 'srcA' ? saved.a_parts : saved.b_parts) : null)));
+  // Both sources load at once; with auto-orient, B's turn is asked for as soon as the picks
+  // are known, while the meshes load.
+  const ids = ['srcA', 'srcB'].map(name => sources[name].box.querySelector('select').value);
+  const infos = await Promise.all(ids.map(id => getJson('/api/shape/' + encodeURIComponent(id) + '.json')));
+  const picks = saved ? [saved.a_parts, saved.b_parts] : [defaultPicks(infos[0], 'upper'), defaultPicks(infos[1], 'lower')];
+  const orienting = settings.auto_orient && !saved ? getJson('/api/orient', { method: 'POST', body: JSON.stringify({
+    a: ids[0], a_parts: picks[0], b: ids[1], b_parts: picks[1], eta: +document.getElementById('eta').value,
+    iterations: +document.getElementById('iters').value, offset_b: offsetB(), rotate_b: 0, scale_b: scaleB(),
+  }) }) : null;
+  await Promise.all(['srcA', 'srcB'].map((name, k) => fill(sources[name], ids[k], picks[k], infos[k])));
   if (saved) {
     document.getElementById('eta').value = saved.eta;
     document.getElementById('iters').value = saved.iterations;
@@ -1602,6 +1643,16 @@ document.getElementById('go').onclick = compose;
     document.getElementById('scl').value = saved.scale_b ?? 1;
   }
   for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
+  if (orienting) {
+    try {
+      const o = await orienting;
+      document.getElementById('rot').value = o.rotate_b;
+      document.getElementById('status').textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns, auto-orient)';
+      window.scoresOrientedB = { turn: o.rotate_b, b: ids[1] };
+    } catch (e) {
+      document.getElementById('status').textContent = 'auto-orient: ' + e.message;
+    }
+  }
   showAssembly(true);
   // Navigation start to ready, as the page measures it (the e2e test reports it).
   window.scoresReadyMs = performance.now();
@@ -1731,6 +1782,17 @@ mod tests {
         assert!(js.body.len() > 500_000 && String::from_utf8_lossy(&js.body[..400]).contains("Three.js"));
         let controls = respond(&s, "GET", "/assets/jsm/controls/OrbitControls.js", b"");
         assert!(String::from_utf8_lossy(&controls.body).contains("class OrbitControls"));
+        assert_eq!(
+            json(&respond(&s, "GET", "/api/settings", b""))["auto_orient"],
+            false
+        );
+        let on = State::new(s.model.clone(), s.shapes.clone())
+            .unwrap()
+            .with_auto_orient(true);
+        assert_eq!(
+            json(&respond(&on, "GET", "/api/settings", b""))["auto_orient"],
+            true
+        );
         let gizmo = respond(&s, "GET", "/assets/jsm/controls/TransformControls.js", b"");
         assert!(String::from_utf8_lossy(&gizmo.body).contains("class TransformControls"));
         assert!(

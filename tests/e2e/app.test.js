@@ -88,6 +88,11 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   });
   assert.match(timings.webgl_renderer, /SwiftShader/, 'software GL');
   await page.screenshot({ path: join(out, '1-loaded.png') });
+  // PSB chairs face every which way: the server auto-orients B when the page loads.
+  const loadTurn = await page.evaluate(() => window.scoresOrientedB?.turn);
+  assert.ok([0, 90, 180, 270].includes(loadTurn), `B auto-oriented at load (${loadTurn})`);
+  assert.equal(+(await page.$eval('#rot', i => i.value)), loadTurn);
+  timings.auto_orient_at_load_degrees = loadTurn;
   assert.ok((await drawn(page, '#srcA canvas')) > 0.05, 'source A shows its mesh');
   assert.ok((await drawn(page, '#srcB canvas')) > 0.05, 'source B shows its mesh');
 
@@ -185,11 +190,11 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.screenshot({ path: join(out, '2c-gizmo.png') });
   // Back to B as it was dragged, so the composition below is the one measured before.
   await page.evaluate(o => {
-    document.getElementById('off').value = o.join(',');
-    document.getElementById('rot').value = '0';
+    document.getElementById('off').value = o.offset.join(',');
+    document.getElementById('rot').value = String(o.turn);
     document.getElementById('scl').value = '1';
     document.getElementById('off').dispatchEvent(new Event('change'));
-  }, offset);
+  }, { offset, turn: loadTurn });
   await page.click('#gMove');
 
   const t1 = Date.now();
@@ -267,7 +272,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.click('#undo');
   await page.waitForFunction(f => window.scoresLastResult.shape === f, { timeout: 30000 }, first);
   assert.equal(await page.$eval('#eta', i => i.value), '0.7', 'undo restores the settings');
-  assert.equal(await page.$eval('#rot', i => i.value), '0', 'undo restores B turn');
+  assert.equal(+(await page.$eval('#rot', i => i.value)), loadTurn, 'undo restores B turn');
   await page.screenshot({ path: join(out, '4-undone.png'), fullPage: true });
 
   // Orbiting speed on the meshed source view (software GL).
@@ -366,6 +371,8 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.click(`#srcB .gallery img[data-id="${other}"]`);
   await page.waitForFunction(id => document.querySelector('#srcB .gallery img.on')?.dataset.id === id, { timeout: 20000 }, other);
   assert.equal(await page.$eval('#srcB select', s => s.value), other, 'the gallery click picks the shape');
+  // The new B is auto-oriented too.
+  await page.waitForFunction(id => window.scoresOrientedB?.b === id, { timeout: 20000 }, other);
   // A new source is a new assembly: the old result's summary and downloads leave the page.
   assert.match(await page.$eval('#summary', d => d.textContent), /Compose to see/);
   assert.equal(await page.$eval('#result', d => d.innerHTML), '');
