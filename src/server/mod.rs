@@ -253,8 +253,10 @@ fn picture(items: &[RenderItem], views: Vec<View>, w: u32, h: u32) -> Result<Vec
     encode_png(&render_items(items, &opts)?)
 }
 
-/// Answers one request: `GET /`, `GET /api/shapes`, `GET /api/shape/<id>.png|.json`,
-/// `POST /api/compose`, `GET /api/result/<n>.png|.json`.
+/// Answers one request: `GET /`, `GET /assets/...` (three.js), `GET /api/settings`,
+/// `GET /api/shapes`, `GET /api/shape/<id>.png|.json`, `GET /api/mesh/<id>.json`,
+/// `POST /api/compose`, `POST /api/orient`, `GET /api/result/<n>.png|.json|.mesh.json|.history.json|.glb`
+/// (the streamed composition, `POST /api/compose/stream`, is [`serve`]'s).
 pub fn respond(state: &State, method: &str, url: &str, body: &[u8]) -> Reply {
     let raw = url.split('?').next().unwrap_or(url);
     let Ok(decoded) = percent_encoding::percent_decode_str(raw).decode_utf8() else {
