@@ -1017,6 +1017,9 @@ async function getJson(url, opts) {
 
 // Scenes above this many triangles draw a simplified copy while the camera moves.
 const LOD_TRIANGLES = 60000;
+// Linked views following an orbited one draw coarse copies too, above this many triangles
+// (built the first time they follow).
+const LOD_FOLLOWER_TRIANGLES = 10000;
 // Grid of the simplified copy: cells per scene diagonal.
 const LOD_CELLS = 90;
 
@@ -1040,8 +1043,9 @@ class Viewer {
     this.following = false;
     this.controls.addEventListener('change', () => { if (this.following) return; this.draw(); this.onCameraChange?.(this); });
     // While the camera moves, big scenes draw a coarser copy of their meshes (see `buildLod`).
-    this.controls.addEventListener('start', () => this.useLod(true));
-    this.controls.addEventListener('end', () => this.useLod(false));
+    this.controls.addEventListener('start', () => { this.useLod(true); this.onMove?.(this, true); });
+    this.controls.addEventListener('end', () => { this.useLod(false); this.onMove?.(this, false); });
+    this.onMove = null;
     this.group = new THREE.Group();
     this.scene.add(this.group);
     this.meshes = [];
@@ -1136,10 +1140,13 @@ class Viewer {
   // Level of detail: above LOD_TRIANGLES, each mesh gets a copy simplified by vertex
   // clustering (vertices snapped to a grid of 1/LOD_CELLS of the scene's size and merged,
   // collapsed triangles dropped), drawn while the camera moves; still views draw full detail.
-  buildLod() {
+  // (`min`: scenes with at most this many triangles get none; called on full detail.)
+  buildLod(min = LOD_TRIANGLES) {
     for (const m of this.meshes) { m.userData.full = m.geometry; m.userData.lod = null; }
     const triangles = this.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
-    if (triangles <= LOD_TRIANGLES) return;
+    this.triangles = triangles;
+    this.lodMin = min;
+    if (triangles <= min) return;
     const box = new THREE.Box3().setFromObject(this.group);
     const step = box.getSize(new THREE.Vector3()).length() / LOD_CELLS;
     for (const m of this.meshes) {
@@ -1167,10 +1174,18 @@ class Viewer {
       m.userData.lod = g;
     }
   }
-  useLod(on) {
+  // Coarse copies on or off: for the view's own orbit above LOD_TRIANGLES, as a `follower`
+  // of a linked view above LOD_FOLLOWER_TRIANGLES.
+  useLod(on, follower = false) {
+    if (on && follower && this.triangles <= this.lodMin && this.lodMin > LOD_FOLLOWER_TRIANGLES) {
+      // None built yet (the scene was under the view's own threshold).
+      for (const m of this.meshes) m.geometry = m.userData.full;
+      this.buildLod(LOD_FOLLOWER_TRIANGLES);
+    }
+    const coarse = on && (follower || this.triangles > LOD_TRIANGLES);
     let changed = false;
     for (const m of this.meshes) {
-      const g = on && m.userData.lod ? m.userData.lod : m.userData.full;
+      const g = coarse && m.userData.lod ? m.userData.lod : m.userData.full;
       if (g && m.geometry !== g) { m.geometry = g; changed = true; }
     }
     if (changed) this.draw();
@@ -1393,7 +1408,14 @@ function linkViews(from) {
   }
   linking = false;
 }
-for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) v.onCameraChange = linkViews;
+for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) {
+  v.onCameraChange = linkViews;
+  // Followers draw coarse copies while the orbited view moves.
+  v.onMove = (from, moving) => {
+    if (!document.getElementById('link').checked && moving) return;
+    for (const w of [sources.srcA.viewer, sources.srcB.viewer, result]) if (w !== from) w.useLod(moving, true);
+  };
+}
 
 function request() {
   const A = sources.srcA, B = sources.srcB;

@@ -314,6 +314,9 @@ test('pick parts in 3D, compose, and read the download back', async () => {
     // As a drag does: the controls start (the coarse copy is drawn while moving), then end.
     v.controls.dispatchEvent({ type: 'start' });
     const moving = v.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
+    const drawnA = () => window.scoresViewers.A.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
+    // The linked views follow with coarse copies too.
+    const followerMoving = drawnA();
     const t = performance.now();
     const c = v.controls.target, p = v.camera.position;
     for (let i = 0; i < 60; i++) {
@@ -343,7 +346,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
     const linkedFps = 30000 / (performance.now() - t2);
     v.controls.dispatchEvent({ type: 'end' });
     const still = v.meshes.reduce((n, m) => n + m.geometry.index.count / 3, 0);
-    return { triangles, moving, still, fps, linkedFps };
+    return { triangles, moving, still, fps, linkedFps, followerMoving, followerStill: drawnA() };
   });
   timings.orbit_100k_triangles = big.triangles;
   timings.orbit_100k_fps = big.fps;
@@ -352,6 +355,8 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   assert.ok(big.triangles >= 100000);
   assert.equal(big.still, big.triangles, 'full detail when the camera stops');
   assert.ok(big.moving < big.triangles, 'a coarser copy while it moves');
+  assert.ok(big.followerMoving < big.followerStill, `a linked view follows with a coarser copy (${big.followerMoving} of ${big.followerStill} triangles)`);
+  timings.linked_view_triangles_while_following = [big.followerMoving, big.followerStill];
   // Frame rates are reported (timings.json), not asserted: they depend on the machine.
   console.log(`orbit: ${timings.orbit_fps.toFixed(1)} fps on ${timings.triangles_source_a} triangles, ` +
     `${big.fps.toFixed(1)} fps on ${big.triangles} triangles`);
