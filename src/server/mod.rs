@@ -1228,6 +1228,7 @@ for (const [name, half] of [['srcA', 'upper'], ['srcB', 'lower']]) {
 const result = new Viewer(document.querySelector('#res canvas'));
 // For scripts and tests driving the page.
 window.scoresViewers = { A: sources.srcA.viewer, B: sources.srcB.viewer, result };
+const views = [sources.srcA.viewer, sources.srcB.viewer, result];
 
 function syncTicks(src) {
   for (const c of src.box.querySelectorAll('.parts input')) c.checked = src.picked.has(+c.value);
@@ -1333,6 +1334,8 @@ result.onDragEnd = () => placeFromPivot();
 // view about 0.1 s in software GL, and the page works without it.
 let gizmo = null;
 let gizmoMode = 'translate';
+// The mode buttons and the TransformControls mode each sets.
+const GIZMO_MODES = [['gMove', 'translate'], ['gTurn', 'rotate'], ['gScale', 'scale']];
 async function makeGizmo() {
   const { TransformControls } = await import('three/addons/controls/TransformControls.js');
   gizmo = new TransformControls(result.camera, result.canvas);
@@ -1358,17 +1361,13 @@ async function makeGizmo() {
 }
 function setGizmoMode(mode) {
   gizmoMode = mode;
-  for (const [id, m] of [['gMove', 'translate'], ['gTurn', 'rotate'], ['gScale', 'scale']]) {
-    document.getElementById(id).classList.toggle('on', m === mode);
-  }
+  for (const [id, m] of GIZMO_MODES) document.getElementById(id).classList.toggle('on', m === mode);
   if (!gizmo) return;
   gizmo.mode = mode;
   // Turns are about the up axis only.
   gizmo.showX = gizmo.showZ = mode !== 'rotate';
 }
-for (const [id, m] of [['gMove', 'translate'], ['gTurn', 'rotate'], ['gScale', 'scale']]) {
-  document.getElementById(id).onclick = () => setGizmoMode(m);
-}
+for (const [id, m] of GIZMO_MODES) document.getElementById(id).onclick = () => setGizmoMode(m);
 setGizmoMode('translate');
 // Which gizmo handle is under a point of the page (null: none), for scripts and tests.
 window.scoresGizmoAxisAt = (x, y) => {
@@ -1389,13 +1388,12 @@ function placeFromPivot() {
 }
 
 // Linked views: orbiting one turns the others to the same direction (each keeps its own
-// target and distance). A view that follows redraws at most once per frame.
-let linking = false;
+// target and distance). A view that follows redraws at most once per frame; its own change
+// event is muted meanwhile (`following`), so following does not echo back.
 function linkViews(from) {
-  if (linking || !document.getElementById('link').checked) return;
-  linking = true;
+  if (!document.getElementById('link').checked) return;
   const dir = from.camera.position.clone().sub(from.controls.target).normalize();
-  for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) {
+  for (const v of views) {
     if (v === from) continue;
     const d = v.camera.position.distanceTo(v.controls.target);
     v.camera.position.copy(v.controls.target).addScaledVector(dir, d);
@@ -1406,14 +1404,13 @@ function linkViews(from) {
     v.following = false;
     if (!v.redrawQueued) { v.redrawQueued = true; requestAnimationFrame(() => { v.redrawQueued = false; v.draw(); }); }
   }
-  linking = false;
 }
-for (const v of [sources.srcA.viewer, sources.srcB.viewer, result]) {
+for (const v of views) {
   v.onCameraChange = linkViews;
   // Followers draw coarse copies while the orbited view moves.
   v.onMove = (from, moving) => {
     if (!document.getElementById('link').checked && moving) return;
-    for (const w of [sources.srcA.viewer, sources.srcB.viewer, result]) if (w !== from) w.useLod(moving, true);
+    for (const w of views) if (w !== from) w.useLod(moving, true);
   };
 }
 
@@ -1589,16 +1586,20 @@ async function applyRequest(body) {
 // Turns B to the quarter turn (from its current turn, or from none with `fresh`) under which
 // the model finds the assembly most plausible; `show`: draw the assembly after.
 async function orientB(fresh, show = true) {
+  if (fresh) document.getElementById('rot').value = '0';
+  await takeTurn(getJson('/api/orient', { method: 'POST', body: JSON.stringify(request()) }), request().b, fresh);
+  if (show) showAssembly(false);
+}
+// Puts the turn `answer` (an /api/orient reply, awaited) for shape `b` in the turn field.
+async function takeTurn(answer, b, auto) {
   const st = document.getElementById('status');
   try {
-    if (fresh) document.getElementById('rot').value = '0';
-    const o = await getJson('/api/orient', { method: 'POST', body: JSON.stringify(request()) });
+    const o = await answer;
     document.getElementById('rot').value = o.rotate_b;
-    st.textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns' + (fresh ? ', auto-orient' : '') + ')';
-    window.scoresOrientedB = { turn: o.rotate_b, b: request().b };
-    if (show) showAssembly(false);
+    st.textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns' + (auto ? ', auto-orient' : '') + ')';
+    window.scoresOrientedB = { turn: o.rotate_b, b };
   } catch (e) {
-    st.textContent = 'error: ' + e.message;
+    st.textContent = (auto ? 'auto-orient: ' : 'error: ') + e.message;
   }
 }
 document.getElementById('orient').onclick = () => orientB(false);
@@ -1667,16 +1668,7 @@ document.getElementById('go').onclick = compose;
     document.getElementById('scl').value = saved.scale_b ?? 1;
   }
   for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
-  if (orienting) {
-    try {
-      const o = await orienting;
-      document.getElementById('rot').value = o.rotate_b;
-      document.getElementById('status').textContent = 'B turned to ' + o.rotate_b + ' degrees (lowest energy of 4 turns, auto-orient)';
-      window.scoresOrientedB = { turn: o.rotate_b, b: ids[1] };
-    } catch (e) {
-      document.getElementById('status').textContent = 'auto-orient: ' + e.message;
-    }
-  }
+  if (orienting) await takeTurn(orienting, ids[1], true);
   showAssembly(true);
   // Navigation start to ready, as the page measures it (the e2e test reports it).
   window.scoresReadyMs = performance.now();
