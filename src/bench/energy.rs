@@ -1,8 +1,9 @@
 //! Does the composition energy see contact? Real shapes are compared with themselves with their
 //! lower parts (cut at the seat, as [`super::cross`] cuts them) lowered by a share of the
-//! diagonal: the lowered shape should score worse. Energies are computed as composition computes
-//! them, each configuration under its own inferred hierarchy ([`infer_hierarchy`], seeded),
-//! with the full energy ([`EnergyWeights`]) and with the prior alone.
+//! diagonal: the lowered shape should score worse. Each configuration's hierarchy is inferred
+//! ([`infer_hierarchy`], seeded) and each is scored under the best of the hierarchies found for
+//! any of them (moved with the lower parts), as composition compares an adjustment under one
+//! hierarchy; with the full energy ([`EnergyWeights`]) and with the prior alone.
 //!
 //! [`fit_detachment_weight`] fits the detachment weight on training shapes from the same kind
 //! of corruption (lower parts lowered, or the upper parts slid sideways, by 2 to 15% of the
@@ -100,6 +101,16 @@ pub fn lowered(shape: &Shape, lower: &[usize], dy: f64) -> Shape {
 
 /// The energy of a shape under the hierarchy inferred for it from its own (seeded).
 pub fn energy_of(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions) -> Result<Energy> {
+    let inferred = with_inferred_hierarchy(model, shape, opts)?;
+    energy_under(model, &inferred, opts)
+}
+
+/// The shape with the hierarchy the seeded inference finds for it (starting from its own).
+fn with_inferred_hierarchy(
+    model: &dyn NodeScorer,
+    shape: &Shape,
+    opts: &EnergyCheckOptions,
+) -> Result<Shape> {
     let h = shape
         .hierarchy
         .as_ref()
@@ -108,12 +119,60 @@ pub fn energy_of(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOption
     let out = infer_hierarchy(model, &shape.boxes(), h, &opts.resample, &mut rng)?;
     let mut inferred = shape.clone();
     inferred.hierarchy = Some(out.hierarchy);
-    let one = std::slice::from_ref(inferred.hierarchy.as_ref().expect("set"));
-    let prior = energy(&model.node_errors(&inferred.boxes(), one)?[0]);
+    Ok(inferred)
+}
+
+/// The energy of a shape under its own hierarchy.
+fn energy_under(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions) -> Result<Energy> {
+    let one = std::slice::from_ref(
+        shape
+            .hierarchy
+            .as_ref()
+            .expect("composition shapes have hierarchies"),
+    );
+    let prior = energy(&model.node_errors(&shape.boxes(), one)?[0]);
     Ok(Energy {
         prior,
-        total: combine(prior, &inferred, &opts.weights),
+        total: combine(prior, shape, &opts.weights),
     })
+}
+
+/// Energies of the shape and of its lowered copies (`drops` in shape units, 0 first), each the
+/// lowest under any of the hierarchies inferred for one of them (moved with its lower parts).
+/// The energy is a minimum over hierarchies and each inference a random search: a hierarchy
+/// found for the lowered shape is as good a candidate for the original, so each comparison is
+/// made over the same pool, as composition compares an adjustment under the current hierarchy.
+fn pooled_energies(
+    model: &dyn NodeScorer,
+    shape: &Shape,
+    lower: &[usize],
+    drops: &[f64],
+    opts: &EnergyCheckOptions,
+) -> Result<Vec<Energy>> {
+    let configs: Vec<Shape> = drops.iter().map(|&d| lowered(shape, lower, d)).collect();
+    let found = configs
+        .iter()
+        .map(|c| with_inferred_hierarchy(model, c, opts).map(|s| s.hierarchy.expect("set")))
+        .collect::<Result<Vec<_>>>()?;
+    let shift = |dy: f64| Vec3::new(0.0, -dy, 0.0);
+    configs
+        .iter()
+        .zip(drops)
+        .map(|(c, &d)| {
+            let mut best: Option<Energy> = None;
+            for (h, &from) in found.iter().zip(drops) {
+                let mut h = h.clone();
+                h.translate_groups(&|p| lower.contains(&p), &shift(d - from));
+                let mut under = c.clone();
+                under.hierarchy = Some(h);
+                let e = energy_under(model, &under, opts)?;
+                if best.is_none_or(|b| e.total < b.total) {
+                    best = Some(e);
+                }
+            }
+            Ok(best.expect("at least one configuration"))
+        })
+        .collect()
 }
 
 /// Energies of every shape with lower parts (others are skipped), in parallel.
@@ -130,16 +189,15 @@ pub fn check(
         })
         .map(|(s, lower)| {
             let diag = s.diagonal();
-            let original = energy_of(model, s, opts)?;
-            let lowered = opts
-                .drops
-                .iter()
-                .map(|&d| energy_of(model, &lowered(s, &lower, d * diag), opts))
-                .collect::<Result<Vec<_>>>()?;
+            let drops: Vec<f64> = std::iter::once(0.0)
+                .chain(opts.drops.iter().map(|d| d * diag))
+                .collect();
+            let mut energies = pooled_energies(model, s, &lower, &drops, opts)?;
+            let original = energies.remove(0);
             Ok(ShapeEnergies {
                 shape: s.id.clone(),
                 original,
-                lowered,
+                lowered: energies,
             })
         })
         .collect()
@@ -316,6 +374,54 @@ mod tests {
         let low = lowered(&shapes[0], &[1, 2, 3, 4], 0.1);
         assert!((low.parts[1].obb.center.y - 0.1375).abs() < 1e-12);
         assert_eq!(low.parts[0], shapes[0].parts[0]);
+    }
+
+    /// Node error depends on the grouping only (the parts under each node), not on the boxes.
+    struct Grouping;
+    impl NodeScorer for Grouping {
+        fn node_errors(&self, _: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            Ok(hs
+                .iter()
+                .map(|h| {
+                    (0..h.nodes.len())
+                        .map(|id: NodeId| {
+                            let p = h.leaf_parts(id);
+                            let odd = p.iter().filter(|&&i| i % 2 == 1).count() as f64;
+                            if p.len() < 2 {
+                                0.0
+                            } else {
+                                odd * odd + p.iter().sum::<usize>() as f64 * 0.1
+                            }
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn configurations_compared_share_the_hierarchies_found_for_any_of_them() {
+        let shapes = vec![stool()];
+        let opts = EnergyCheckOptions {
+            seed: 5,
+            ..Default::default()
+        };
+        let r = &check(&Grouping, &shapes, &opts).unwrap()[0];
+        // The prior sees the grouping only: pooled, every configuration gets the same best one.
+        for low in &r.lowered {
+            assert_eq!(low.prior, r.original.prior, "{r:?}");
+        }
+        // ... no worse than what each configuration's own search found.
+        let diag = shapes[0].diagonal();
+        assert!(r.original.prior <= energy_of(&Grouping, &shapes[0], &opts).unwrap().prior);
+        for (low, d) in r.lowered.iter().zip(&opts.drops) {
+            let own = energy_of(&Grouping, &lowered(&shapes[0], &[1, 2, 3, 4], d * diag), &opts).unwrap();
+            assert!(
+                low.prior <= own.prior && low.total <= own.total,
+                "{low:?} vs {own:?}"
+            );
+            assert!(low.total > r.original.total, "lowered legs still detach: {r:?}");
+        }
     }
 
     /// Node error = the mean height of the node's boxes: lower is "better", so the prior

@@ -157,6 +157,9 @@ pub struct AttachOptions {
     /// Groups of boxes floating at most this far (relative to the diagonal) from the rest of
     /// the shape are moved to touch it ([`reattach`]); 0: never.
     pub reattach_gap: f64,
+    /// At the end of composition, parts of one source shape sunk into a larger part of
+    /// another are cut back to meet it face to face ([`flush_seams`]).
+    pub flush_seams: bool,
 }
 
 impl Default for AttachOptions {
@@ -178,6 +181,7 @@ impl Default for AttachOptions {
             ground_reach: 0.2,
             ground_tolerance: 0.03,
             reattach_gap: 0.25,
+            flush_seams: true,
         }
     }
 }
@@ -1007,6 +1011,143 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
     }
 }
 
+/// Where the line `centre + t * dir` runs inside `b`: the interval of `t`, if any.
+fn line_inside(b: &Obb, centre: &Vec3, dir: &Vec3) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let d = centre - b.center;
+    for k in 0..3 {
+        let (o, v, h) = (b.axes[k].dot(&d), b.axes[k].dot(dir), 0.5 * b.lengths[k]);
+        if v.abs() < 1e-12 {
+            if o.abs() > h {
+                return None;
+            }
+            continue;
+        }
+        let (t0, t1) = ((-h - o) / v, (h - o) / v);
+        lo = lo.max(t0.min(t1));
+        hi = hi.min(t0.max(t1));
+    }
+    (lo < hi).then_some((lo, hi))
+}
+
+/// `p` cut back along one of its axes to where it enters `q`, when exactly one end of that
+/// axis lies inside `q` and the cut keeps at least [`FLUSH_KEEP`] of its length (the shortest
+/// such cut): a leg sunk into the other chair's seat ends at the seat's face.
+fn flush_against(p: &Obb, q: &Obb) -> Option<Obb> {
+    let mut best: Option<(f64, Obb)> = None;
+    for k in 0..3 {
+        let h = 0.5 * p.lengths[k];
+        let Some((t_in, t_out)) = line_inside(q, &p.center, &p.axes[k]) else {
+            continue;
+        };
+        // The kept interval of the axis, [lo, hi] of [-h, h].
+        let (lo, hi) = if t_out >= h && t_in > -h && t_in < h {
+            (-h, t_in)
+        } else if t_in <= -h && t_out < h && t_out > -h {
+            (t_out, h)
+        } else {
+            continue;
+        };
+        let keep = (hi - lo) / (2.0 * h);
+        if keep < FLUSH_KEEP || best.as_ref().is_some_and(|b| b.0 >= keep) {
+            continue;
+        }
+        let mut cut = *p;
+        cut.lengths[k] = hi - lo;
+        cut.center += p.axes[k] * (0.5 * (lo + hi));
+        best = Some((keep, cut));
+    }
+    best.map(|b| b.1)
+}
+
+/// The id of the shape a source was taken from: a shape given twice is renamed `id#n` for its
+/// n-th use (`scores compose`, `bench cross --in-place`), and its uses are one shape.
+pub fn repeated_source_id(id: &str) -> &str {
+    match id.rsplit_once('#') {
+        Some((base, n)) if !base.is_empty() && !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => base,
+        _ => id,
+    }
+}
+
+/// The least share of a part's length [`flush_seams`] keeps.
+pub const FLUSH_KEEP: f64 = 0.6;
+
+/// Where a part of one source shape is sunk into a larger part of another (a leg into the
+/// other chair's seat, a seat slab into the other's cushion), the smaller is cut back to meet
+/// the larger face to face ([`flush_against`]): the sources meet at their surfaces, as the
+/// seams' contacts do (parts of one shape keep the contacts the shape had, sunk or not).
+/// Explicit symmetry copies follow their generator; kept only when no more boxes float and
+/// the shape stands if it stood. Returns the number of parts cut.
+pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
+    let origin = |i: usize| {
+        shape.parts[i]
+            .provenance
+            .as_ref()
+            .map(|p| repeated_source_id(&p.shape))
+    };
+    let Some(h) = shape.hierarchy.as_ref() else {
+        return 0;
+    };
+    let copies: std::collections::HashSet<usize> = (0..h.nodes.len())
+        .filter(|&id| matches!(h.nodes[id], Node::Sym { .. }))
+        .flat_map(|id| h.sym_instances(id).into_iter().map(|(_, _, c)| c))
+        .collect();
+    let placed = shape.placed_boxes();
+    let mut trial = shape.clone();
+    let mut cut = 0;
+    for p in 0..shape.parts.len() {
+        let (Some(from), false) = (origin(p), copies.contains(&p)) else {
+            continue;
+        };
+        // Against every part of another shape it is sunk into, deepest first (the larger
+        // part of the two is cut only where the smaller cannot be).
+        let mut own = shape.parts[p].obb;
+        let mut hosts: Vec<(f64, Obb)> = placed
+            .iter()
+            .filter(|b| origin(b.part).is_some_and(|o| o != from))
+            .map(|b| (crate::geom::contact::overlap_volume(&own, &b.obb), b.obb))
+            .filter(|(v, _)| *v > 1e-3 * own.volume().min(1.0))
+            .collect();
+        hosts.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut changed = false;
+        for (_, q) in hosts {
+            let smaller = own.volume() <= q.volume();
+            let host_cuttable = flush_against(&q, &own).is_some();
+            if !smaller && host_cuttable {
+                continue;
+            }
+            if let Some(flush) = flush_against(&own, &q) {
+                own = flush;
+                changed = true;
+            }
+        }
+        if changed {
+            trial.parts[p].obb = own;
+            cut += 1;
+        }
+    }
+    if cut == 0 {
+        return 0;
+    }
+    if let Some(h) = trial.hierarchy.clone() {
+        for id in h.post_order() {
+            if let Node::Sym { symmetry, .. } = &h.nodes[id] {
+                for (k, gen, c) in h.sym_instances(id) {
+                    trial.parts[c].obb = symmetry.apply(&trial.parts[gen].obb, k);
+                }
+            }
+        }
+    }
+    let floats = super::optimize::floating_boxes;
+    if floats(&trial) > floats(shape)
+        || (stands(shape, ground_tolerance).0 && !stands(&trial, ground_tolerance).0)
+    {
+        return 0;
+    }
+    *shape = trial;
+    cut
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 {
@@ -1266,5 +1407,76 @@ mod tests {
         let before = fine.clone();
         assert_eq!(ground(&mut fine, 0.1, 0.03), 0);
         assert_eq!(fine, before);
+    }
+
+    /// `chair` with every part's provenance naming `source`.
+    fn from_source(mut s: Shape, source: &str) -> Shape {
+        for (i, p) in s.parts.iter_mut().enumerate() {
+            p.provenance = Some(Provenance {
+                shape: source.to_string(),
+                part: i,
+            });
+        }
+        s
+    }
+
+    #[test]
+    fn a_leg_sunk_into_another_shapes_seat_is_cut_back_to_meet_its_face() {
+        let mut s = from_source(chair("c", 0.3, 0.25, 0.5, 0.45), "a");
+        let seat = s.parts[0].obb;
+        let seat_bottom = seat.center.y - 0.025;
+        // The legs come from "b" and reach 0.04 into A's seat (0.05 thick): a leg of A's own
+        // sunk so stays as the data has it.
+        for (k, leg) in s.parts[2..].iter_mut().enumerate() {
+            leg.obb.center.y += 0.04;
+            if k > 0 {
+                leg.provenance.as_mut().unwrap().shape = "b#2".into();
+            }
+        }
+        s.parts[3].provenance.as_mut().unwrap().shape = "b".into();
+        let before = s.clone();
+        assert_eq!(flush_seams(&mut s, 0.03), 3, "B's three legs, not A's own");
+        assert_eq!(s.parts[2], before.parts[2]);
+        for leg in &s.parts[3..] {
+            let top = leg.obb.center.y + 0.5 * leg.obb.lengths.y;
+            let bottom = leg.obb.center.y - 0.5 * leg.obb.lengths.y;
+            assert!((top - seat_bottom).abs() < 1e-9, "{top} vs {seat_bottom}");
+            // The foot stays on the floor: only the sunk end is cut.
+            let was = before.parts[3].obb;
+            assert!((bottom - (was.center.y - 0.5 * was.lengths.y)).abs() < 1e-9);
+            assert!(
+                (leg.obb.lengths.y - (0.45 - 0.04)).abs() < 1e-9,
+                "{:?}",
+                leg.obb.lengths
+            );
+        }
+        assert_eq!(s.parts[0].obb, seat, "the larger part stays");
+        assert_eq!(floating_boxes(&s), 0, "the cut legs still touch the seat");
+    }
+
+    #[test]
+    fn parts_through_or_deep_inside_another_are_not_cut() {
+        let b = |c: [f64; 3], l: [f64; 3]| Obb::axis_aligned(c.into(), l.into());
+        let slab = b([0.0, 0.0, 0.0], [1.0, 0.1, 1.0]);
+        // A post through the slab: both ends outside.
+        assert!(flush_against(&b([0.0, 0.0, 0.0], [0.05, 1.0, 0.05]), &slab).is_none());
+        // A short peg 80% inside: cutting would leave 20% of it.
+        assert!(flush_against(&b([0.0, 0.02, 0.0], [0.05, 0.1, 0.05]), &slab).is_none());
+        // Apart: nothing to cut.
+        assert!(flush_against(&b([0.0, 1.0, 0.0], [0.05, 0.5, 0.05]), &slab).is_none());
+        // A leg a quarter sunk: cut to the slab's top face.
+        let cut = flush_against(&b([0.0, 0.2, 0.0], [0.05, 0.4, 0.05]), &slab).unwrap();
+        assert!(
+            (cut.center.y - 0.225).abs() < 1e-12 && (cut.lengths.y - 0.35).abs() < 1e-12,
+            "{cut:?}"
+        );
+    }
+
+    #[test]
+    fn repeated_sources_are_one_shape() {
+        assert_eq!(repeated_source_id("grass-0001#2"), "grass-0001");
+        assert_eq!(repeated_source_id("grass-0001"), "grass-0001");
+        assert_eq!(repeated_source_id("a#b"), "a#b");
+        assert_eq!(repeated_source_id("#2"), "#2");
     }
 }

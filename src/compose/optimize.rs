@@ -795,6 +795,14 @@ pub fn compose_observed(
             break;
         }
     }
+    if let Some(a) = opts.attachment.as_ref().filter(|a| a.options.flush_seams) {
+        // The last iteration's frame shows the result as returned.
+        if super::attach::flush_seams(&mut shape, a.options.ground_tolerance) > 0 {
+            if let Some(last) = history.last_mut() {
+                *last = shape.clone();
+            }
+        }
+    }
     let added = (0..shape.parts.len())
         .filter(|&i| shape.parts[i].provenance.is_none())
         .collect();
