@@ -1000,6 +1000,8 @@ result source A is red, B green, added parts blue.</p>
 <script type="module">
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+// Steps to the ready flag, as marks the e2e test reports.
+performance.mark('module');
 
 // A prefetched answer to a GET of `url`, taken once (null when there is none).
 function takePrefetched(url) {
@@ -1217,7 +1219,18 @@ class Viewer {
     }
     this.draw();
   }
-  draw() { this.renderer.render(this.scene, this.camera); }
+  // Drawn once in the next animation frame however often asked: the first frame after the
+  // page loads costs software GL a third of a second, redrawing a view four times over in it
+  // cost more. `drawNow` draws at once (the ready flag, tests reading pixels).
+  draw() {
+    if (this.drawQueued) return;
+    this.drawQueued = true;
+    requestAnimationFrame(() => { if (this.drawQueued) this.drawNow(); });
+  }
+  drawNow() {
+    this.drawQueued = false;
+    this.renderer.render(this.scene, this.camera);
+  }
 }
 
 const sources = {};
@@ -1366,6 +1379,8 @@ function setGizmoMode(mode) {
   gizmo.mode = mode;
   // Turns are about the up axis only.
   gizmo.showX = gizmo.showZ = mode !== 'rotate';
+  // Drawn at once: the handles a pointer can take are the ones last drawn.
+  result.drawNow();
 }
 for (const [id, m] of GIZMO_MODES) document.getElementById(id).onclick = () => setGizmoMode(m);
 setGizmoMode('translate');
@@ -1402,7 +1417,7 @@ function linkViews(from) {
     v.following = true;
     v.controls.update();
     v.following = false;
-    if (!v.redrawQueued) { v.redrawQueued = true; requestAnimationFrame(() => { v.redrawQueued = false; v.draw(); }); }
+    v.draw();
   }
 }
 for (const v of views) {
@@ -1654,12 +1669,14 @@ document.getElementById('go').onclick = compose;
   // are known, while the meshes load.
   const ids = ['srcA', 'srcB'].map(name => sources[name].box.querySelector('select').value);
   const infos = await Promise.all(ids.map(id => getJson('/api/shape/' + encodeURIComponent(id) + '.json')));
+  performance.mark('shapes');
   const picks = saved ? [saved.a_parts, saved.b_parts] : [defaultPicks(infos[0], 'upper'), defaultPicks(infos[1], 'lower')];
   const orienting = settings.auto_orient && !saved ? getJson('/api/orient', { method: 'POST', body: JSON.stringify({
     a: ids[0], a_parts: picks[0], b: ids[1], b_parts: picks[1], eta: +document.getElementById('eta').value,
     iterations: +document.getElementById('iters').value, offset_b: offsetB(), rotate_b: 0, scale_b: scaleB(),
   }) }) : null;
   await Promise.all(['srcA', 'srcB'].map((name, k) => fill(sources[name], ids[k], picks[k], infos[k])));
+  performance.mark('filled');
   if (saved) {
     document.getElementById('eta').value = saved.eta;
     document.getElementById('iters').value = saved.iterations;
@@ -1669,7 +1686,9 @@ document.getElementById('go').onclick = compose;
   }
   for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
   if (orienting) await takeTurn(orienting, ids[1], true);
+  performance.mark('oriented');
   showAssembly(true);
+  for (const v of views) v.drawNow();
   // Navigation start to ready, as the page measures it (the e2e test reports it).
   window.scoresReadyMs = performance.now();
   window.scoresReady = true;

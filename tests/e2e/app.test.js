@@ -50,8 +50,14 @@ after(async () => {
   writeFileSync(join(out, 'timings.json'), JSON.stringify(timings, null, 2) + '\n');
 });
 
+/// After the page's next animation frame, where views draw what they were asked to.
+async function nextFrame(page) {
+  await page.evaluate(() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done))));
+}
+
 /// Share of a canvas's pixels that are not the white background.
 async function drawn(page, selector) {
+  await nextFrame(page);
   return page.$eval(selector, c => {
     const img = new Image();
     return new Promise(done => {
@@ -82,6 +88,19 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   timings.page_ready_wall_ms = Date.now() - t0;
   await page.waitForFunction('window.scoresShownMs !== undefined', { timeout: 20000 });
   timings.page_shown_ms = await page.evaluate(() => window.scoresShownMs);
+  // Where the time to ready goes: the page's marks and when its requests finished.
+  timings.page_steps_ms = await page.evaluate(() => {
+    const steps = {};
+    for (const m of performance.getEntriesByType('mark')) steps[m.name] = Math.round(m.startTime);
+    for (const r of performance.getEntriesByType('resource')) {
+      const name = new URL(r.name).pathname;
+      if (!(name in steps)) steps[name] = Math.round(r.responseEnd);
+    }
+    const nav = performance.getEntriesByType('navigation')[0];
+    steps.html = Math.round(nav.responseEnd);
+    steps.dom_content_loaded = Math.round(nav.domContentLoadedEventEnd);
+    return steps;
+  });
   timings.webgl_renderer = await page.evaluate(() => {
     const gl = window.scoresViewers.A.renderer.getContext();
     return gl.getParameter(gl.getExtension('WEBGL_debug_renderer_info').UNMASKED_RENDERER_WEBGL);
@@ -110,6 +129,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.mouse.up();
   assert.deepEqual(await ticked(), before);
   // Orbit by dragging: the view changes, and the linked views turn with it.
+  await nextFrame(page);
   const still = await page.$eval('#srcA canvas', c => c.toDataURL());
   const direction = name => page.evaluate(n => {
     const v = window.scoresViewers[n];
@@ -120,6 +140,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
   await page.mouse.down();
   await page.mouse.move(box.x + 160, box.y + 90, { steps: 8 });
   await page.mouse.up();
+  await nextFrame(page);
   assert.notEqual(await page.$eval('#srcA canvas', c => c.toDataURL()), still, 'dragging orbits the view');
   const [aDir, bDir, rDir] = [await direction('A'), await direction('B'), await direction('result')];
   const near = (u, v) => u.every((x, i) => Math.abs(x - v[i]) < 1e-6);
@@ -286,7 +307,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       p.x = c.x + dx * Math.cos(a) - dz * Math.sin(a);
       p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
       v.controls.update();
-      v.draw();
+      v.drawNow();
       // Reading a pixel waits for the frame to be drawn (finish() alone may not).
       const gl = v.renderer.getContext();
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
@@ -324,7 +345,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       p.x = c.x + dx * Math.cos(a) - dz * Math.sin(a);
       p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
       v.controls.update();
-      v.draw();
+      v.drawNow();
       // Reading a pixel waits for the frame to be drawn (finish() alone may not).
       const gl = v.renderer.getContext();
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
@@ -338,7 +359,7 @@ test('pick parts in 3D, compose, and read the download back', async () => {
       p.z = c.z + dx * Math.sin(a) + dz * Math.cos(a);
       v.controls.update();
       for (const w of [v, window.scoresViewers.A, window.scoresViewers.B]) {
-        w.draw();
+        w.drawNow();
         const gl = w.renderer.getContext();
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
       }
