@@ -4,8 +4,10 @@
 //! part's place (legs cut from under one seat meet the other seat where they met their own,
 //! a seat that lost its legs lands on the other chair's legs).
 //!
-//! Entry points: [`source_seams`] (what [`super::init::assemble`] records for every source) and
-//! [`attach`] (the solve, run by composition at the start and after every kept adjustment).
+//! Entry points: [`source_seams`] (what [`super::init::assemble`] records for every source),
+//! [`attach`] (the solve, run by composition at the start and after every kept adjustment),
+//! [`settle`] (floating groups moved to touch, legs grounded) and [`flush_seams`] (parts of one
+//! source sunk into another's cut back to meet them, at the end of composition).
 //!
 //! The solve is a small weighted linear least-squares problem (six unknowns per source, the
 //! first source held still), re-linearised a few rounds: each round pairs every seam's
@@ -1072,12 +1074,13 @@ pub fn repeated_source_id(id: &str) -> &str {
 /// The least share of a part's length [`flush_seams`] keeps.
 pub const FLUSH_KEEP: f64 = 0.6;
 
-/// Where a part of one source shape is sunk into a larger part of another (a leg into the
-/// other chair's seat, a seat slab into the other's cushion), the smaller is cut back to meet
-/// the larger face to face ([`flush_against`]): the sources meet at their surfaces, as the
-/// seams' contacts do (parts of one shape keep the contacts the shape had, sunk or not).
-/// Explicit symmetry copies follow their generator; kept only when no more boxes float and
-/// the shape stands if it stood. Returns the number of parts cut.
+/// Where a part of one source shape is sunk into a part of another (a leg into the other
+/// chair's seat, a seat slab into the other's cushion), the smaller is cut back along the axis
+/// whose one end lies inside the other, to meet it face to face (the larger only where the
+/// smaller cannot be cut, keeping [`FLUSH_KEEP`] of its length): the sources meet at their
+/// surfaces, as the seams' contacts do (parts of one shape keep the contacts the shape had,
+/// sunk or not). Explicit symmetry copies follow their generator; kept only when no more boxes
+/// float and the shape stands if it stood. Returns the number of parts cut.
 pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
     let origin = |i: usize| {
         shape.parts[i]
@@ -1104,7 +1107,8 @@ pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
         let mut own = shape.parts[p].obb;
         let mut hosts: Vec<(f64, Obb)> = placed
             .iter()
-            .filter(|b| origin(b.part).is_some_and(|o| o != from))
+            // (Boxes whose bounds meet: a cheap broad phase before the exact overlap.)
+            .filter(|b| origin(b.part).is_some_and(|o| o != from) && aabb_gap(&own, &b.obb) <= 0.0)
             .map(|b| (crate::geom::contact::overlap_volume(&own, &b.obb), b.obb))
             .filter(|(v, _)| *v > 1e-3 * own.volume().min(1.0))
             .collect();
