@@ -1243,10 +1243,12 @@ const result = new Viewer(document.querySelector('#res canvas'));
 window.scoresViewers = { A: sources.srcA.viewer, B: sources.srcB.viewer, result };
 const views = [sources.srcA.viewer, sources.srcB.viewer, result];
 
+// While the page loads, the assembly is built once both sources are there and B is turned.
+let loading = true;
 function syncTicks(src) {
   for (const c of src.box.querySelectorAll('.parts input')) c.checked = src.picked.has(+c.value);
   src.viewer.restyle();
-  showAssembly(!previewing);
+  if (!loading) showAssembly(!previewing);
 }
 
 // Upper parts of A and lower parts of B by default: split at the median part-centre height.
@@ -1687,6 +1689,7 @@ document.getElementById('go').onclick = compose;
   for (const id of ['off', 'rot', 'scl']) document.getElementById(id).onchange = () => showAssembly(false);
   if (orienting) await takeTurn(orienting, ids[1], true);
   performance.mark('oriented');
+  loading = false;
   showAssembly(true);
   for (const v of views) v.drawNow();
   // Navigation start to ready, as the page measures it (the e2e test reports it).
