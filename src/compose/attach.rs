@@ -1092,7 +1092,6 @@ pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
         return 0;
     };
     let copies: std::collections::HashSet<usize> = (0..h.nodes.len())
-        .filter(|&id| matches!(h.nodes[id], Node::Sym { .. }))
         .flat_map(|id| h.sym_instances(id).into_iter().map(|(_, _, c)| c))
         .collect();
     let placed = shape.placed_boxes();
@@ -1110,7 +1109,7 @@ pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
             // (Boxes whose bounds meet: a cheap broad phase before the exact overlap.)
             .filter(|b| origin(b.part).is_some_and(|o| o != from) && aabb_gap(&own, &b.obb) <= 0.0)
             .map(|b| (crate::geom::contact::overlap_volume(&own, &b.obb), b.obb))
-            .filter(|(v, _)| *v > 1e-3 * own.volume().min(1.0))
+            .filter(|(v, _)| *v > 1e-3 * own.volume())
             .collect();
         hosts.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut changed = false;
@@ -1133,15 +1132,7 @@ pub fn flush_seams(shape: &mut Shape, ground_tolerance: f64) -> usize {
     if cut == 0 {
         return 0;
     }
-    if let Some(h) = trial.hierarchy.clone() {
-        for id in h.post_order() {
-            if let Node::Sym { symmetry, .. } = &h.nodes[id] {
-                for (k, gen, c) in h.sym_instances(id) {
-                    trial.parts[c].obb = symmetry.apply(&trial.parts[gen].obb, k);
-                }
-            }
-        }
-    }
+    trial.sync_explicit_copies();
     let floats = super::optimize::floating_boxes;
     if floats(&trial) > floats(shape)
         || (stands(shape, ground_tolerance).0 && !stands(&trial, ground_tolerance).0)

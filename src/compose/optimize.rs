@@ -408,13 +408,7 @@ pub fn apply_adjustment(shape: &mut Shape, adj: &Adjustment) -> Result<()> {
             }
         }
     }
-    for id in h.post_order() {
-        if let Node::Sym { symmetry, .. } = &h.nodes[id] {
-            for (k, gen, c) in h.sym_instances(id) {
-                shape.parts[c].obb = symmetry.apply(&shape.parts[gen].obb, k);
-            }
-        }
-    }
+    shape.sync_explicit_copies();
     Ok(())
 }
 

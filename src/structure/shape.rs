@@ -233,6 +233,21 @@ pub fn make_instances_explicit(h: &Hierarchy, boxes: &mut Vec<Obb>) -> (Hierarch
 }
 
 impl Shape {
+    /// Puts every explicit symmetry copy where its group maps its generator (after the
+    /// generators' boxes changed), inner groups first. No hierarchy: nothing to do.
+    pub fn sync_explicit_copies(&mut self) {
+        let Some(h) = self.hierarchy.as_ref() else {
+            return;
+        };
+        for id in h.post_order() {
+            if let crate::structure::Node::Sym { symmetry, .. } = &h.nodes[id] {
+                for (k, gen, c) in h.sym_instances(id) {
+                    self.parts[c].obb = symmetry.apply(&self.parts[gen].obb, k);
+                }
+            }
+        }
+    }
+
     /// A shape without a category; nothing is checked (see [`Shape::validate`]).
     pub fn new(id: impl Into<String>, parts: Vec<Part>, hierarchy: Option<Hierarchy>) -> Self {
         Shape {
