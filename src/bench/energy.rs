@@ -55,6 +55,12 @@ pub struct Energy {
     pub prior: f64,
     /// The full energy: `prior` plus the weighted detachment and support terms.
     pub total: f64,
+    /// Detachment of the configuration ([`detachment`], at the weights' tolerance): 0 when
+    /// every piece touches another.
+    pub detachment: f64,
+    /// Summed pairwise overlap volume of the boxes over their total volume (the scorecard's
+    /// interpenetration).
+    pub interpenetration: f64,
 }
 
 /// One shape: its energy as it is and with its lower parts lowered by each drop.
@@ -84,6 +90,13 @@ pub struct DropSummary {
     pub mean_change_total: f64,
     /// Mean change of the prior energy lowered, relative to the original's magnitude.
     pub mean_change_prior: f64,
+    /// Share of shapes whose lowered copy still has every piece touching another and
+    /// interpenetrates less than the original: its lower parts ran up through the upper ones
+    /// (legs through the seat), and lowered they still hold it, deeper in or less far through.
+    pub attached_less_overlap: f64,
+    /// Share of the other shapes (lowered copy detached, or overlapping as much or more) whose
+    /// full energy is higher lowered.
+    pub worse_total_of_the_rest: f64,
 }
 
 /// The shape with the parts `lower` moved down by `dy` (symmetry groups within them with them).
@@ -134,7 +147,22 @@ fn energy_under(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions
     Ok(Energy {
         prior,
         total: combine(prior, shape, &opts.weights),
+        detachment: detachment(shape, opts.weights.tolerance),
+        interpenetration: interpenetration(shape),
     })
+}
+
+/// Summed pairwise overlap of the shape's placed boxes over their total volume.
+fn interpenetration(shape: &Shape) -> f64 {
+    let boxes: Vec<crate::geom::Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    let total: f64 = boxes.iter().map(|b| b.volume()).sum();
+    let mut overlap = 0.0;
+    for i in 0..boxes.len() {
+        for j in i + 1..boxes.len() {
+            overlap += crate::geom::contact::overlap_volume(&boxes[i], &boxes[j]);
+        }
+    }
+    overlap / total.max(1e-300)
 }
 
 /// Energies of the shape and of its lowered copies (`drops` in shape units, 0 first), each the
@@ -203,6 +231,12 @@ pub fn check(
         .collect()
 }
 
+/// Whether the shape's `k`th lowered copy is still attached and overlaps less than the original.
+fn still_holds(r: &ShapeEnergies, k: usize) -> bool {
+    let l = &r.lowered[k];
+    l.detachment == 0.0 && l.interpenetration < r.original.interpenetration - 1e-9
+}
+
 /// Per-drop shares of shapes scoring worse and mean relative changes.
 pub fn summarize(results: &[ShapeEnergies], drops: &[f64]) -> Vec<DropSummary> {
     let n = results.len().max(1) as f64;
@@ -226,6 +260,14 @@ pub fn summarize(results: &[ShapeEnergies], drops: &[f64]) -> Vec<DropSummary> {
                 worse_prior: share(&|r| r.lowered[k].prior > r.original.prior),
                 mean_change_total: change(&|e| e.total),
                 mean_change_prior: change(&|e| e.prior),
+                attached_less_overlap: share(&|r| still_holds(r, k)),
+                worse_total_of_the_rest: {
+                    let rest: Vec<&ShapeEnergies> = results.iter().filter(|r| !still_holds(r, k)).collect();
+                    rest.iter()
+                        .filter(|r| r.lowered[k].total > r.original.total)
+                        .count() as f64
+                        / rest.len().max(1) as f64
+                },
             }
         })
         .collect()
@@ -369,6 +411,27 @@ mod tests {
         for d in &s {
             assert_eq!(d.worse_total, 1.0, "{d:?}");
             assert_eq!(d.worse_prior, 0.0, "{d:?}");
+            // Legs ending under the seat detach lowered: not a run-through shape.
+            assert_eq!(d.attached_less_overlap, 0.0, "{d:?}");
+            assert_eq!(d.worse_total_of_the_rest, 1.0, "{d:?}");
+        }
+        assert!(r[0].lowered.iter().all(|e| e.detachment > 0.0), "{r:?}");
+        assert_eq!(r[0].original.detachment, 0.0);
+        // A stool with a seat 0.1 thick and legs running up through it to its top: lowered by
+        // 0.05 or 0.1 of the diagonal they still hold it (within the contact tolerance), with
+        // less of them inside it.
+        let mut through = stool();
+        through.parts[0].obb.lengths.y = 0.1;
+        for p in &mut through.parts[1..] {
+            p.obb.center.y = 0.275;
+            p.obb.lengths.y = 0.55;
+        }
+        let r = check(&FLAT, &[through], &opts).unwrap();
+        assert!(r[0].lowered.iter().all(|e| e.detachment == 0.0), "{r:?}");
+        let s = summarize(&r, &opts.drops);
+        for d in &s {
+            assert_eq!(d.attached_less_overlap, 1.0, "{d:?}");
+            assert_eq!(d.worse_total, 0.0, "{d:?}");
         }
         // The legs moved down, nothing else.
         let low = lowered(&shapes[0], &[1, 2, 3, 4], 0.1);

@@ -32,6 +32,10 @@ pub struct Args {
     /// The share of detaching corruptions the fitted weight must score worse.
     #[arg(long, default_value_t = 0.99)]
     coverage: f64,
+    /// Only the shapes of this category (datasets that mix several, e.g. ShapeAssembly's
+    /// chair, table and storage).
+    #[arg(long)]
+    category: Option<String>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output folder: energy.csv, energy.json, energy.png.
@@ -62,7 +66,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = Model::open(&args.model.dir)
         .with_context(|| format!("loading the model {}", args.model.dir.display()))?;
-    let index = DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
+    let mut index =
+        DatasetIndex::load(&args.data).with_context(|| format!("loading {}", args.data.display()))?;
+    if let Some(cat) = &args.category {
+        index = scores::train::data::select_category(&index, cat)
+            .map_err(|e| anyhow::anyhow!("--category {cat} in {}: {e}", args.data.display()))?;
+    }
     let mut weights = EnergyWeights::default();
     let fit = if args.fit > 0 {
         let mut train = index.load_shapes(&args.data, Some(Split::Train))?;
@@ -94,18 +103,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let results = check(&model, &shapes, &opts)?;
     let summary = summarize(&results, &opts.drops);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut csv = String::from("shape,prior,total");
+    let mut csv = String::from("shape,prior,total,interpenetration");
     for d in &opts.drops {
-        csv.push_str(&format!(",prior_lowered_{d},total_lowered_{d}"));
+        csv.push_str(&format!(
+            ",prior_lowered_{d},total_lowered_{d},detachment_lowered_{d},interpenetration_lowered_{d}"
+        ));
     }
     csv.push('\n');
     for r in &results {
         csv.push_str(&format!(
-            "{},{:.6},{:.6}",
-            r.shape, r.original.prior, r.original.total
+            "{},{:.6},{:.6},{:.6}",
+            r.shape, r.original.prior, r.original.total, r.original.interpenetration
         ));
         for e in &r.lowered {
-            csv.push_str(&format!(",{:.6},{:.6}", e.prior, e.total));
+            csv.push_str(&format!(
+                ",{:.6},{:.6},{:.6},{:.6}",
+                e.prior, e.total, e.detachment, e.interpenetration
+            ));
         }
         csv.push('\n');
     }
@@ -136,6 +150,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             100.0 * s.worse_prior,
             100.0 * s.mean_change_total,
             100.0 * s.mean_change_prior
+        );
+        println!(
+            "  still attached and overlapping less lowered (lower parts running up through the upper ones): {:.1}%; the rest worse in {:.1}%",
+            100.0 * s.attached_less_overlap,
+            100.0 * s.worse_total_of_the_rest
         );
     }
     println!("results in {}", args.out.display());
