@@ -1026,12 +1026,25 @@ const LOD_FOLLOWER_TRIANGLES = 10000;
 const LOD_CELLS = 90;
 
 // One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
+// One WebGL context draws every view, into an offscreen canvas whose frame each view's canvas
+// then shows (an ImageBitmap handed over, not copied through 2D). Software GL pays its first
+// draw per context (~0.1 s of pipeline building), so three contexts paid it three times.
+let sharedRenderer = null;
+function viewRenderer() {
+  if (!sharedRenderer) {
+    sharedRenderer = new THREE.WebGLRenderer({ canvas: new OffscreenCanvas(1, 1), antialias: false });
+    sharedRenderer.setPixelRatio(window.devicePixelRatio || 1);
+  }
+  return sharedRenderer;
+}
 class Viewer {
   constructor(canvas) {
     this.canvas = canvas;
-    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
-    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
-    this.renderer.setSize(canvas.clientWidth, canvas.clientHeight, false);
+    this.renderer = viewRenderer();
+    const ratio = window.devicePixelRatio || 1;
+    canvas.width = Math.round(canvas.clientWidth * ratio);
+    canvas.height = Math.round(canvas.clientHeight * ratio);
+    this.frame = canvas.getContext('bitmaprenderer');
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xffffff);
     this.camera = new THREE.PerspectiveCamera(35, canvas.clientWidth / canvas.clientHeight, 0.01, 100);
@@ -1220,7 +1233,7 @@ class Viewer {
     this.draw();
   }
   // Drawn once in the next animation frame however often asked: the first frame after the
-  // page loads costs software GL a third of a second, redrawing a view four times over in it
+  // page loads costs software GL a tenth of a second, redrawing a view four times over in it
   // cost more. `drawNow` draws at once (the ready flag, tests reading pixels).
   draw() {
     if (this.drawQueued) return;
@@ -1229,7 +1242,12 @@ class Viewer {
   }
   drawNow() {
     this.drawQueued = false;
+    const [w, h] = [this.canvas.clientWidth, this.canvas.clientHeight];
+    if (w === 0 || h === 0) return; // hidden: nothing to show
+    const size = this.renderer.getSize(new THREE.Vector2());
+    if (size.x !== w || size.y !== h) this.renderer.setSize(w, h, false);
     this.renderer.render(this.scene, this.camera);
+    this.frame.transferFromImageBitmap(this.renderer.domElement.transferToImageBitmap());
   }
 }
 
