@@ -1034,8 +1034,31 @@ function viewRenderer() {
   if (!sharedRenderer) {
     sharedRenderer = new THREE.WebGLRenderer({ canvas: new OffscreenCanvas(1, 1), antialias: false });
     sharedRenderer.setPixelRatio(window.devicePixelRatio || 1);
+    warmUp(sharedRenderer);
   }
   return sharedRenderer;
+}
+// Software GL builds a pipeline the first time a program draws (~0.1 s). Drawn once here,
+// before the shapes are parsed and their meshes built, a scene like a view's (the same lights,
+// an opaque and a see-through part) has those built in the GPU process while this thread goes
+// on; nothing waits for it.
+function warmUp(renderer) {
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(0xffffff);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x777777, 2.2));
+  scene.add(new THREE.DirectionalLight(0xffffff, 1.6));
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(new Float32Array([0, 0, 0, 1, 0, 0, 0, 1, 0]), 3));
+  g.setIndex([0, 1, 2]);
+  g.computeVertexNormals();
+  for (const opacity of [1, 0.3]) {
+    const m = new THREE.MeshLambertMaterial({ color: 0x888888, side: THREE.FrontSide, opacity, transparent: opacity < 1, depthWrite: opacity >= 1 });
+    scene.add(new THREE.Mesh(g, m));
+  }
+  const camera = new THREE.PerspectiveCamera(35, 1, 0.01, 100);
+  camera.position.set(0.3, 0.3, 3);
+  renderer.setSize(360, 320, false);
+  renderer.render(scene, camera);
 }
 class Viewer {
   constructor(canvas) {
@@ -1151,6 +1174,7 @@ class Viewer {
     this.buildLod();
     if (fit) this.fit();
     this.restyle();
+    this.draw();
   }
   // Level of detail: above LOD_TRIANGLES, each mesh gets a copy simplified by vertex
   // clustering (vertices snapped to a grid of 1/LOD_CELLS of the scene's size and merged,
@@ -1219,9 +1243,12 @@ class Viewer {
     this.draw();
   }
   restyle() {
+    // Drawn again only if a part's look changed (a draw waits for software GL).
+    let changed = false;
     for (const m of this.meshes) {
       const s = m.userData.ghost ? { color: m.userData.color, opacity: 0.25 }
         : this.styleOf ? this.styleOf(m.userData.part, m.userData.color) : { color: m.userData.color };
+      const before = [m.material.color.getHex(), m.material.opacity, m.material.emissive.getHex()];
       m.material.color.set(s.color);
       const opacity = s.opacity ?? 1;
       m.material.opacity = opacity;
@@ -1229,8 +1256,10 @@ class Viewer {
       m.material.depthWrite = opacity >= 1;
       // Hovered parts light up; moved ones glow orange (with their outline).
       m.material.emissive.set(m.userData.part === this.hover ? 0x404040 : m.userData.moved ? 0x663300 : 0x000000);
+      const after = [m.material.color.getHex(), m.material.opacity, m.material.emissive.getHex()];
+      changed ||= before.some((v, k) => v !== after[k]);
     }
-    this.draw();
+    if (changed || !this.drawnOnce) this.draw();
   }
   // Drawn once in the next animation frame however often asked: the first frame after the
   // page loads costs software GL a tenth of a second, redrawing a view four times over in it
@@ -1244,9 +1273,11 @@ class Viewer {
     this.drawQueued = false;
     const [w, h] = [this.canvas.clientWidth, this.canvas.clientHeight];
     if (w === 0 || h === 0) return; // hidden: nothing to show
+    this.drawnOnce = true;
     const size = this.renderer.getSize(new THREE.Vector2());
     if (size.x !== w || size.y !== h) this.renderer.setSize(w, h, false);
     this.renderer.render(this.scene, this.camera);
+    // The handover waits for software GL to finish the frame.
     this.frame.transferFromImageBitmap(this.renderer.domElement.transferToImageBitmap());
   }
 }
@@ -1431,8 +1462,11 @@ function linkViews(from) {
   for (const v of views) {
     if (v === from) continue;
     const d = v.camera.position.distanceTo(v.controls.target);
+    const was = v.camera.position.clone(), up = v.camera.up.clone();
     v.camera.position.copy(v.controls.target).addScaledVector(dir, d);
     v.camera.up.copy(from.camera.up);
+    // A view already looking that way is not drawn again (a draw waits for software GL).
+    if (was.distanceTo(v.camera.position) <= 1e-9 * d && up.equals(v.camera.up)) continue;
     v.camera.lookAt(v.controls.target);
     v.following = true;
     v.controls.update();
@@ -1709,7 +1743,8 @@ document.getElementById('go').onclick = compose;
   performance.mark('oriented');
   loading = false;
   showAssembly(true);
-  for (const v of views) v.drawNow();
+  // Views already drawn and unchanged keep their frame (a draw waits for software GL).
+  for (const v of views) if (v.drawQueued || !v.drawnOnce) v.drawNow();
   // Navigation start to ready, as the page measures it (the e2e test reports it).
   window.scoresReadyMs = performance.now();
   window.scoresReady = true;
