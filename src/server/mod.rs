@@ -1063,11 +1063,18 @@ function warmUp(renderer) {
 class Viewer {
   constructor(canvas) {
     this.canvas = canvas;
-    this.renderer = viewRenderer();
     const ratio = window.devicePixelRatio || 1;
-    canvas.width = Math.round(canvas.clientWidth * ratio);
-    canvas.height = Math.round(canvas.clientHeight * ratio);
-    this.frame = canvas.getContext('bitmaprenderer');
+    try {
+      this.renderer = viewRenderer();
+      canvas.width = Math.round(canvas.clientWidth * ratio);
+      canvas.height = Math.round(canvas.clientHeight * ratio);
+      this.frame = canvas.getContext('bitmaprenderer');
+    } catch (e) {
+      // No WebGL in an OffscreenCanvas (older browsers): the view gets its own context.
+      this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
+      this.renderer.setPixelRatio(ratio);
+      this.frame = null;
+    }
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xffffff);
     this.camera = new THREE.PerspectiveCamera(35, canvas.clientWidth / canvas.clientHeight, 0.01, 100);
@@ -1278,7 +1285,7 @@ class Viewer {
     if (size.x !== w || size.y !== h) this.renderer.setSize(w, h, false);
     this.renderer.render(this.scene, this.camera);
     // The handover waits for software GL to finish the frame.
-    this.frame.transferFromImageBitmap(this.renderer.domElement.transferToImageBitmap());
+    this.frame?.transferFromImageBitmap(this.renderer.domElement.transferToImageBitmap());
   }
 }
 
