@@ -299,6 +299,13 @@ pub fn eta(h: &Hierarchy, errors: &[f64], alpha: f64) -> Vec<f64> {
     out
 }
 
+/// Whether the shape's centre of mass lies over its support polygon (corners within
+/// `ground_tolerance` of the diagonal rest on the ground, as the scorecard counts them).
+pub fn stands(shape: &Shape, ground_tolerance: f64) -> bool {
+    let boxes: Vec<Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    crate::geom::support::support_with(&boxes, ground_tolerance).stands
+}
+
 /// Contact tolerance of [`floating_boxes`], relative to the shape diagonal.
 pub const CONTACT_TOLERANCE: f64 = 0.02;
 
@@ -911,7 +918,13 @@ fn adjust_step(
     // The prior knows nothing about contact: an adjustment that lowers the energy but leaves
     // more boxes floating is refused (a guard the paper does not have).
     // Checked only when the energy dropped (the contact graph is the costlier test).
-    let keeps_contact = || !opts.keep_contact || floating_boxes(&adjusted) <= floating_boxes(shape);
+    // Nor, once the sources are attached, one that tips over a shape that stood.
+    let g = opts.energy.ground_tolerance;
+    let keeps_contact = || {
+        !opts.keep_contact
+            || (floating_boxes(&adjusted) <= floating_boxes(shape)
+                && (opts.attachment.is_none() || stands(&adjusted, g) || !stands(shape, g)))
+    };
     if decisive && after < energy_hierarchy && keeps_contact() {
         *shape = adjusted;
         Ok((errors, after))
@@ -992,6 +1005,11 @@ struct Baseline {
     boxes: usize,
     /// Its floating boxes (0 without [`ComposeOptions::keep_contact`]).
     floating: usize,
+    /// Whether it stands ([`stands`]; false without [`ComposeOptions::keep_contact`] or
+    /// [`ComposeOptions::attachment`]): a change must not tip it over. (Not asked of merges
+    /// without attachment: on StructMerge's noisy real parts whether a shape stands flips with
+    /// the noise, and the guard cost exact merges 0.564 -> 0.585.)
+    stands: bool,
 }
 
 /// The structural change of one iteration: structural edits first, best supported first (the
@@ -1015,6 +1033,7 @@ fn structural_change(
         } else {
             0
         },
+        stands: opts.keep_contact && opts.attachment.is_some() && stands(shape, opts.energy.ground_tolerance),
     };
     let mut candidates = if opts.structural_edits {
         edit_candidates(model, shape, opts, settle, iteration, &base)?
@@ -1214,6 +1233,9 @@ fn pick_candidate(
             _ => floating_boxes(&candidate) > base.floating,
         };
         if opts.keep_contact && floats {
+            continue;
+        }
+        if base.stands && !stands(&candidate, opts.energy.ground_tolerance) {
             continue;
         }
         if m < c.bar && (c.edit || best.as_ref().is_none_or(|b| m < b.0)) {
@@ -1416,6 +1438,55 @@ mod tests {
         )
         .unwrap();
         assert_eq!(plain.shape.placed_boxes().len(), 6);
+    }
+
+    #[test]
+    fn once_attached_an_adjustment_that_tips_a_standing_shape_over_is_refused() {
+        // A small foot, a post and a top slab; the layout has the slab far to one side, so the
+        // adjustment (halfway there) leaves it on the post's end but past the foot's edge.
+        let b = |c: [f64; 3], l: [f64; 3]| Obb::axis_aligned(c.into(), l.into());
+        let foot = b([0.0, 0.05, 0.0], [0.4, 0.1, 1.0]);
+        let post = b([0.0, 0.55, 0.0], [0.1, 0.9, 0.1]);
+        let slab = b([0.0, 1.05, 0.0], [1.0, 0.1, 1.0]);
+        let far = slab.translated(&Vec3::new(0.9, 0.0, 0.0));
+        let shape = Shape::new(
+            "stand",
+            [foot, post, slab].iter().map(|&o| Part::from_obb(o)).collect(),
+            Some(Hierarchy::chain(3)),
+        );
+        let model = Oracle {
+            truth: vec![foot, post, far],
+        };
+        let g = super::super::energy::EnergyWeights::default().ground_tolerance;
+        assert!(stands(&shape, g));
+        let opts = ComposeOptions {
+            energy: super::super::energy::EnergyWeights::prior_only(),
+            ..Default::default()
+        };
+        let before = total_energy(&model, &shape, &opts.energy).unwrap().1;
+        // Without attachment the adjustment is kept, and it tips the shape over.
+        let mut free = shape.clone();
+        adjust_step(&model, &mut free, before, &opts, true).unwrap();
+        assert!(
+            (free.parts[2].obb.center.x - 0.45).abs() < 1e-9,
+            "{:?}",
+            free.parts[2].obb
+        );
+        assert!(!stands(&free, g));
+        assert_eq!(floating_boxes(&free), 0);
+        // With the sources attached it is refused.
+        let attached = ComposeOptions {
+            attachment: Some(super::super::attach::Attachment {
+                seams: vec![],
+                source_of: Default::default(),
+                options: Default::default(),
+            }),
+            ..opts
+        };
+        let mut kept = shape.clone();
+        let (_, energy) = adjust_step(&model, &mut kept, before, &attached, true).unwrap();
+        assert_eq!(kept.parts[2].obb, slab);
+        assert_eq!(energy, before);
     }
 
     #[test]
