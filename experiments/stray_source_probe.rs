@@ -26,20 +26,34 @@ fn main() -> anyhow::Result<()> {
         if out.is_empty() {
             continue;
         }
-        let src = |i: usize| s.parts[placed[i].part].provenance.as_ref().map(|p| p.shape.clone());
+        let src = |i: usize| {
+            s.parts[placed[i].part]
+                .provenance
+                .as_ref()
+                .map(|p| p.shape.clone())
+        };
         let mut sources: Vec<_> = (0..boxes.len()).map(src).collect();
         sources.sort();
         sources.dedup();
         let whole: Vec<_> = sources
             .iter()
-            .filter(|x| (0..boxes.len()).filter(|&i| &src(i) == *x).all(|i| out.contains(&i)))
+            .filter(|x| {
+                (0..boxes.len())
+                    .filter(|&i| &src(i) == *x)
+                    .all(|i| out.contains(&i))
+            })
             .collect();
         floating += out.len();
         merges += 1;
         if !whole.is_empty() {
             stray += out.len();
         }
-        println!("{}: {} floating, whole source floating: {:?}", f.display(), out.len(), whole);
+        println!(
+            "{}: {} floating, whole source floating: {:?}",
+            f.display(),
+            out.len(),
+            whole
+        );
     }
     println!("{merges} merges with floating boxes, {floating} boxes; {stray} of them in a source that floats whole");
     Ok(())
