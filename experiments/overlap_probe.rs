@@ -2,6 +2,7 @@
 //! `scores bench cross` run, the overlap volume within one source's parts and across sources,
 //! each over the total box volume (the scorecard's interpenetration is their sum).
 //! `cargo run --release --example overlap_probe -- <bench-out>/shapes`
+mod common;
 use scores::geom::contact::overlap_volume;
 use scores::io::load_shape;
 
@@ -9,14 +10,7 @@ fn main() -> anyhow::Result<()> {
     let dir = std::env::args()
         .nth(1)
         .ok_or_else(|| anyhow::anyhow!("usage: overlap_probe DIR"))?;
-    let mut files: Vec<_> = std::fs::read_dir(&dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.to_string_lossy()
-                .ends_with(&std::env::var("SUFFIX").unwrap_or("-output.json".into()))
-        })
-        .collect();
-    files.sort();
+    let files = common::bench_shapes(&dir, &std::env::var("SUFFIX").unwrap_or("-output.json".into()))?;
     let (mut within_sum, mut across_sum) = (0.0, 0.0);
     let mut buckets = [0.0f64; 3];
     for f in &files {

@@ -2,6 +2,7 @@
 //! for each `pairNNN-output.json`, the boxes outside the largest contact group, and whether
 //! every box of some source is among them.
 //! `cargo run --release --example stray_source_probe -- <bench-out>/shapes`
+mod common;
 use scores::geom::contact::{shape_diagonal, ContactGraph};
 use scores::io::load_shape;
 
@@ -9,11 +10,7 @@ fn main() -> anyhow::Result<()> {
     let dir = std::env::args()
         .nth(1)
         .ok_or_else(|| anyhow::anyhow!("usage: stray_source_probe DIR"))?;
-    let mut files: Vec<_> = std::fs::read_dir(&dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.to_string_lossy().ends_with("-output.json"))
-        .collect();
-    files.sort();
+    let files = common::bench_shapes(&dir, "-output.json")?;
     let (mut floating, mut stray, mut merges) = (0, 0, 0);
     for f in &files {
         let s = load_shape(f)?;

@@ -56,3 +56,14 @@ pub fn args(required: usize, usage: &str) -> anyhow::Result<Vec<String>> {
     );
     Ok(args)
 }
+
+/// The shape files of a `scores bench cross` run's `shapes/` folder whose names end in
+/// `suffix` (`-output.json`, `-input.json`), sorted.
+pub fn bench_shapes(dir: &str, suffix: &str) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(suffix))
+        .collect();
+    files.sort();
+    Ok(files)
+}

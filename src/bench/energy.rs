@@ -10,6 +10,7 @@
 //! diagonal): the smallest weight that makes the energy rise for a given share of them.
 
 use super::cross::{split_parts, CutRule};
+use super::scorecard::{Scorecard, ScorecardOptions};
 use crate::compose::energy::{combine, detachment, EnergyWeights};
 use crate::compose::resample::{energy, infer_hierarchy, NodeScorer, ResampleOptions};
 use crate::error::Result;
@@ -148,21 +149,8 @@ fn energy_under(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions
         prior,
         total: combine(prior, shape, &opts.weights),
         detachment: detachment(shape, opts.weights.tolerance),
-        interpenetration: interpenetration(shape),
+        interpenetration: Scorecard::of(shape, &ScorecardOptions::default())?.interpenetration,
     })
-}
-
-/// Summed pairwise overlap of the shape's placed boxes over their total volume.
-fn interpenetration(shape: &Shape) -> f64 {
-    let boxes: Vec<crate::geom::Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
-    let total: f64 = boxes.iter().map(|b| b.volume()).sum();
-    let mut overlap = 0.0;
-    for i in 0..boxes.len() {
-        for j in i + 1..boxes.len() {
-            overlap += crate::geom::contact::overlap_volume(&boxes[i], &boxes[j]);
-        }
-    }
-    overlap / total.max(1e-300)
 }
 
 /// Energies of the shape and of its lowered copies (`drops` in shape units, 0 first), each the

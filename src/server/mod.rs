@@ -1025,7 +1025,6 @@ const LOD_FOLLOWER_TRIANGLES = 10000;
 // Grid of the simplified copy: cells per scene diagonal.
 const LOD_CELLS = 90;
 
-// One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
 // One WebGL context draws every view, into an offscreen canvas whose frame each view's canvas
 // then shows (an ImageBitmap handed over, not copied through 2D). Software GL pays its first
 // draw per context (~0.1 s of pipeline building), so three contexts paid it three times.
@@ -1060,6 +1059,7 @@ function warmUp(renderer) {
   renderer.setSize(360, 320, false);
   renderer.render(scene, camera);
 }
+// One 3D view: the shape's part meshes (or boxes), orbit controls, hover and click picking.
 class Viewer {
   constructor(canvas) {
     this.canvas = canvas;
