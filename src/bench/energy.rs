@@ -62,6 +62,8 @@ pub struct Energy {
     /// Summed pairwise overlap volume of the boxes over their total volume (the scorecard's
     /// interpenetration).
     pub interpenetration: f64,
+    /// Pairs of boxes that touch (within the weights' tolerance): what the contact term counts.
+    pub contacts: usize,
 }
 
 /// One shape: its energy as it is and with its lower parts lowered by each drop.
@@ -76,7 +78,8 @@ pub struct ShapeEnergies {
 }
 
 /// Per drop: the share of shapes that score worse lowered, with the full energy and with the
-/// prior alone, and the mean relative change of each.
+/// prior alone, and the mean change of each relative to the original's prior energy (the full
+/// energy can be near zero or negative: the contact term takes energy off).
 #[derive(Debug, Clone, Serialize)]
 pub struct DropSummary {
     /// How far the lower parts were lowered, share of the diagonal.
@@ -87,9 +90,9 @@ pub struct DropSummary {
     pub worse_total: f64,
     /// Share of shapes (0..=1) whose prior energy is higher lowered.
     pub worse_prior: f64,
-    /// Mean change of the full energy lowered, relative to the original's magnitude.
+    /// Mean change of the full energy lowered, relative to the original's prior energy.
     pub mean_change_total: f64,
-    /// Mean change of the prior energy lowered, relative to the original's magnitude.
+    /// Mean change of the prior energy lowered, relative to the original's prior energy.
     pub mean_change_prior: f64,
     /// Share of shapes whose lowered copy still has every piece touching another and
     /// interpenetrates less than the original: its lower parts ran up through the upper ones
@@ -136,6 +139,13 @@ fn with_inferred_hierarchy(
     Ok(inferred)
 }
 
+/// Pairs of the shape's placed boxes that touch within `tolerance` of its diagonal.
+fn contacts(shape: &Shape, tolerance: f64) -> usize {
+    let boxes: Vec<crate::geom::Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
+    let tol = tolerance * crate::geom::contact::shape_diagonal(&boxes);
+    crate::geom::contact::touching_pairs(&boxes, tol)
+}
+
 /// The energy of a shape under its own hierarchy.
 fn energy_under(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions) -> Result<Energy> {
     let one = std::slice::from_ref(
@@ -150,6 +160,7 @@ fn energy_under(model: &dyn NodeScorer, shape: &Shape, opts: &EnergyCheckOptions
         total: combine(prior, shape, &opts.weights),
         detachment: detachment(shape, opts.weights.tolerance),
         interpenetration: Scorecard::of(shape, &ScorecardOptions::default())?.interpenetration,
+        contacts: contacts(shape, opts.weights.tolerance),
     })
 }
 
@@ -237,7 +248,7 @@ pub fn summarize(results: &[ShapeEnergies], drops: &[f64]) -> Vec<DropSummary> {
             let change = |f: &dyn Fn(&Energy) -> f64| {
                 results
                     .iter()
-                    .map(|r| (f(&r.lowered[k]) - f(&r.original)) / f(&r.original).abs().max(1e-12))
+                    .map(|r| (f(&r.lowered[k]) - f(&r.original)) / r.original.prior.abs().max(1e-12))
                     .sum::<f64>()
                     / n
             };
@@ -347,6 +358,77 @@ pub fn fit_detachment_weight(
     })
 }
 
+/// What the contact weight fit found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactFit {
+    /// Shapes with lower parts to lower.
+    pub shapes: usize,
+    /// Of those, the share scoring worse lowered without the contact term.
+    pub worse_without: f64,
+    /// The smallest weight scoring `coverage` of them worse.
+    pub weight: f64,
+    /// The coverage asked for, clamped to 0..=1.
+    pub coverage: f64,
+}
+
+/// The contact weight that makes `coverage` of `shapes` score worse with their lower parts
+/// lowered by `drop` (a share of the diagonal) than as they are, as [`check`] scores them with
+/// `opts` (whose contact weight is ignored): per shape, the weight at which the contacts the
+/// lowered copy lost make up for what the rest of the energy gained (0 where it already scores
+/// worse, none where it lost no contact); the `coverage` quantile of those.
+pub fn fit_contact_weight(
+    model: &(dyn NodeScorer + Sync),
+    shapes: &[Shape],
+    drop: f64,
+    coverage: f64,
+    opts: &EnergyCheckOptions,
+) -> Result<ContactFit> {
+    let mut without = opts.clone();
+    without.weights.contact = 0.0;
+    without.drops = vec![drop];
+    let results = check(model, shapes, &without)?;
+    if results.is_empty() {
+        return Err(crate::Error::invalid(
+            "contact weight fit",
+            "no shape has parts below its seat to lower",
+        ));
+    }
+    let mut needed: Vec<f64> = results
+        .iter()
+        .map(|r| {
+            let (o, l) = (&r.original, &r.lowered[0]);
+            let gained = l.total - o.total;
+            let lost = o.contacts as f64 - l.contacts as f64;
+            if gained > 0.0 {
+                0.0
+            } else if lost > 0.0 {
+                // Just past the tie: the lowered copy must score strictly worse.
+                (-gained / lost) * (1.0 + 1e-6) + 1e-9
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    needed.sort_by(f64::total_cmp);
+    let q = coverage.clamp(0.0, 1.0);
+    let weight = needed[((needed.len() - 1) as f64 * q).round() as usize];
+    if !weight.is_finite() {
+        return Err(crate::Error::invalid(
+            "contact weight fit",
+            format!(
+                "no weight scores {:.0}% of the lowered shapes worse (too few lose a contact)",
+                100.0 * q
+            ),
+        ));
+    }
+    Ok(ContactFit {
+        shapes: results.len(),
+        worse_without: needed.iter().filter(|&&w| w == 0.0).count() as f64 / needed.len() as f64,
+        weight,
+        coverage: q,
+    })
+}
+
 /// Bars: the share of shapes scoring worse lowered, per drop, full energy and prior alone.
 pub fn chart(summary: &[DropSummary]) -> Result<crate::render::RgbImage> {
     use crate::plot::{BarChart, BarSeries};
@@ -363,7 +445,7 @@ pub fn chart(summary: &[DropSummary]) -> Result<crate::render::RgbImage> {
             summary.iter().map(|s| s.worse_prior).collect(),
         ),
         BarSeries::new(
-            "prior + detachment + support",
+            "prior + detachment + support + contact",
             summary.iter().map(|s| s.worse_total).collect(),
         ),
     ];
@@ -388,6 +470,17 @@ mod tests {
         Shape::new("stool", parts, Some(Hierarchy::chain(5)))
     }
 
+    /// [`stool`] with a seat 0.1 thick and legs running up through it to its top.
+    fn through_stool() -> Shape {
+        let mut through = stool();
+        through.parts[0].obb.lengths.y = 0.1;
+        for p in &mut through.parts[1..] {
+            p.obb.center.y = 0.275;
+            p.obb.lengths.y = 0.55;
+        }
+        through
+    }
+
     #[test]
     fn lowered_legs_score_worse_with_the_physical_terms_only() {
         let shapes = vec![stool()];
@@ -408,19 +501,41 @@ mod tests {
         // A stool with a seat 0.1 thick and legs running up through it to its top: lowered by
         // 0.05 or 0.1 of the diagonal they still hold it (within the contact tolerance), with
         // less of them inside it.
-        let mut through = stool();
-        through.parts[0].obb.lengths.y = 0.1;
-        for p in &mut through.parts[1..] {
-            p.obb.center.y = 0.275;
-            p.obb.lengths.y = 0.55;
-        }
-        let r = check(&FLAT, &[through], &opts).unwrap();
+        let r = check(&FLAT, &[through_stool()], &opts).unwrap();
         assert!(r[0].lowered.iter().all(|e| e.detachment == 0.0), "{r:?}");
         let s = summarize(&r, &opts.drops);
         for d in &s {
             assert_eq!(d.attached_less_overlap, 1.0, "{d:?}");
             assert_eq!(d.worse_total, 0.0, "{d:?}");
         }
+        // Its front legs run on up to an arm that also rests on a back: lowered, the arm still
+        // hangs on the back (nothing detaches) but no longer rests on the leg, and only the
+        // contact term sees that.
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let mut armed = through_stool();
+        for p in &mut armed.parts[3..5] {
+            p.obb.center.y = 0.4;
+            p.obb.lengths.y = 0.8;
+        }
+        armed.parts.push(b([-0.25, 0.825, 0.0], [0.05, 0.05, 0.55]));
+        armed.parts.push(b([0.0, 0.725, -0.275], [0.6, 0.35, 0.05]));
+        armed.hierarchy = Some(Hierarchy::chain(7));
+        // (Lowered by 0.1, the rear legs come out of the seat.)
+        let opts = EnergyCheckOptions {
+            drops: vec![0.05],
+            ..opts
+        };
+        let r = check(&FLAT, std::slice::from_ref(&armed), &opts).unwrap();
+        assert!(r[0].lowered.iter().all(|e| e.detachment == 0.0), "{r:?}");
+        assert!(
+            r[0].lowered.iter().all(|e| e.contacts < r[0].original.contacts),
+            "{r:?}"
+        );
+        assert!(summarize(&r, &opts.drops).iter().all(|d| d.worse_total == 1.0));
+        let mut without = opts.clone();
+        without.weights.contact = 0.0;
+        let r = check(&FLAT, &[armed], &without).unwrap();
+        assert!(summarize(&r, &opts.drops).iter().all(|d| d.worse_total == 0.0));
         // The legs moved down, nothing else.
         let low = lowered(&shapes[0], &[1, 2, 3, 4], 0.1);
         assert!((low.parts[1].obb.center.y - 0.1375).abs() < 1e-12);

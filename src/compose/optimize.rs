@@ -112,7 +112,8 @@ pub struct ComposeOptions {
     /// Also propose edits on the whole shape after each adjustment (more holes found in noisy
     /// inputs, and more false ones: see docs/results.md).
     pub edits_after_adjustment: bool,
-    /// The energy composition lowers: the prior's VQ error plus detachment ([`super::energy`]).
+    /// The energy composition lowers: the prior's VQ error plus detachment, overhang and contact
+    /// ([`super::energy`]).
     pub energy: super::energy::EnergyWeights,
     /// Attach the sources to each other at their seams ([`super::attach`]) before anything
     /// else and after every kept adjustment (`None`: the sources stay as placed). Set from an
@@ -731,6 +732,7 @@ pub fn compose_observed(
         current = total_energy(model, &shape, &opts.energy)?.1;
         attachment = Some(report);
     }
+    let mut credit = super::energy::contact_credit(&shape, &opts.energy);
     let (mut removed, mut changes, mut log, mut history) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut resyntheses = 0;
     // At most one support completion, outside the budget of structural changes.
@@ -790,8 +792,11 @@ pub fn compose_observed(
         if opts.keep_history {
             history.push(shape.clone());
         }
-        let relative = (current - after) / current.abs().max(1e-12);
+        // Relative to the energy without the contact term's credit, which can take the total
+        // near zero (the stopping rule would then never, or always, fire).
+        let relative = (current - after) / (current + credit).abs().max(1e-12);
         current = after;
+        credit = super::energy::contact_credit(&shape, &opts.energy);
         if settle && resynthesized == 0 && relative < opts.tolerance {
             break;
         }
@@ -875,9 +880,15 @@ fn attach_at_start(
     super::attach::settle(&mut attached, &a.options);
     let mut settled = shape.clone();
     super::attach::settle(&mut settled, &a.options);
+    // Placements compete on how far apart the pieces are and how the shape stands; not on how
+    // many pairs touch, which sinking a source into the other raises too.
+    let weights = super::energy::EnergyWeights {
+        contact: 0.0,
+        ..*weights
+    };
     let mut best: Option<(f64, Shape, bool)> = None;
     for (candidate, is_attached) in [(attached, true), (settled, false), (shape.clone(), false)] {
-        let e = super::energy::physical(&candidate, weights);
+        let e = super::energy::physical(&candidate, &weights);
         if best.as_ref().is_none_or(|b| e < b.0 - 1e-9) {
             best = Some((e, candidate, is_attached));
         }
@@ -925,7 +936,13 @@ fn adjust_step(
             || (floating_boxes(&adjusted) <= floating_boxes(shape)
                 && (opts.attachment.is_none() || stands(&adjusted, g) || !stands(shape, g)))
     };
-    if decisive && after < energy_hierarchy && keeps_contact() {
+    // The contact term may refuse an adjustment that breaks contacts, not carry one that only
+    // touches more pairs: sinking boxes into each other does that too (a chair's back slats
+    // drawn into a bundle, measured on bench cross), so it must lower the energy without it
+    // as well.
+    let credit = |s: &Shape| super::energy::contact_credit(s, &opts.energy);
+    let lower_without_credit = || after + credit(&adjusted) < energy_hierarchy + credit(shape);
+    if decisive && after < energy_hierarchy && lower_without_credit() && keeps_contact() {
         *shape = adjusted;
         Ok((errors, after))
     } else {
@@ -935,7 +952,7 @@ fn adjust_step(
 
 /// The support completion of a shape that tips over ([`super::edits::propose_support`]),
 /// kept when no more boxes float and the physical terms of the energy (detachment and
-/// overhang) drop.
+/// overhang; not contact) drop.
 fn support_step(
     model: &dyn CompositionModel,
     shape: &Shape,
@@ -955,9 +972,14 @@ fn support_step(
     if opts.keep_contact && floating_boxes(&trial) > floating_boxes(shape) {
         return Ok(None);
     }
+    // Not the contact term: new legs always touch more pairs.
+    let weights = super::energy::EnergyWeights {
+        contact: 0.0,
+        ..opts.energy
+    };
     let (before, after) = (
-        super::energy::physical(shape, &opts.energy),
-        super::energy::physical(&trial, &opts.energy),
+        super::energy::physical(shape, &weights),
+        super::energy::physical(&trial, &weights),
     );
     // The prior is not asked: it scores a chair's own rear legs put back this way as it scores
     // the chair (mean internal error 0.744 against 0.719 on 200 test chairs,
@@ -1487,6 +1509,78 @@ mod tests {
         let (_, energy) = adjust_step(&model, &mut kept, before, &attached, true).unwrap();
         assert_eq!(kept.parts[2].obb, slab);
         assert_eq!(energy, before);
+    }
+
+    /// The oracle's adjustment with its node errors negated: moving towards the layout costs.
+    struct Sinker(Oracle);
+    impl NodeScorer for Sinker {
+        fn node_errors(&self, boxes: &[Obb], hs: &[Hierarchy]) -> Result<Vec<Vec<f64>>> {
+            let e = self.0.node_errors(boxes, hs)?;
+            Ok(e.into_iter()
+                .map(|v| v.into_iter().map(|x| -x).collect())
+                .collect())
+        }
+    }
+    impl CompositionModel for Sinker {
+        fn adjust(&self, boxes: &[Obb], h: &Hierarchy) -> Result<Adjustment> {
+            self.0.adjust(boxes, h)
+        }
+        fn synthesize(&self, boxes: &[Obb], h: &Hierarchy, node: NodeId) -> Result<Substructure> {
+            self.0.synthesize(boxes, h, node)
+        }
+    }
+
+    #[test]
+    fn the_contact_term_can_refuse_an_adjustment_but_not_carry_one() {
+        let cube = |x: f64| Obb::axis_aligned(Vec3::new(x, 0.0, 0.0), Vec3::repeat(1.0));
+        let row = |xs: &[f64]| {
+            Shape::new(
+                "row",
+                xs.iter().map(|&x| Part::from_obb(cube(x))).collect(),
+                Some(Hierarchy::chain(xs.len())),
+            )
+        };
+        let opts = |contact: f64| ComposeOptions {
+            energy: super::super::energy::EnergyWeights {
+                detachment: 0.0,
+                support: 0.0,
+                contact,
+                ..Default::default()
+            },
+            keep_contact: false,
+            ..Default::default()
+        };
+        let step = |model: &dyn CompositionModel, shape: &Shape, o: &ComposeOptions| {
+            let mut s = shape.clone();
+            let before = total_energy(model, &s, &o.energy).unwrap().1;
+            adjust_step(model, &mut s, before, o, true).unwrap();
+            s.parts[2].obb.center.x
+        };
+        // The third cube, 0.3 off the second, is moved halfway to a layout where it overlaps
+        // it: it then touches it. Where that lowers the prior, it is kept, with the contact
+        // term or without; where it raises the prior, the pair it gains does not carry it.
+        let apart = row(&[0.0, 1.0, 2.3]);
+        let layout = vec![cube(0.0), cube(1.0), cube(1.7)];
+        let oracle = Oracle {
+            truth: layout.clone(),
+        };
+        assert!((step(&oracle, &apart, &opts(10.0)) - 2.0).abs() < 1e-9);
+        assert!((step(&oracle, &apart, &opts(0.0)) - 2.0).abs() < 1e-9);
+        let sinker = Sinker(Oracle { truth: layout });
+        let full = |s: &Shape| total_energy(&sinker, s, &opts(10.0).energy).unwrap().1;
+        assert!(
+            full(&row(&[0.0, 1.0, 2.0])) < full(&apart),
+            "the full energy alone would take it"
+        );
+        assert_eq!(step(&sinker, &apart, &opts(10.0)), 2.3);
+        // The third cube touching the second, moved halfway to a layout 0.4 away: the prior
+        // falls a little, the pair comes apart, and with the contact term it is refused.
+        let touching = row(&[0.0, 1.0, 2.0]);
+        let oracle = Oracle {
+            truth: vec![cube(0.0), cube(1.0), cube(2.4)],
+        };
+        assert!((step(&oracle, &touching, &opts(0.0)) - 2.2).abs() < 1e-9);
+        assert_eq!(step(&oracle, &touching, &opts(10.0)), 2.0);
     }
 
     #[test]

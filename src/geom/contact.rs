@@ -170,6 +170,31 @@ pub fn contact_components(boxes: &[Obb], tol: f64) -> Vec<Vec<usize>> {
     comps
 }
 
+/// How many pairs of boxes touch within `tol` (absolute), as [`boxes_touch`] tests them; a
+/// sweep along x as a broad phase, so most pairs need no exact query.
+pub fn touching_pairs(boxes: &[Obb], tol: f64) -> usize {
+    let bounds: Vec<(Vec3, Vec3)> = boxes.iter().map(Obb::aabb).collect();
+    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    order.sort_by(|&a, &b| bounds[a].0.x.total_cmp(&bounds[b].0.x).then(a.cmp(&b)));
+    let mut n = 0;
+    for (pos, &i) in order.iter().enumerate() {
+        for &j in &order[pos + 1..] {
+            if bounds[j].0.x - bounds[i].1.x > tol {
+                break;
+            }
+            if gap_of_bounds(&bounds[i], &bounds[j]) > tol {
+                continue;
+            }
+            let (x, y) = (&boxes[i.min(j)], &boxes[i.max(j)]);
+            if !apart_along_faces(x, y, tol) && (within_by_projection(x, y, tol) || box_distance(x, y) <= tol)
+            {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
 /// Closest points of two boxes (see [`ClosestPoints`]).
 pub fn closest_points(a: &Obb, b: &Obb) -> ClosestPoints {
     let (pa, ca) = to_parry(a);
@@ -737,6 +762,22 @@ mod tests {
             }
         }
         assert!(separated > 120, "{separated}");
+    }
+
+    #[test]
+    fn touching_pairs_counts_what_boxes_touch_says_pair_by_pair() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for (n, tol) in [(0, 0.1), (1, 0.1), (12, 0.0), (40, 0.05), (40, 0.3)] {
+            let boxes: Vec<Obb> = (0..n).map(|_| random_box(&mut rng)).collect();
+            let want = (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .filter(|&(i, j)| boxes_touch(&boxes[i], &boxes[j], tol))
+                .count();
+            assert_eq!(touching_pairs(&boxes, tol), want, "{n} boxes, tolerance {tol}");
+            if n == 40 {
+                assert!(want > 20 && want < n * (n - 1) / 2, "{want}");
+            }
+        }
     }
 
     #[test]

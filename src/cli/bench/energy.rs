@@ -5,7 +5,9 @@
 use crate::cli::ModelArg;
 use anyhow::Context;
 use scores::bench::cross::CutRule;
-use scores::bench::energy::{chart, check, fit_detachment_weight, summarize, EnergyCheckOptions};
+use scores::bench::energy::{
+    chart, check, fit_contact_weight, fit_detachment_weight, summarize, EnergyCheckOptions,
+};
 use scores::compose::energy::EnergyWeights;
 use scores::error::write_file;
 use scores::io::{DatasetIndex, Split};
@@ -32,6 +34,10 @@ pub struct Args {
     /// The share of detaching corruptions the fitted weight must score worse.
     #[arg(long, default_value_t = 0.99)]
     coverage: f64,
+    /// With --fit, the share of training shapes lowered by the first of --drops that the fitted
+    /// contact weight must score worse.
+    #[arg(long, default_value_t = 0.95)]
+    contact_coverage: f64,
     /// Only the shapes of this category (datasets that mix several, e.g. ShapeAssembly's
     /// chair, table and storage).
     #[arg(long)]
@@ -53,11 +59,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--drops must be positive numbers, got {:?}",
         args.drops
     );
-    anyhow::ensure!(
-        (0.0..=1.0).contains(&args.coverage),
-        "--coverage must be in 0..=1, got {}",
-        args.coverage
-    );
+    for (name, v) in [
+        ("--coverage", args.coverage),
+        ("--contact-coverage", args.contact_coverage),
+    ] {
+        anyhow::ensure!((0.0..=1.0).contains(&v), "{name} must be in 0..=1, got {v}");
+    }
     if args.out.join("energy.json").exists() && !args.force {
         anyhow::bail!(
             "{} holds results of an earlier run; choose another folder or pass --force",
@@ -73,6 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("--category {cat} in {}: {e}", args.data.display()))?;
     }
     let mut weights = EnergyWeights::default();
+    let mut contact_fit = None;
     let fit = if args.fit > 0 {
         let mut train = index.load_shapes(&args.data, Some(Split::Train))?;
         train.truncate(args.fit);
@@ -86,6 +94,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             100.0 * fit.prior_worse
         );
         weights.detachment = fit.weight;
+        let with = EnergyCheckOptions {
+            weights,
+            seed: args.seed,
+            ..Default::default()
+        };
+        let c = fit_contact_weight(&model, &train, args.drops[0], args.contact_coverage, &with)?;
+        println!(
+            "fit on {} training shapes lowered by {}: contact weight {:.3} scores {:.0}% of them worse (without the contact term {:.1}%)",
+            c.shapes,
+            args.drops[0],
+            c.weight,
+            100.0 * c.coverage,
+            100.0 * c.worse_without
+        );
+        weights.contact = c.weight;
+        contact_fit = Some(c);
         Some(fit)
     } else {
         None
@@ -103,22 +127,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let results = check(&model, &shapes, &opts)?;
     let summary = summarize(&results, &opts.drops);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut csv = String::from("shape,prior,total,interpenetration");
+    let mut csv = String::from("shape,prior,total,interpenetration,contacts");
     for d in &opts.drops {
         csv.push_str(&format!(
-            ",prior_lowered_{d},total_lowered_{d},detachment_lowered_{d},interpenetration_lowered_{d}"
+            ",prior_lowered_{d},total_lowered_{d},detachment_lowered_{d},interpenetration_lowered_{d},contacts_lowered_{d}"
         ));
     }
     csv.push('\n');
     for r in &results {
         csv.push_str(&format!(
-            "{},{:.6},{:.6},{:.6}",
-            r.shape, r.original.prior, r.original.total, r.original.interpenetration
+            "{},{:.6},{:.6},{:.6},{}",
+            r.shape, r.original.prior, r.original.total, r.original.interpenetration, r.original.contacts
         ));
         for e in &r.lowered {
             csv.push_str(&format!(
-                ",{:.6},{:.6},{:.6},{:.6}",
-                e.prior, e.total, e.detachment, e.interpenetration
+                ",{:.6},{:.6},{:.6},{:.6},{}",
+                e.prior, e.total, e.detachment, e.interpenetration, e.contacts
             ));
         }
         csv.push('\n');
@@ -127,6 +151,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let json = serde_json::json!({
         "weights": opts.weights,
         "fit": fit,
+        "contact_fit": contact_fit,
         "summary": summary,
         "seconds": start.elapsed().as_secs_f64(),
     });
@@ -136,10 +161,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     save_png(&chart(&summary)?, &args.out.join("energy.png"))?;
     println!(
-        "{} test shapes, detachment weight {:.1}, support weight {:.1} ({:.1} s)",
+        "{} test shapes, detachment weight {:.1}, support weight {:.1}, contact weight {:.2} ({:.1} s)",
         results.len(),
         opts.weights.detachment,
         opts.weights.support,
+        opts.weights.contact,
         start.elapsed().as_secs_f64()
     );
     for s in &summary {
