@@ -139,11 +139,10 @@ fn with_inferred_hierarchy(
     Ok(inferred)
 }
 
-/// Pairs of the shape's placed boxes that touch within `tolerance` of its diagonal.
+/// Pairs of the shape's placed boxes that touch, as the contact term counts them.
 fn contacts(shape: &Shape, tolerance: f64) -> usize {
     let boxes: Vec<crate::geom::Obb> = shape.placed_boxes().iter().map(|b| b.obb).collect();
-    let tol = tolerance * crate::geom::contact::shape_diagonal(&boxes);
-    crate::geom::contact::touching_pairs(&boxes, tol)
+    crate::compose::energy::touching_pairs_of(&boxes, tolerance)
 }
 
 /// The energy of a shape under its own hierarchy.

@@ -122,8 +122,14 @@ fn credit_of(boxes: &[Obb], weights: &EnergyWeights) -> f64 {
     if weights.contact == 0.0 {
         return 0.0;
     }
-    let tol = weights.tolerance * crate::geom::contact::shape_diagonal(boxes);
-    weights.contact * crate::geom::contact::touching_pairs(boxes, tol) as f64
+    weights.contact * touching_pairs_of(boxes, weights.tolerance) as f64
+}
+
+/// Pairs of the boxes that touch within `tolerance` of their diagonal: what the contact term
+/// counts.
+pub fn touching_pairs_of(boxes: &[Obb], tolerance: f64) -> usize {
+    let tol = tolerance * crate::geom::contact::shape_diagonal(boxes);
+    crate::geom::contact::touching_pairs(boxes, tol)
 }
 
 /// The energy of a shape whose node errors sum to `prior`.
