@@ -35,8 +35,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0.99)]
     coverage: f64,
     /// With --fit, the share of training shapes lowered by the first of --drops that the fitted
-    /// contact weight must score worse.
-    #[arg(long, default_value_t = 0.95)]
+    /// contact weight must score worse (0.99, as for detachment, gives the shipped weight).
+    #[arg(long, default_value_t = 0.99)]
     contact_coverage: f64,
     /// Only the shapes of this category (datasets that mix several, e.g. ShapeAssembly's
     /// chair, table and storage).
