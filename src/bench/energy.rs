@@ -480,6 +480,20 @@ mod tests {
         through
     }
 
+    /// [`through_stool`] whose front legs run on up to an arm that also rests on a back.
+    fn armed_stool() -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let mut armed = through_stool();
+        for p in &mut armed.parts[3..5] {
+            p.obb.center.y = 0.4;
+            p.obb.lengths.y = 0.8;
+        }
+        armed.parts.push(b([-0.25, 0.825, 0.0], [0.05, 0.05, 0.55]));
+        armed.parts.push(b([0.0, 0.725, -0.275], [0.6, 0.35, 0.05]));
+        armed.hierarchy = Some(Hierarchy::chain(7));
+        armed
+    }
+
     #[test]
     fn lowered_legs_score_worse_with_the_physical_terms_only() {
         let shapes = vec![stool()];
@@ -507,18 +521,9 @@ mod tests {
             assert_eq!(d.attached_less_overlap, 1.0, "{d:?}");
             assert_eq!(d.worse_total, 0.0, "{d:?}");
         }
-        // Its front legs run on up to an arm that also rests on a back: lowered, the arm still
-        // hangs on the back (nothing detaches) but no longer rests on the leg, and only the
-        // contact term sees that.
-        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
-        let mut armed = through_stool();
-        for p in &mut armed.parts[3..5] {
-            p.obb.center.y = 0.4;
-            p.obb.lengths.y = 0.8;
-        }
-        armed.parts.push(b([-0.25, 0.825, 0.0], [0.05, 0.05, 0.55]));
-        armed.parts.push(b([0.0, 0.725, -0.275], [0.6, 0.35, 0.05]));
-        armed.hierarchy = Some(Hierarchy::chain(7));
+        // Lowered, the arm of [`armed_stool`] still hangs on the back (nothing detaches) but no
+        // longer rests on the leg, and only the contact term sees that.
+        let armed = armed_stool();
         // (Lowered by 0.1, the rear legs come out of the seat.)
         let opts = EnergyCheckOptions {
             drops: vec![0.05],
@@ -609,6 +614,28 @@ mod tests {
                 })
                 .collect())
         }
+    }
+
+    #[test]
+    fn the_fitted_contact_weight_is_where_the_lost_pairs_outweigh_the_prior() {
+        // A prior that prefers low parts scores the lowered armed stool better; the fitted
+        // weight is where the pairs it lost make up for that, and no further.
+        let opts = EnergyCheckOptions {
+            drops: vec![0.05],
+            ..Default::default()
+        };
+        let fit = fit_contact_weight(&Heights, &[armed_stool()], 0.05, 1.0, &opts).unwrap();
+        assert_eq!((fit.shapes, fit.worse_without), (1, 0.0), "{fit:?}");
+        assert!(fit.weight > 0.0, "{fit:?}");
+        let worse = |w: f64| {
+            let mut o = opts.clone();
+            o.weights.contact = w;
+            summarize(&check(&Heights, &[armed_stool()], &o).unwrap(), &o.drops)[0].worse_total
+        };
+        assert_eq!(worse(fit.weight), 1.0);
+        assert_eq!(worse(fit.weight * 0.99), 0.0);
+        // The stool whose legs only run through the seat loses no pair lowered: no weight will do.
+        assert!(fit_contact_weight(&Heights, &[through_stool()], 0.05, 1.0, &opts).is_err());
     }
 
     #[test]

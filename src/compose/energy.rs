@@ -92,7 +92,8 @@ pub fn overhang_of(boxes: &[Obb], ground_tolerance: f64) -> f64 {
     (-crate::geom::support::support_with(boxes, ground_tolerance).margin).max(0.0)
 }
 
-/// The physical terms of a shape's energy (detachment and overhang, weighted).
+/// The physical terms of a shape's energy: detachment and overhang, weighted, less the contact
+/// credit ([`contact_credit`]).
 pub fn physical(shape: &Shape, weights: &EnergyWeights) -> f64 {
     if weights.detachment == 0.0 && weights.support == 0.0 && weights.contact == 0.0 {
         return 0.0;
