@@ -913,7 +913,10 @@ pub const REATTACH_CONTACT: f64 = 0.02;
 /// hanging under a base, a rail of one chair beside the legs of another. A part moves as its
 /// own box does; a symmetry copy's move is its generator's mapped by the group, so a group
 /// moves only when all its floating copies ask for the same generator move, and not at all
-/// when one of its copies already touches the rest. Kept only when fewer boxes float after.
+/// when one of its copies already touches the rest. A group holding several copies of a part
+/// (a star base, a mirrored pair of legs joined by a rail) moves by a move its symmetries keep,
+/// slid along until it touches (see [`symmetric_direction`]). Kept only when fewer boxes float
+/// after.
 /// Returns the number of parts moved.
 pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
     if max_gap <= 0.0 {
@@ -966,6 +969,20 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
             }
         }
         let Some((_, t)) = best else { continue };
+        // The group moves rigidly, so each part's copies in it must ask the same of the part.
+        // When they do not, a move every copy maps to itself (see [`symmetric_direction`]),
+        // slid along until the group touches: a star base rises along its column's axis.
+        let t = if copies_agree(&inst, c, &t, diag) {
+            t
+        } else {
+            let slid = symmetric_projector(&inst, c)
+                .and_then(|p| symmetric_direction(&inst, c, &comps[main], &p, &t))
+                .and_then(|d| slide_to_contact(&inst, c, &comps[main], &d, max_gap * diag));
+            match slid {
+                Some(slid) => slid,
+                None => continue,
+            }
+        };
         for &i in c {
             if let Some(inverse) = inst[i].linear.try_inverse() {
                 asks.entry(inst[i].part).or_default().push(inverse * t);
@@ -977,12 +994,8 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
     let agreed: HashMap<usize, Vec3> = asks
         .iter()
         .filter(|(part, _)| !in_main.contains(part))
-        .filter_map(|(&part, ask)| {
-            let mean = ask.iter().sum::<Vec3>() / ask.len() as f64;
-            ask.iter()
-                .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
-                .then_some((part, mean))
-        })
+        .filter(|(_, ask)| asks_agree(ask, diag))
+        .map(|(&part, ask)| (part, ask.iter().sum::<Vec3>() / ask.len() as f64))
         .collect();
     // A group moves whole or not at all: moving some of its parts would break it apart.
     let mut movable: std::collections::HashSet<usize> = std::collections::HashSet::new();
@@ -1012,6 +1025,151 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
         0
     }
 }
+
+/// Whether the generator moves asked by a part's copies are about one move: each within a
+/// quarter of their mean (and a thousandth of the diagonal).
+fn asks_agree(asks: &[Vec3], diag: f64) -> bool {
+    let mean = asks.iter().sum::<Vec3>() / asks.len().max(1) as f64;
+    asks.iter()
+        .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
+}
+
+/// Whether moving every box of `group` by `t` is, for each part, about one move of its own box
+/// (see [`asks_agree`]).
+fn copies_agree(inst: &[crate::structure::shape::Instance], group: &[usize], t: &Vec3, diag: f64) -> bool {
+    let mut asks: HashMap<usize, Vec<Vec3>> = HashMap::new();
+    for &i in group {
+        match inst[i].linear.try_inverse() {
+            Some(inverse) => asks.entry(inst[i].part).or_default().push(inverse * t),
+            None => return false,
+        }
+    }
+    asks.values().all(|a| asks_agree(a, diag))
+}
+
+/// The least share of the nearest move that the symmetric move must keep, in [`reattach`].
+const SYMMETRIC_SHARE: f64 = 0.5;
+
+/// The projection onto the moves that every symmetry copy in the group `group` (indices into
+/// `inst`) maps to itself, so that moving each part's own box by such a move moves every copy
+/// by it too: the identity averaged over each part's copies (their maps relative to one of
+/// them), repeated until it holds. None when the group holds a copy whose map is not
+/// invertible.
+fn symmetric_projector(inst: &[crate::structure::shape::Instance], group: &[usize]) -> Option<Matrix3<f64>> {
+    let mut by_part: HashMap<usize, Vec<Matrix3<f64>>> = HashMap::new();
+    for &i in group {
+        by_part.entry(inst[i].part).or_default().push(inst[i].linear);
+    }
+    let mut relative: Vec<Vec<Matrix3<f64>>> = Vec::new();
+    for maps in by_part.values().filter(|m| m.len() > 1) {
+        let first_inverse = maps[0].try_inverse()?;
+        relative.push(maps.iter().map(|m| m * first_inverse).collect());
+    }
+    let mut projector = Matrix3::identity();
+    for _ in 0..SYMMETRIC_MOVE_ROUNDS {
+        let before = projector;
+        for maps in &relative {
+            projector = maps.iter().map(|m| m * projector).sum::<Matrix3<f64>>() / maps.len() as f64;
+        }
+        if (projector - before).norm() <= 1e-9 {
+            break;
+        }
+    }
+    Some(projector)
+}
+
+/// Most averaging rounds in [`symmetric_projector`] (one suffices for whole symmetry groups).
+const SYMMETRIC_MOVE_ROUNDS: usize = 32;
+
+/// The direction a floating group `group` may move in towards `main`, given the nearest move
+/// `t` and the projection onto its symmetric moves: the symmetric part of `t` when it keeps
+/// most of it; when only one direction is symmetric (a rotation axis), that direction, the way
+/// towards `main`; else none (a mirrored group asked to move across its plane has a width
+/// mismatch, which no translation mends).
+fn symmetric_direction(
+    inst: &[crate::structure::shape::Instance],
+    group: &[usize],
+    main: &[usize],
+    projector: &Matrix3<f64>,
+    t: &Vec3,
+) -> Option<Vec3> {
+    let sym = projector * t;
+    if sym.norm() >= SYMMETRIC_SHARE * t.norm() {
+        return Some(sym);
+    }
+    if projector.trace().round() as i64 != 1 {
+        return None;
+    }
+    let axis = (0..3)
+        .map(|k| projector.column(k).into_owned())
+        .max_by(|a, b| a.norm().total_cmp(&b.norm()))?
+        .normalize();
+    let centre =
+        |ids: &[usize]| ids.iter().map(|&i| inst[i].obb.center).sum::<Vec3>() / ids.len().max(1) as f64;
+    let along = if sym.dot(&axis).abs() > 1e-9 * (1.0 + t.norm()) {
+        sym.dot(&axis)
+    } else {
+        (centre(main) - centre(group)).dot(&axis)
+    };
+    (along != 0.0).then(|| axis * along.signum())
+}
+
+/// The shortest move along `direction` (at most `reach` long) after which the group `group`
+/// touches the group `main` (boxes within a quarter of [`REATTACH_CONTACT`] of the diagonal,
+/// searched in steps of that size), or else the one that brings it nearest, when that is
+/// well within [`REATTACH_CONTACT`]; None when the group passes farther off.
+fn slide_to_contact(
+    inst: &[crate::structure::shape::Instance],
+    group: &[usize],
+    main: &[usize],
+    direction: &Vec3,
+    reach: f64,
+) -> Option<Vec3> {
+    let length = direction.norm();
+    if length <= 1e-12 || reach <= 0.0 {
+        return None;
+    }
+    let unit = direction / length;
+    let boxes: Vec<Obb> = inst.iter().map(|i| i.obb).collect();
+    let step = 0.25 * REATTACH_CONTACT * crate::geom::contact::shape_diagonal(&boxes);
+    let contact = 4.0 * step;
+    let steps = (reach / step).ceil().min(SLIDE_STEPS as f64) as usize;
+    // The nearest the group comes to `main` moved by `shift` (within `contact`).
+    let gap = |shift: &Vec3| {
+        let mut nearest = f64::INFINITY;
+        for &i in group {
+            let mut moved = inst[i].obb;
+            moved.center += shift;
+            for &j in main {
+                if aabb_gap(&moved, &inst[j].obb) <= contact.min(nearest) {
+                    nearest = nearest.min(box_distance(&moved, &inst[j].obb));
+                }
+            }
+        }
+        nearest
+    };
+    // The first shift that touches, or where the group stops closing in while already well
+    // within the contact tolerance (a leg sliding up beside the other's seat edge, a hair off
+    // it: where it reaches the seat's underside, not beyond).
+    let mut last: Option<(f64, Vec3)> = None;
+    for k in 1..=steps {
+        let shift = unit * (k as f64 * step).min(reach);
+        let g = gap(&shift);
+        if g <= step {
+            return Some(shift);
+        }
+        if let Some((previous, at)) = last {
+            if previous < 0.9 * contact && g >= previous - 0.05 * step {
+                return Some(at);
+            }
+        }
+        last = Some((g, shift));
+    }
+    None
+}
+
+/// Most steps [`slide_to_contact`] takes (the reach over the step is 50 with the defaults).
+const SLIDE_STEPS: usize = 400;
 
 /// Where the line `centre + t * dir` runs inside `b`: the interval of `t`, if any.
 fn line_inside(b: &Obb, centre: &Vec3, dir: &Vec3) -> Option<(f64, f64)> {
@@ -1377,6 +1535,104 @@ mod tests {
             (top - (seat.y - 0.025)).abs() < 0.02,
             "the column meets the seat: {top}"
         );
+    }
+
+    /// A seat 0.6 wide with a back and a top rail and, `drop` below it, two mirrored legs
+    /// (normal x) `spread` apart held by a stretcher: a group of three boxes with a mirrored
+    /// pair in it, under a group of three larger ones.
+    fn seat_over_mirrored_legs(spread: f64, drop: f64) -> Shape {
+        let b = |c: [f64; 3], l: [f64; 3]| Part::from_obb(Obb::axis_aligned(c.into(), l.into()));
+        let leg_top = 0.45 - drop;
+        let parts = vec![
+            b([0.0, 0.475, 0.0], [0.6, 0.05, 0.5]),
+            b([-spread / 2.0, leg_top - 0.2, 0.0], [0.04, 0.4, 0.04]),
+            b([0.0, leg_top - 0.3, 0.0], [spread, 0.03, 0.03]),
+            b([0.0, 0.8, -0.23], [0.6, 0.6, 0.04]),
+            b([0.0, 1.12, -0.23], [0.6, 0.04, 0.04]),
+        ];
+        let mut h = Hierarchy::leaf(1);
+        let legs = h.push(Node::Sym {
+            child: 0,
+            symmetry: Symmetry::Reflect {
+                normal: Vec3::x(),
+                point: Vec3::zeros(),
+            },
+            copies: vec![],
+        });
+        let stretcher = h.push(Node::Leaf { part: 2 });
+        let base = h.push(Node::Adj {
+            left: legs,
+            right: stretcher,
+        });
+        let seat = h.push(Node::Leaf { part: 0 });
+        let back = h.push(Node::Leaf { part: 3 });
+        let rail = h.push(Node::Leaf { part: 4 });
+        let back = h.push(Node::Adj {
+            left: back,
+            right: rail,
+        });
+        let upper = h.push(Node::Adj {
+            left: seat,
+            right: back,
+        });
+        h.root = h.push(Node::Adj {
+            left: upper,
+            right: base,
+        });
+        Shape::new("mirrored", parts, Some(h))
+    }
+
+    #[test]
+    fn a_floating_mirrored_group_moves_in_its_mirror_plane_until_it_touches() {
+        // The legs stand 1.2 cm outside the seat's sides, 3 cm below it: the nearest move
+        // (up and inwards for one leg) is not one the other leg can follow, the move in the
+        // mirror plane (straight up) is.
+        let mut shape = seat_over_mirrored_legs(0.664, 0.03);
+        assert_eq!(floating_boxes(&shape), 3);
+        let legs_before = shape.parts[1].obb.center;
+        assert_eq!(reattach(&mut shape, 0.25), 2);
+        assert_eq!(floating_boxes(&shape), 0);
+        let moved = shape.parts[1].obb.center - legs_before;
+        assert!(moved.x.abs() < 1e-9 && moved.z.abs() < 1e-9, "{moved:?}");
+        assert!((moved.y - 0.03).abs() < 0.008, "rose {}", moved.y);
+        assert!((shape.parts[2].obb.center.y - (0.45 - 0.3)).abs() < 0.01);
+        // Too far out to the side for the rise to bring the legs within touch, and the
+        // stretcher out of reach below the seat: it stays.
+        let mut wide = seat_over_mirrored_legs(0.72, 0.05);
+        assert_eq!(reattach(&mut wide, 0.15), 0);
+        assert_eq!(floating_boxes(&wide), 3);
+    }
+
+    #[test]
+    fn a_rotation_group_moves_along_its_axis_and_a_mirrored_one_not_across_its_plane() {
+        // The swivel's column and five legs (a rotation about y) under its seat.
+        let swivel = swivel(0.0);
+        let inst = swivel.instances();
+        let (seat, base): (Vec<usize>, Vec<usize>) = (0..inst.len()).partition(|&i| inst[i].part == 0);
+        let projector = symmetric_projector(&inst, &base).unwrap();
+        assert!((projector.trace() - 1.0).abs() < 1e-9, "{projector}");
+        // Nearest move mostly sideways: the base still may only rise, towards the seat.
+        for t in [
+            Vec3::new(0.1, 0.01, 0.05),
+            Vec3::new(0.1, 0.0, 0.0),
+            Vec3::new(0.0, 0.2, 0.0),
+        ] {
+            let d = symmetric_direction(&inst, &base, &seat, &projector, &t).unwrap();
+            assert!((d.normalize() - Vec3::y()).norm() < 1e-6, "{t:?}: {d:?}");
+        }
+        // Legs mirrored across x: moves in the plane x = 0 are theirs; a mostly sideways one
+        // is a width mismatch.
+        let mirrored = seat_over_mirrored_legs(0.664, 0.03);
+        let inst = mirrored.instances();
+        let legs: Vec<usize> = (0..inst.len())
+            .filter(|&i| [1, 2].contains(&inst[i].part))
+            .collect();
+        let rest: Vec<usize> = (0..inst.len()).filter(|&i| !legs.contains(&i)).collect();
+        let projector = symmetric_projector(&inst, &legs).unwrap();
+        assert!((projector.trace() - 2.0).abs() < 1e-9, "{projector}");
+        let up = symmetric_direction(&inst, &legs, &rest, &projector, &Vec3::new(0.012, 0.03, 0.0)).unwrap();
+        assert!(up.x.abs() < 1e-12 && up.y > 0.0, "{up:?}");
+        assert!(symmetric_direction(&inst, &legs, &rest, &projector, &Vec3::new(0.05, 0.001, 0.0)).is_none());
     }
 
     #[test]
