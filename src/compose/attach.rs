@@ -915,9 +915,10 @@ pub const REATTACH_CONTACT: f64 = 0.02;
 /// moves only when all its floating copies ask for the same generator move, and not at all
 /// when one of its copies already touches the rest. A group holding several copies of a part
 /// (a star base, a mirrored pair of legs joined by a rail) moves by a move its symmetries keep,
-/// slid along until it touches (see [`symmetric_direction`]). Kept only when fewer boxes float
-/// after.
-/// Returns the number of parts moved.
+/// slid along until it touches: the nearest move's symmetric part when that keeps half of it,
+/// else the one direction the group's symmetries keep (a rotation axis), towards the rest;
+/// never across a mirror plane. Kept only when fewer boxes float after. Returns the number of
+/// parts moved.
 pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
     if max_gap <= 0.0 {
         return 0;
