@@ -1117,8 +1117,8 @@ fn symmetric_direction(
 
 /// The shortest move along `direction` (at most `reach` long) after which the group `group`
 /// touches the group `main` (boxes within a quarter of [`REATTACH_CONTACT`] of the diagonal,
-/// searched in steps of that size), or else the one that brings it nearest, when that is
-/// well within [`REATTACH_CONTACT`]; None when the group passes farther off.
+/// searched in steps of that size), or else the first after which it stops closing in while
+/// well within [`REATTACH_CONTACT`]; None when it passes farther off.
 fn slide_to_contact(
     inst: &[crate::structure::shape::Instance],
     group: &[usize],
