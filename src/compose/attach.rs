@@ -928,6 +928,7 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
         Vec<Vec<usize>>,
         usize,
         Vec<crate::structure::shape::Instance>,
+        f64,
     ) {
         let inst = s.instances();
         let boxes: Vec<Obb> = inst.iter().map(|i| i.obb).collect();
@@ -943,9 +944,9 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
             })
             .unwrap_or(0);
         let n = boxes.len() - comps.get(main).map_or(0, Vec::len);
-        (n, comps, main, inst)
+        (n, comps, main, inst, tol)
     };
-    let (before, comps, main, inst) = floating(shape);
+    let (before, comps, main, inst, contact) = floating(shape);
     if before == 0 {
         return 0;
     }
@@ -973,21 +974,21 @@ pub fn reattach(shape: &mut Shape, max_gap: f64) -> usize {
         // The group moves rigidly, so each part's copies in it must ask the same of the part.
         // When they do not, a move every copy maps to itself (see [`symmetric_direction`]),
         // slid along until the group touches: a star base rises along its column's axis.
-        let t = if copies_agree(&inst, c, &t, diag) {
-            t
-        } else {
+        let Some(mut group) = generator_moves(&inst, c, &t) else {
+            continue;
+        };
+        if !group.values().all(|a| asks_agree(a, diag)) {
             let slid = symmetric_projector(&inst, c)
                 .and_then(|p| symmetric_direction(&inst, c, &comps[main], &p, &t))
-                .and_then(|d| slide_to_contact(&inst, c, &comps[main], &d, max_gap * diag));
+                .and_then(|d| slide_to_contact(&inst, c, &comps[main], &d, max_gap * diag, contact))
+                .and_then(|slid| generator_moves(&inst, c, &slid));
             match slid {
-                Some(slid) => slid,
+                Some(moves) => group = moves,
                 None => continue,
             }
-        };
-        for &i in c {
-            if let Some(inverse) = inst[i].linear.try_inverse() {
-                asks.entry(inst[i].part).or_default().push(inverse * t);
-            }
+        }
+        for (part, moves) in group {
+            asks.entry(part).or_default().extend(moves);
         }
     }
     // Copies of a group ask for about the same move when the group floats as a whole (its
@@ -1035,17 +1036,21 @@ fn asks_agree(asks: &[Vec3], diag: f64) -> bool {
         .all(|a| (a - mean).norm() <= 0.25 * mean.norm() + 1e-3 * diag)
 }
 
-/// Whether moving every box of `group` by `t` is, for each part, about one move of its own box
-/// (see [`asks_agree`]).
-fn copies_agree(inst: &[crate::structure::shape::Instance], group: &[usize], t: &Vec3, diag: f64) -> bool {
-    let mut asks: HashMap<usize, Vec<Vec3>> = HashMap::new();
+/// The moves of each part's own box that moving every box of `group` by `t` asks for, one per
+/// copy in the group; None when a copy's map is not invertible.
+fn generator_moves(
+    inst: &[crate::structure::shape::Instance],
+    group: &[usize],
+    t: &Vec3,
+) -> Option<HashMap<usize, Vec<Vec3>>> {
+    let mut moves: HashMap<usize, Vec<Vec3>> = HashMap::new();
     for &i in group {
-        match inst[i].linear.try_inverse() {
-            Some(inverse) => asks.entry(inst[i].part).or_default().push(inverse * t),
-            None => return false,
-        }
+        moves
+            .entry(inst[i].part)
+            .or_default()
+            .push(inst[i].linear.try_inverse()? * t);
     }
-    asks.values().all(|a| asks_agree(a, diag))
+    Some(moves)
 }
 
 /// The least share of the nearest move that the symmetric move must keep, in [`reattach`].
@@ -1057,7 +1062,8 @@ const SYMMETRIC_SHARE: f64 = 0.5;
 /// them), repeated until it holds. None when the group holds a copy whose map is not
 /// invertible.
 fn symmetric_projector(inst: &[crate::structure::shape::Instance], group: &[usize]) -> Option<Matrix3<f64>> {
-    let mut by_part: HashMap<usize, Vec<Matrix3<f64>>> = HashMap::new();
+    // In part order, so the averaging (and the composition after it) is the same every run.
+    let mut by_part: std::collections::BTreeMap<usize, Vec<Matrix3<f64>>> = Default::default();
     for &i in group {
         by_part.entry(inst[i].part).or_default().push(inst[i].linear);
     }
@@ -1116,24 +1122,23 @@ fn symmetric_direction(
 }
 
 /// The shortest move along `direction` (at most `reach` long) after which the group `group`
-/// touches the group `main` (boxes within a quarter of [`REATTACH_CONTACT`] of the diagonal,
-/// searched in steps of that size), or else the first after which it stops closing in while
-/// well within [`REATTACH_CONTACT`]; None when it passes farther off.
+/// touches the group `main` (boxes within a quarter of the `contact` tolerance, searched in
+/// steps of that size), or else the first after which it stops closing in while well within
+/// `contact`; None when it passes farther off.
 fn slide_to_contact(
     inst: &[crate::structure::shape::Instance],
     group: &[usize],
     main: &[usize],
     direction: &Vec3,
     reach: f64,
+    contact: f64,
 ) -> Option<Vec3> {
     let length = direction.norm();
-    if length <= 1e-12 || reach <= 0.0 {
+    if length <= 1e-12 || reach <= 0.0 || contact <= 0.0 {
         return None;
     }
     let unit = direction / length;
-    let boxes: Vec<Obb> = inst.iter().map(|i| i.obb).collect();
-    let step = 0.25 * REATTACH_CONTACT * crate::geom::contact::shape_diagonal(&boxes);
-    let contact = 4.0 * step;
+    let step = 0.25 * contact;
     let steps = (reach / step).ceil().min(SLIDE_STEPS as f64) as usize;
     // The nearest the group comes to `main` moved by `shift` (within `contact`).
     let gap = |shift: &Vec3| {
